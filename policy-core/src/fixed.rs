@@ -1,0 +1,492 @@
+//! Integer-only inference for FPU-less cores (Cortex-M0/M3): no floating point anywhere.
+//!
+//! # Number formats
+//! - The raw state arrives in Q16.16 (`i32`, metres times 65536): see [`to_q16`] on the host.
+//! - Input quantisation, per input `i`: `x_i = clamp(R(s_i - offset_i; m_i, shift_i))`, which
+//!   folds the model's input normalisation and the first activation scale into one integer step.
+//! - Weights are symmetric per output channel (int8 or int16), stored *output-major*
+//!   (`w[j * IN + i]`) so each output is one contiguous dot product, the layout the Cortex-M4 DSP
+//!   dual multiply-accumulate wants.
+//! - Activations are int8 (`|a| <= 127`) or int16 (`|a| <= 32767`), held in `i16` lanes.
+//! - Accumulators are `i32` for int8 weights (validated to be overflow-free for the model's sizes
+//!   and biases) and `i64` for int16 weights.
+//! - Hidden outputs: `a_j = clamp(R(max(acc_j, 0); m_j, shift_j), 0, act_max)`; the Q-values:
+//!   `q_j = clamp(R(acc_j; m_j, shift_j), i32::MIN, i32::MAX)` on one common scale for all
+//!   actions, so the integer argmax is meaningful.
+//!
+//! # The one rounding rule
+//! `R(v; m, shift) = (v * m + 2^(shift-1)) >> shift` with an arithmetic shift: the exact product
+//! `v * m / 2^shift` rounded to the nearest integer, ties toward positive infinity. The product is
+//! formed in `i64` for int8 layers (|acc| < 2^31 and 0 < m < 2^31 keep it below 2^62) and in
+//! `i128` for int16 layers and for the input step, so it never overflows.
+
+use core::marker::PhantomData;
+
+/// Bytes of one input-quantisation record: offset `i32`, multiplier `i32`, shift `u8`.
+pub const INPUT_RECORD_BYTES: usize = 9;
+/// Bytes of one requantisation record: multiplier `i32`, shift `u8`.
+pub const REQUANT_RECORD_BYTES: usize = 5;
+
+/// Converts a float to Q16.16 with round-to-nearest and saturation (host-side helper).
+pub fn to_q16(value: f32) -> i32 {
+    let scaled = libm::roundf(value * 65536.0);
+    if scaled.is_nan() {
+        0
+    } else if scaled >= i32::MAX as f32 {
+        i32::MAX
+    } else if scaled <= i32::MIN as f32 {
+        i32::MIN
+    } else {
+        scaled as i32
+    }
+}
+
+/// The single rounding rule of this module, in `i64` (see the module docs for the bounds).
+#[inline(always)]
+pub fn requantize_i64(value: i64, multiplier: i32, shift: u8) -> i64 {
+    let product = value.wrapping_mul(multiplier as i64);
+    product.wrapping_add(1i64 << (shift - 1)) >> shift
+}
+
+/// The single rounding rule of this module, in `i128` for wide accumulators.
+#[inline(always)]
+pub fn requantize_i128(value: i64, multiplier: i32, shift: u8) -> i64 {
+    let product = value as i128 * multiplier as i128;
+    let rounded = (product + (1i128 << (shift - 1))) >> shift;
+    rounded.clamp(i64::MIN as i128, i64::MAX as i128) as i64
+}
+
+/// Which integer weight format a [`FixedMlp`] reads.
+pub trait FixedScheme: Copy + core::fmt::Debug {
+    /// Bytes per weight.
+    const WEIGHT_BYTES: usize;
+    /// Bytes per bias (`i32` or `i64`, little-endian).
+    const BIAS_BYTES: usize;
+    /// Largest weight magnitude (symmetric quantisation).
+    const WEIGHT_MAX: i64;
+    /// Dot product of one output-major weight row with the activations.
+    fn dot(row: &[u8], x: &[i16]) -> i64;
+    /// Decodes one bias.
+    fn bias(bytes: &[u8]) -> i64;
+    /// Applies the rounding rule with a product wide enough for this scheme.
+    fn requantize(acc: i64, multiplier: i32, shift: u8) -> i64;
+}
+
+/// int8 weights, `i32` accumulators.
+#[derive(Debug, Clone, Copy)]
+pub struct Int8;
+
+/// int16 weights, `i64` accumulators.
+#[derive(Debug, Clone, Copy)]
+pub struct Int16;
+
+impl FixedScheme for Int8 {
+    const WEIGHT_BYTES: usize = 1;
+    const BIAS_BYTES: usize = 4;
+    const WEIGHT_MAX: i64 = 127;
+
+    #[inline(always)]
+    fn dot(row: &[u8], x: &[i16]) -> i64 {
+        // Wrapping adds never wrap for validated models (see `FixedMlp::new`); they only keep
+        // debug builds from carrying overflow checks that block vectorisation.
+        row.iter()
+            .zip(x)
+            .map(|(&w, &a)| (w as i8 as i32) * (a as i32))
+            .fold(0i32, |s, p| s.wrapping_add(p)) as i64
+    }
+
+    #[inline(always)]
+    fn bias(bytes: &[u8]) -> i64 {
+        let mut b = [0u8; 4];
+        b.copy_from_slice(&bytes[..4]);
+        i32::from_le_bytes(b) as i64
+    }
+
+    #[inline(always)]
+    fn requantize(acc: i64, multiplier: i32, shift: u8) -> i64 {
+        requantize_i64(acc, multiplier, shift)
+    }
+}
+
+impl FixedScheme for Int16 {
+    const WEIGHT_BYTES: usize = 2;
+    const BIAS_BYTES: usize = 8;
+    const WEIGHT_MAX: i64 = 32767;
+
+    #[inline(always)]
+    fn dot(row: &[u8], x: &[i16]) -> i64 {
+        row.chunks_exact(2)
+            .zip(x)
+            .map(|(w, &a)| (i16::from_le_bytes([w[0], w[1]]) as i64) * (a as i64))
+            .fold(0i64, |s, p| s.wrapping_add(p))
+    }
+
+    #[inline(always)]
+    fn bias(bytes: &[u8]) -> i64 {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&bytes[..8]);
+        i64::from_le_bytes(b)
+    }
+
+    #[inline(always)]
+    fn requantize(acc: i64, multiplier: i32, shift: u8) -> i64 {
+        requantize_i128(acc, multiplier, shift)
+    }
+}
+
+/// One integer layer as borrowed bytes.
+#[derive(Debug, Clone, Copy)]
+pub struct FixedLayer<'a> {
+    /// `outputs * inputs` weights, output-major.
+    pub weights: &'a [u8],
+    /// `outputs` biases in accumulator units.
+    pub bias: &'a [u8],
+    /// `outputs` requantisation records.
+    pub requant: &'a [u8],
+}
+
+/// Why integer parameters cannot form a valid network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FixedError {
+    /// A blob has the wrong byte length.
+    Length {
+        /// Layer index (0..3), or `usize::MAX` for the input records.
+        layer: usize,
+        /// Which blob.
+        part: &'static str,
+        /// Bytes the shape requires.
+        expected: usize,
+        /// Bytes found.
+        found: usize,
+    },
+    /// A shift outside `1..=62`.
+    Shift {
+        /// Layer index, or `usize::MAX` for the input records.
+        layer: usize,
+        /// Channel within the layer.
+        channel: usize,
+        /// The shift found.
+        shift: u8,
+    },
+    /// A multiplier that is not positive.
+    Multiplier {
+        /// Layer index, or `usize::MAX` for the input records.
+        layer: usize,
+        /// Channel within the layer.
+        channel: usize,
+    },
+    /// The activation width is neither 8 nor 16 bits, or 8 bits with int16 weights.
+    ActivationBits(u8),
+    /// The worst-case accumulator of an int8 layer would not fit in `i32`.
+    AccumulatorOverflow {
+        /// Layer index.
+        layer: usize,
+        /// Channel within the layer.
+        channel: usize,
+    },
+}
+
+impl core::fmt::Display for FixedError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let name = |layer: &usize| -> &'static str {
+            match layer {
+                0 => "layer 0",
+                1 => "layer 1",
+                2 => "layer 2",
+                _ => "input quantisation",
+            }
+        };
+        match self {
+            Self::Length {
+                layer,
+                part,
+                expected,
+                found,
+            } => write!(
+                f,
+                "{} {part}: expected {expected} bytes, found {found}",
+                name(layer)
+            ),
+            Self::Shift {
+                layer,
+                channel,
+                shift,
+            } => write!(
+                f,
+                "{} channel {channel}: shift {shift} outside 1..=62",
+                name(layer)
+            ),
+            Self::Multiplier { layer, channel } => {
+                write!(f, "{} channel {channel}: multiplier must be positive", name(layer))
+            }
+            Self::ActivationBits(bits) => {
+                write!(f, "activation width {bits} bits is not supported for this scheme")
+            }
+            Self::AccumulatorOverflow { layer, channel } => write!(
+                f,
+                "{} channel {channel}: worst-case accumulator exceeds i32",
+                name(layer)
+            ),
+        }
+    }
+}
+
+impl core::error::Error for FixedError {}
+
+/// The integer result of one inference: Q-values on the common output scale and saturations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FixedOutput<const O: usize> {
+    /// Q-values in output units (multiply by the model's output scale for floats).
+    pub q: [i32; O],
+    /// The greedy action over all outputs (lowest index wins ties).
+    pub action: usize,
+    /// How many values were clamped (inputs, hidden activations and outputs).
+    pub clamps: u32,
+}
+
+/// A validated, borrowed integer network; inference through it cannot fail or panic.
+#[derive(Debug, Clone, Copy)]
+pub struct FixedMlp<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>
+{
+    input: &'a [u8],
+    layers: [FixedLayer<'a>; 3],
+    act_max: i16,
+    _scheme: PhantomData<S>,
+}
+
+fn read_i32(bytes: &[u8], at: usize) -> i32 {
+    let mut b = [0u8; 4];
+    b.copy_from_slice(&bytes[at..at + 4]);
+    i32::from_le_bytes(b)
+}
+
+fn check_len(layer: usize, part: &'static str, bytes: &[u8], expected: usize) -> Result<(), FixedError> {
+    if bytes.len() == expected {
+        Ok(())
+    } else {
+        Err(FixedError::Length {
+            layer,
+            part,
+            expected,
+            found: bytes.len(),
+        })
+    }
+}
+
+fn check_records(layer: usize, records: &[u8], record_bytes: usize) -> Result<(), FixedError> {
+    for (channel, rec) in records.chunks_exact(record_bytes).enumerate() {
+        let m = read_i32(rec, record_bytes - 5);
+        let shift = rec[record_bytes - 1];
+        if !(1..=62).contains(&shift) {
+            return Err(FixedError::Shift {
+                layer,
+                channel,
+                shift,
+            });
+        }
+        if m <= 0 {
+            return Err(FixedError::Multiplier { layer, channel });
+        }
+    }
+    Ok(())
+}
+
+impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>
+    FixedMlp<'a, S, I, H1, H2, O>
+{
+    /// Validates every length, shift, multiplier and accumulator bound once.
+    pub fn new(input: &'a [u8], layers: [FixedLayer<'a>; 3], act_bits: u8) -> Result<Self, FixedError> {
+        let act_max: i16 = match (act_bits, S::WEIGHT_BYTES) {
+            (8, 1) => 127,
+            (16, _) => i16::MAX,
+            _ => return Err(FixedError::ActivationBits(act_bits)),
+        };
+        check_len(usize::MAX, "records", input, I * INPUT_RECORD_BYTES)?;
+        check_records(usize::MAX, input, INPUT_RECORD_BYTES)?;
+        let dims = [(I, H1), (H1, H2), (H2, O)];
+        for (k, (layer, (n_in, n_out))) in layers.iter().zip(dims).enumerate() {
+            check_len(k, "weights", layer.weights, n_in * n_out * S::WEIGHT_BYTES)?;
+            check_len(k, "bias", layer.bias, n_out * S::BIAS_BYTES)?;
+            check_len(k, "requant", layer.requant, n_out * REQUANT_RECORD_BYTES)?;
+            check_records(k, layer.requant, REQUANT_RECORD_BYTES)?;
+            if S::BIAS_BYTES == 4 {
+                // Prove the i32 accumulator cannot overflow: |bias| + IN * max|w| * max|a|.
+                let worst_dot = n_in as i64 * S::WEIGHT_MAX * act_max as i64;
+                for (channel, b) in layer.bias.chunks_exact(S::BIAS_BYTES).enumerate() {
+                    if S::bias(b).abs() + worst_dot > i32::MAX as i64 {
+                        return Err(FixedError::AccumulatorOverflow { layer: k, channel });
+                    }
+                }
+            }
+        }
+        Ok(Self {
+            input,
+            layers,
+            act_max,
+            _scheme: PhantomData,
+        })
+    }
+
+    /// Largest activation magnitude (127 or 32767).
+    pub fn activation_max(&self) -> i16 {
+        self.act_max
+    }
+
+    /// Quantises a Q16.16 state into first-layer activations, counting clamps.
+    pub fn quantise_input(&self, state_q16: &[i32; I], clamps: &mut u32) -> [i16; I] {
+        let mut x = [0i16; I];
+        let max = self.act_max as i64;
+        for ((xi, &s), rec) in x.iter_mut().zip(state_q16).zip(self.input.chunks_exact(INPUT_RECORD_BYTES)) {
+            let offset = read_i32(rec, 0) as i64;
+            let v = requantize_i128(s as i64 - offset, read_i32(rec, 4), rec[8]);
+            *xi = clamp_count(v, -max, max, clamps) as i16;
+        }
+        x
+    }
+
+    /// Q-values and the greedy action for a Q16.16 state.
+    pub fn q_values(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
+        let mut clamps = 0u32;
+        let x = self.quantise_input(state_q16, &mut clamps);
+        let h1: [i16; H1] = self.hidden::<I, H1>(0, &x, &mut clamps);
+        let h2: [i16; H2] = self.hidden::<H1, H2>(1, &h1, &mut clamps);
+        let mut q = [0i32; O];
+        let layer = &self.layers[2];
+        for (j, qj) in q.iter_mut().enumerate() {
+            let acc = self.accumulate::<H2>(layer, j, &h2);
+            let v = S::requantize(acc, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
+        }
+        FixedOutput {
+            q,
+            action: crate::mlp::argmax(&q),
+            clamps,
+        }
+    }
+
+    #[inline(always)]
+    fn accumulate<const IN: usize>(&self, layer: &FixedLayer<'_>, j: usize, x: &[i16; IN]) -> i64 {
+        let row_bytes = IN * S::WEIGHT_BYTES;
+        let row = &layer.weights[j * row_bytes..(j + 1) * row_bytes];
+        let bias = S::bias(&layer.bias[j * S::BIAS_BYTES..(j + 1) * S::BIAS_BYTES]);
+        // For int8 the sum stays in i32 (proven in `new`), so wrapping here is exact.
+        if S::BIAS_BYTES == 4 {
+            (bias as i32).wrapping_add(S::dot(row, x) as i32) as i64
+        } else {
+            bias.wrapping_add(S::dot(row, x))
+        }
+    }
+
+    #[inline(always)]
+    fn hidden<const IN: usize, const OUT: usize>(
+        &self,
+        k: usize,
+        x: &[i16; IN],
+        clamps: &mut u32,
+    ) -> [i16; OUT] {
+        let layer = &self.layers[k];
+        let mut out = [0i16; OUT];
+        let max = self.act_max as i64;
+        for (j, o) in out.iter_mut().enumerate() {
+            let acc = self.accumulate::<IN>(layer, j, x).max(0);
+            let v = S::requantize(acc, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            *o = clamp_count(v, 0, max, clamps) as i16;
+        }
+        out
+    }
+}
+
+#[inline(always)]
+fn clamp_count(v: i64, lo: i64, hi: i64, clamps: &mut u32) -> i64 {
+    if v < lo {
+        *clamps = clamps.saturating_add(1);
+        lo
+    } else if v > hi {
+        *clamps = clamps.saturating_add(1);
+        hi
+    } else {
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounding_rule_is_nearest_ties_up() {
+        // 3 * 1 / 2 = 1.5 -> 2 ; -3 / 2 = -1.5 -> -1 (ties toward +inf)
+        assert_eq!(requantize_i64(3, 1, 1), 2);
+        assert_eq!(requantize_i64(-3, 1, 1), -1);
+        assert_eq!(requantize_i64(5, 3, 2), 4); // 15/4 = 3.75 -> 4
+        assert_eq!(requantize_i128(-5, 3, 2), -4); // -3.75 -> -4
+        assert_eq!(requantize_i128(i64::MAX, i32::MAX, 1), i64::MAX);
+    }
+
+    #[test]
+    fn q16_conversion_saturates() {
+        assert_eq!(to_q16(1.5), 98304);
+        assert_eq!(to_q16(-0.25), -16384);
+        assert_eq!(to_q16(1e9), i32::MAX);
+        assert_eq!(to_q16(-1e9), i32::MIN);
+        assert_eq!(to_q16(f32::NAN), 0);
+    }
+
+    #[test]
+    fn validation_rejects_bad_shift_multiplier_and_overflow() {
+        // 1 -> 1 -> 1 -> 1 network.
+        let input = [0, 0, 0, 0, 1, 0, 0, 0, 16];
+        let w = [1u8];
+        let b = [0u8; 4];
+        let good = [1, 0, 0, 0, 1];
+        let layer = FixedLayer { weights: &w, bias: &b, requant: &good };
+        assert!(FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 8).is_ok());
+        let bad_shift = [1, 0, 0, 0, 0];
+        let l2 = FixedLayer { requant: &bad_shift, ..layer };
+        assert!(matches!(
+            FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, l2, layer], 8),
+            Err(FixedError::Shift { layer: 1, .. })
+        ));
+        let bad_m = [0, 0, 0, 0x80, 3];
+        let l3 = FixedLayer { requant: &bad_m, ..layer };
+        assert!(matches!(
+            FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, layer, l3], 8),
+            Err(FixedError::Multiplier { layer: 2, .. })
+        ));
+        let big_bias = i32::MAX.to_le_bytes();
+        let l4 = FixedLayer { bias: &big_bias, ..layer };
+        assert!(matches!(
+            FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [l4, layer, layer], 8),
+            Err(FixedError::AccumulatorOverflow { layer: 0, .. })
+        ));
+        assert!(matches!(
+            FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 12),
+            Err(FixedError::ActivationBits(12))
+        ));
+        assert!(matches!(
+            FixedMlp::<Int8, 2, 1, 1, 1>::new(&input, [layer; 3], 8),
+            Err(FixedError::Length { .. })
+        ));
+    }
+
+    #[test]
+    fn tiny_network_computes_by_hand() {
+        // input: x = (s - 0) * 1/2^16 (Q16.16 -> integer units): m = 1, shift = 16.
+        let input = [0, 0, 0, 0, 1, 0, 0, 0, 16];
+        let w = [2u8]; // weight 2
+        let b = 1i32.to_le_bytes();
+        let unit = [1, 0, 0, 0, 1]; // R(v; 1, 1) = round(v / 2)
+        let layer = FixedLayer { weights: &w, bias: &b, requant: &unit };
+        let net = FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 8).unwrap();
+        // s = 3.0 -> x = 3; h1 = R(2*3+1) = R(7) = 4; h2 = R(2*4+1) = 5 (4.5 -> 5); q = R(11) = 6.
+        let out = net.q_values(&[3 << 16]);
+        assert_eq!(out.q, [6]);
+        assert_eq!(out.clamps, 0);
+        // s = -3.0: h1 = R(max(-5, 0)) = 0; h2 = R(1) = 1; q = R(3) = 2.
+        assert_eq!(net.q_values(&[-3 << 16]).q, [2]);
+        // A huge state clamps at the input.
+        // input 127 (clamped), h1 = R(255) = 128 -> 127, h2 likewise: three saturations.
+        assert_eq!(net.q_values(&[i32::MAX]).clamps, 3);
+    }
+}

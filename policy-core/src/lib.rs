@@ -1,0 +1,22 @@
+#![no_std]
+#![doc = include_str!("../README.md")]
+#![deny(missing_docs)]
+#![forbid(unsafe_op_in_unsafe_fn)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod actions;
+pub mod dynamics;
+pub mod fixed;
+pub mod hull;
+pub mod mlp;
+pub mod model;
+#[cfg(feature = "alloc")]
+pub mod quantize;
+pub mod radius;
+pub mod reward;
+pub mod scene;
+pub mod state;

@@ -1,0 +1,652 @@
+//! The `.wdrq` model file: its writer and its checked, zero-copy reader, side by side.
+//!
+//! # Layout
+//! ```text
+//! offset  size  field
+//! 0       4     magic "WDRQ"
+//! 4       2     format version, u16 little-endian (currently 1)
+//! 6       4     payload length P, u32 little-endian
+//! 10      P     payload: postcard encoding of the model body
+//! 10+P    4     CRC-32 (ISO-HDLC, as zlib) of the payload, u32 little-endian
+//! ```
+//! The fixed-width envelope lets any tool find the version and verify the checksum without a
+//! postcard decoder. The payload holds the [`ModelHeader`] (architecture, quantisation, input
+//! normalisation, scene, reward, dynamics, training metadata) followed by byte blobs for the
+//! input quantisation records and three layers. [`ModelView::from_bytes`] borrows those blobs in
+//! place, so firmware reads weights straight from flash (`include_bytes!`) and never copies them.
+//!
+//! Weight layouts: `f32` layers are input-major little-endian words (see [`crate::mlp`]);
+//! integer layers are output-major with the records described in [`crate::fixed`].
+
+use heapless::Vec as HVec;
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::Dynamics;
+use crate::fixed::{FixedError, FixedLayer, FixedMlp, FixedScheme, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES};
+use crate::mlp::{F32Layer, F32Mlp, ShapeError};
+use crate::reward::RewardParams;
+use crate::scene::SceneSpec;
+
+/// First four bytes of every model file.
+pub const MAGIC: [u8; 4] = *b"WDRQ";
+/// The format version this crate reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// File extension of model files.
+pub const EXTENSION: &str = "wdrq";
+/// Most network inputs a model may declare.
+pub const MAX_INPUTS: usize = 32;
+/// Most units a layer may declare (keeps size arithmetic far from overflow).
+pub const MAX_UNITS: usize = 4096;
+/// Bytes of the envelope before the payload.
+pub const ENVELOPE_HEAD: usize = 10;
+/// Bytes of the envelope after the payload.
+pub const ENVELOPE_TAIL: usize = 4;
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// CRC-32 of a payload, as stored in the envelope.
+pub fn crc32(payload: &[u8]) -> u32 {
+    CRC.checksum(payload)
+}
+
+/// Layer widths of the network `inputs -> hidden1 -> hidden2 -> outputs`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Architecture {
+    /// State dimension `n_S`.
+    pub inputs: u16,
+    /// First hidden layer width.
+    pub hidden1: u16,
+    /// Second hidden layer width.
+    pub hidden2: u16,
+    /// Number of Q-values (actions).
+    pub outputs: u16,
+}
+
+impl Architecture {
+    /// The paper's 8 -> 150 -> 150 -> 9 network.
+    pub const PAPER: Self = Self {
+        inputs: 8,
+        hidden1: 150,
+        hidden2: 150,
+        outputs: 9,
+    };
+
+    /// `(inputs, outputs)` of each of the three layers.
+    pub fn layer_dims(&self) -> [(usize, usize); 3] {
+        let [i, h1, h2, o] = [self.inputs, self.hidden1, self.hidden2, self.outputs].map(usize::from);
+        [(i, h1), (h1, h2), (h2, o)]
+    }
+
+    /// Multiply-accumulates per inference.
+    pub fn macs(&self) -> usize {
+        self.layer_dims().iter().map(|(a, b)| a * b).sum()
+    }
+}
+
+/// How the weights are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum Quantization {
+    /// Little-endian `f32` weights and biases.
+    F32,
+    /// int8 per-channel weights, int8 or int16 activations, `i32` accumulators.
+    Int8 {
+        /// 8 or 16.
+        activation_bits: u8,
+    },
+    /// int16 per-channel weights, int16 activations, `i64` accumulators.
+    Int16,
+}
+
+impl Quantization {
+    /// A short name: `f32`, `i8`, `i8a16` or `i16`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::Int8 { activation_bits: 16 } => "i8a16",
+            Self::Int8 { .. } => "i8",
+            Self::Int16 => "i16",
+        }
+    }
+}
+
+/// Real value of one integer unit at each stage (1.0 everywhere for `f32` models).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct QuantScales {
+    /// First-layer input activations.
+    pub input: f32,
+    /// First hidden layer activations.
+    pub hidden1: f32,
+    /// Second hidden layer activations.
+    pub hidden2: f32,
+    /// Q-values.
+    pub output: f32,
+}
+
+impl QuantScales {
+    /// Scales of a float model.
+    pub const UNIT: Self = Self {
+        input: 1.0,
+        hidden1: 1.0,
+        hidden2: 1.0,
+        output: 1.0,
+    };
+}
+
+/// Which learner produced the weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum Algorithm {
+    /// Deep Q-learning (the baseline).
+    Dqn,
+    /// Lipschitz-approximated Wasserstein distributionally robust DQN.
+    DrDqn,
+    /// Untrained weights, for fixtures and tests.
+    Placeholder,
+}
+
+/// How the model was trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingMeta {
+    /// The learner.
+    pub algorithm: Algorithm,
+    /// Wasserstein radius used in the target (0 for DQN).
+    pub epsilon: f32,
+    /// Discount factor.
+    pub gamma: f32,
+    /// RNG seed of the run.
+    pub seed: u64,
+    /// Environment steps trained.
+    pub steps: u64,
+    /// Free-form label, e.g. the Lipschitz method (`naive-position`).
+    pub label: heapless::String<32>,
+}
+
+/// Everything in a model file except the weight blobs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelHeader {
+    /// Layer widths.
+    pub arch: Architecture,
+    /// Weight format.
+    pub quant: Quantization,
+    /// Integer unit sizes.
+    pub scales: QuantScales,
+    /// Input normalisation offsets: `x = (s - offset) * scale`.
+    pub norm_offset: HVec<f32, MAX_INPUTS>,
+    /// Input normalisation scales.
+    pub norm_scale: HVec<f32, MAX_INPUTS>,
+    /// The scene the policy was trained for (geometry of the default scene generator).
+    pub scene: SceneSpec,
+    /// Reward parameters used in training.
+    pub reward: RewardParams,
+    /// Robot dynamics used in training.
+    pub dynamics: Dynamics,
+    /// Training metadata.
+    pub training: TrainingMeta,
+}
+
+/// One layer's byte blobs as stored in the payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LayerBytes<'a> {
+    /// Weights in the layout of the quantisation scheme.
+    #[serde(borrow)]
+    pub weights: &'a [u8],
+    /// Biases.
+    #[serde(borrow)]
+    pub bias: &'a [u8],
+    /// Requantisation records (empty for `f32`).
+    #[serde(borrow)]
+    pub requant: &'a [u8],
+}
+
+/// The payload: header plus blobs. Writing takes the same type that reading yields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelBody<'a> {
+    /// Metadata.
+    pub header: ModelHeader,
+    /// Input quantisation records (empty for `f32`).
+    #[serde(borrow)]
+    pub input_quant: &'a [u8],
+    /// The three layers.
+    #[serde(borrow)]
+    pub layers: [LayerBytes<'a>; 3],
+}
+
+/// Why bytes are not a usable model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// The input ends before the envelope says it should.
+    Truncated {
+        /// Bytes the envelope needs.
+        needed: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The first four bytes are not `WDRQ`.
+    BadMagic,
+    /// A format version this build cannot read.
+    UnsupportedVersion {
+        /// The version in the file.
+        found: u16,
+    },
+    /// Bytes follow the checksum.
+    TrailingBytes {
+        /// How many.
+        extra: usize,
+    },
+    /// The payload does not match its CRC-32 (a flipped bit or a damaged copy).
+    ChecksumMismatch {
+        /// CRC stored in the file.
+        stored: u32,
+        /// CRC of the payload as read.
+        computed: u32,
+    },
+    /// The checksum matched but the payload is not a valid postcard model body.
+    Malformed,
+    /// A dimension differs from what the file or the caller requires.
+    ShapeMismatch {
+        /// Which dimension or blob.
+        field: &'static str,
+        /// Required value.
+        expected: usize,
+        /// Value found.
+        found: usize,
+    },
+    /// The weights are in another format than the one requested.
+    WrongQuantization {
+        /// Scheme requested.
+        expected: &'static str,
+        /// Scheme in the file.
+        found: &'static str,
+    },
+    /// A normalisation value is NaN, infinite, or a zero scale.
+    InvalidNormalisation {
+        /// Input index.
+        input: usize,
+    },
+    /// A float layer is invalid.
+    Float(ShapeError),
+    /// An integer layer is invalid.
+    Fixed(FixedError),
+    /// The output buffer is too small or the body could not be encoded.
+    Encode {
+        /// Bytes the encoding needs, when known.
+        needed: usize,
+    },
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Truncated { needed, found } => {
+                write!(f, "model file truncated: needs {needed} bytes, has {found}")
+            }
+            Self::BadMagic => write!(f, "not a wdrq model file (bad magic number)"),
+            Self::UnsupportedVersion { found } => write!(
+                f,
+                "model format version {found} is not supported (this build reads {FORMAT_VERSION})"
+            ),
+            Self::TrailingBytes { extra } => write!(f, "{extra} unexpected bytes after the checksum"),
+            Self::ChecksumMismatch { stored, computed } => write!(
+                f,
+                "checksum mismatch: stored {stored:#010x}, computed {computed:#010x} (file is damaged)"
+            ),
+            Self::Malformed => write!(f, "payload is not a valid model body"),
+            Self::ShapeMismatch {
+                field,
+                expected,
+                found,
+            } => write!(f, "{field}: expected {expected}, found {found}"),
+            Self::WrongQuantization { expected, found } => {
+                write!(f, "model holds {found} weights, {expected} requested")
+            }
+            Self::InvalidNormalisation { input } => {
+                write!(f, "input normalisation of input {input} is not finite or has zero scale")
+            }
+            Self::Float(e) => write!(f, "float layers: {e}"),
+            Self::Fixed(e) => write!(f, "integer layers: {e}"),
+            Self::Encode { needed } => write!(f, "cannot encode model ({needed} bytes needed)"),
+        }
+    }
+}
+
+impl core::error::Error for ModelError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Float(e) => Some(e),
+            Self::Fixed(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ShapeError> for ModelError {
+    fn from(e: ShapeError) -> Self {
+        Self::Float(e)
+    }
+}
+
+impl From<FixedError> for ModelError {
+    fn from(e: FixedError) -> Self {
+        Self::Fixed(e)
+    }
+}
+
+fn expect_len(field: &'static str, bytes: &[u8], expected: usize) -> Result<(), ModelError> {
+    if bytes.len() == expected {
+        Ok(())
+    } else {
+        Err(ModelError::ShapeMismatch {
+            field,
+            expected,
+            found: bytes.len(),
+        })
+    }
+}
+
+const LAYER_FIELDS: [[&str; 3]; 3] = [
+    ["layer 0 weights", "layer 0 bias", "layer 0 requant"],
+    ["layer 1 weights", "layer 1 bias", "layer 1 requant"],
+    ["layer 2 weights", "layer 2 bias", "layer 2 requant"],
+];
+
+/// Checks the header and every blob length against the header's own architecture and scheme.
+fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
+    let h = &body.header;
+    let arch = h.arch;
+    for (field, v) in [
+        ("inputs", arch.inputs),
+        ("hidden1", arch.hidden1),
+        ("hidden2", arch.hidden2),
+        ("outputs", arch.outputs),
+    ] {
+        let v = usize::from(v);
+        if v == 0 || v > MAX_UNITS {
+            return Err(ModelError::ShapeMismatch {
+                field,
+                expected: MAX_UNITS.min(v.max(1)),
+                found: v,
+            });
+        }
+    }
+    let inputs = usize::from(arch.inputs);
+    if inputs > MAX_INPUTS {
+        return Err(ModelError::ShapeMismatch {
+            field: "inputs",
+            expected: MAX_INPUTS,
+            found: inputs,
+        });
+    }
+    for (field, v) in [("norm_offset", &h.norm_offset), ("norm_scale", &h.norm_scale)] {
+        if v.len() != inputs {
+            return Err(ModelError::ShapeMismatch {
+                field,
+                expected: inputs,
+                found: v.len(),
+            });
+        }
+    }
+    for (input, (o, s)) in h.norm_offset.iter().zip(&h.norm_scale).enumerate() {
+        if !o.is_finite() || !s.is_finite() || *s == 0.0 {
+            return Err(ModelError::InvalidNormalisation { input });
+        }
+    }
+    let (w_bytes, b_bytes, r_bytes, in_bytes) = match h.quant {
+        Quantization::F32 => (4, 4, 0, 0),
+        Quantization::Int8 { .. } => (1, 4, REQUANT_RECORD_BYTES, INPUT_RECORD_BYTES),
+        Quantization::Int16 => (2, 8, REQUANT_RECORD_BYTES, INPUT_RECORD_BYTES),
+    };
+    expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
+    for ((layer, (n_in, n_out)), names) in body.layers.iter().zip(arch.layer_dims()).zip(LAYER_FIELDS) {
+        expect_len(names[0], layer.weights, n_in * n_out * w_bytes)?;
+        expect_len(names[1], layer.bias, n_out * b_bytes)?;
+        expect_len(names[2], layer.requant, n_out * r_bytes)?;
+    }
+    Ok(())
+}
+
+/// A validated model file, borrowing its weight blobs from the input bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelView<'a> {
+    body: ModelBody<'a>,
+    crc: u32,
+}
+
+impl<'a> ModelView<'a> {
+    /// Checks envelope, checksum, header and blob sizes; every error has its own variant.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
+        let payload = open_envelope(bytes)?;
+        let body: ModelBody<'a> = match postcard::take_from_bytes(payload) {
+            Ok((body, [])) => body,
+            Ok((_, rest)) => return Err(ModelError::TrailingBytes { extra: rest.len() }),
+            Err(_) => return Err(ModelError::Malformed),
+        };
+        validate_body(&body)?;
+        Ok(Self {
+            body,
+            crc: crc32(payload),
+        })
+    }
+
+    /// The metadata.
+    pub fn header(&self) -> &ModelHeader {
+        &self.body.header
+    }
+
+    /// The raw body, blobs included (for inspection and re-encoding).
+    pub fn body(&self) -> &ModelBody<'a> {
+        &self.body
+    }
+
+    /// The payload CRC-32, which doubles as the model id.
+    pub fn model_id(&self) -> u32 {
+        self.crc
+    }
+
+    fn expect_arch<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        &self,
+    ) -> Result<(), ModelError> {
+        let a = self.body.header.arch;
+        for (field, expected, found) in [
+            ("inputs", I, a.inputs),
+            ("hidden1", H1, a.hidden1),
+            ("hidden2", H2, a.hidden2),
+            ("outputs", O, a.outputs),
+        ] {
+            if usize::from(found) != expected {
+                return Err(ModelError::ShapeMismatch {
+                    field,
+                    expected,
+                    found: usize::from(found),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The input normalisation as fixed-size arrays.
+    pub fn normalisation<const I: usize>(&self) -> Result<([f32; I], [f32; I]), ModelError> {
+        let h = &self.body.header;
+        let mut offset = [0.0; I];
+        let mut scale = [0.0; I];
+        if h.norm_offset.len() != I {
+            return Err(ModelError::ShapeMismatch {
+                field: "inputs",
+                expected: I,
+                found: h.norm_offset.len(),
+            });
+        }
+        offset.copy_from_slice(&h.norm_offset);
+        scale.copy_from_slice(&h.norm_scale);
+        Ok((offset, scale))
+    }
+
+    /// The float network, if the file holds `f32` weights of exactly this shape.
+    pub fn f32_mlp<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        &self,
+    ) -> Result<F32Mlp<'a, I, H1, H2, O>, ModelError> {
+        if self.body.header.quant != Quantization::F32 {
+            return Err(ModelError::WrongQuantization {
+                expected: "f32",
+                found: self.body.header.quant.name(),
+            });
+        }
+        self.expect_arch::<I, H1, H2, O>()?;
+        let (offset, scale) = self.normalisation::<I>()?;
+        let layers = self.body.layers.map(|l| F32Layer {
+            weights: l.weights.as_chunks::<4>().0,
+            bias: l.bias.as_chunks::<4>().0,
+        });
+        Ok(F32Mlp::new(layers, offset, scale)?)
+    }
+
+    /// The integer network, if the file holds weights of scheme `S` and exactly this shape.
+    pub fn fixed_mlp<S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        &self,
+    ) -> Result<FixedMlp<'a, S, I, H1, H2, O>, ModelError> {
+        let (bits, wanted) = match (self.body.header.quant, S::WEIGHT_BYTES) {
+            (Quantization::Int8 { activation_bits }, 1) => (activation_bits, "i8"),
+            (Quantization::Int16, 2) => (16, "i16"),
+            (_, 1) => (0, "i8"),
+            (_, _) => (0, "i16"),
+        };
+        if bits == 0 {
+            return Err(ModelError::WrongQuantization {
+                expected: wanted,
+                found: self.body.header.quant.name(),
+            });
+        }
+        self.expect_arch::<I, H1, H2, O>()?;
+        let layers = self.body.layers.map(|l| FixedLayer {
+            weights: l.weights,
+            bias: l.bias,
+            requant: l.requant,
+        });
+        Ok(FixedMlp::new(self.body.input_quant, layers, bits)?)
+    }
+}
+
+/// Verifies magic, version, length and checksum; returns the payload.
+fn open_envelope(bytes: &[u8]) -> Result<&[u8], ModelError> {
+    let truncated = |needed| ModelError::Truncated {
+        needed,
+        found: bytes.len(),
+    };
+    let head = bytes.get(..ENVELOPE_HEAD).ok_or(truncated(ENVELOPE_HEAD))?;
+    if head[..4] != MAGIC {
+        return Err(ModelError::BadMagic);
+    }
+    let version = u16::from_le_bytes([head[4], head[5]]);
+    if version != FORMAT_VERSION {
+        return Err(ModelError::UnsupportedVersion { found: version });
+    }
+    let len = u32::from_le_bytes([head[6], head[7], head[8], head[9]]) as usize;
+    let total = ENVELOPE_HEAD.saturating_add(len).saturating_add(ENVELOPE_TAIL);
+    if bytes.len() < total {
+        return Err(truncated(total));
+    }
+    if bytes.len() > total {
+        return Err(ModelError::TrailingBytes {
+            extra: bytes.len() - total,
+        });
+    }
+    let payload = &bytes[ENVELOPE_HEAD..ENVELOPE_HEAD + len];
+    let tail = &bytes[ENVELOPE_HEAD + len..];
+    let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
+    let computed = crc32(payload);
+    if stored != computed {
+        return Err(ModelError::ChecksumMismatch { stored, computed });
+    }
+    Ok(payload)
+}
+
+/// Encodes a body into `out` without allocating; returns the bytes written.
+///
+/// The body is validated first with the same checks the reader applies, so a written file
+/// always reads back.
+pub fn encode_into(body: &ModelBody<'_>, out: &mut [u8]) -> Result<usize, ModelError> {
+    validate_body(body)?;
+    if out.len() < ENVELOPE_HEAD + ENVELOPE_TAIL {
+        return Err(ModelError::Encode {
+            needed: ENVELOPE_HEAD + ENVELOPE_TAIL,
+        });
+    }
+    let tail_start = out.len() - ENVELOPE_TAIL;
+    let len = match postcard::to_slice(body, &mut out[ENVELOPE_HEAD..tail_start]) {
+        Ok(written) => written.len(),
+        Err(_) => return Err(ModelError::Encode { needed: 0 }),
+    };
+    let len32 = u32::try_from(len).map_err(|_| ModelError::Encode { needed: len })?;
+    out[..4].copy_from_slice(&MAGIC);
+    out[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out[6..10].copy_from_slice(&len32.to_le_bytes());
+    let crc = crc32(&out[ENVELOPE_HEAD..ENVELOPE_HEAD + len]);
+    out[ENVELOPE_HEAD + len..ENVELOPE_HEAD + len + 4].copy_from_slice(&crc.to_le_bytes());
+    Ok(ENVELOPE_HEAD + len + ENVELOPE_TAIL)
+}
+
+/// Encodes a body into a new buffer.
+#[cfg(feature = "alloc")]
+pub fn encode(body: &ModelBody<'_>) -> Result<alloc::vec::Vec<u8>, ModelError> {
+    validate_body(body)?;
+    let payload = postcard::to_allocvec(body).map_err(|_| ModelError::Encode { needed: 0 })?;
+    let len32 = u32::try_from(payload.len()).map_err(|_| ModelError::Encode {
+        needed: payload.len(),
+    })?;
+    let mut out = alloc::vec::Vec::with_capacity(payload.len() + ENVELOPE_HEAD + ENVELOPE_TAIL);
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&len32.to_le_bytes());
+    out.extend_from_slice(&payload);
+    out.extend_from_slice(&crc32(&payload).to_le_bytes());
+    Ok(out)
+}
+
+/// Little-endian bytes of `f32` values (for building `f32` layer blobs).
+#[cfg(feature = "alloc")]
+pub fn f32_bytes(values: &[f32]) -> alloc::vec::Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// A model whose blobs are owned, for writers that assemble a file (trainer, quantiser, tests).
+#[cfg(feature = "alloc")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnedModel {
+    /// Metadata.
+    pub header: ModelHeader,
+    /// Input quantisation records (empty for `f32`).
+    pub input_quant: alloc::vec::Vec<u8>,
+    /// `[weights, bias, requant]` of each layer.
+    pub layers: [[alloc::vec::Vec<u8>; 3]; 3],
+}
+
+#[cfg(feature = "alloc")]
+impl OwnedModel {
+    /// A float model from input-major weights and biases of the three layers.
+    pub fn from_f32(header: ModelHeader, layers: [(&[f32], &[f32]); 3]) -> Self {
+        Self {
+            header,
+            input_quant: alloc::vec::Vec::new(),
+            layers: layers.map(|(w, b)| [f32_bytes(w), f32_bytes(b), alloc::vec::Vec::new()]),
+        }
+    }
+
+    /// A borrowed body for encoding.
+    pub fn body(&self) -> ModelBody<'_> {
+        ModelBody {
+            header: self.header.clone(),
+            input_quant: &self.input_quant,
+            layers: [0, 1, 2].map(|k| LayerBytes {
+                weights: &self.layers[k][0],
+                bias: &self.layers[k][1],
+                requant: &self.layers[k][2],
+            }),
+        }
+    }
+
+    /// Encodes the model into file bytes.
+    pub fn encode(&self) -> Result<alloc::vec::Vec<u8>, ModelError> {
+        encode(&self.body())
+    }
+}

@@ -1,0 +1,606 @@
+//! Rewards: the discontinuous reward (paper eqn. discont_reward), its tanh smoothing
+//! (eqn. cont_reward) and Lipschitz bounds for the smoothed reward.
+//!
+//! # The Lipschitz constant near map corners
+//!
+//! The paper's Theorem states `L_r = max(|r_goal|, |r_obs|) / (2 delta)` (5 for the paper
+//! constants), arguing that the terms "do not interfere". That is false in general:
+//!
+//! * **Corners.** The border term is a sum over the two axes. At a corner such as
+//!   `(10, 10)` both axis terms are at their steepest, with orthogonal gradients of norm
+//!   `|r_obs| / (2 delta)` each, so the gradient norm is `sqrt(2) |r_obs| / (2 delta)`
+//!   (7.0711 for the paper constants). Central differences on the paper scene measure
+//!   7.0708 at `(10, 10)` and at most 5.0002 on edges and circle boundaries away from
+//!   corners (see the unit tests), so 5 is **not** a valid bound at corners.
+//! * **Touching terms.** Assumption 1 only separates the goal from the obstacles. A goal
+//!   disk tangent to a border from inside (e.g. goal `(8, 0)`, radius 2, at `(10, 0)`)
+//!   or obstacles overlapping each other or the border let two gradients add up to
+//!   `(|r_goal| + |r_obs|) / (2 delta)` = 10 (measured: 9.9999 at `(10, 0)`).
+//!
+//! [`lipschitz`] therefore returns a bound that is valid for every validated scene:
+//! each term `k` contributes at most `a_k sech^2(D_k(p) / delta)` to the gradient norm,
+//! where `D_k` is the distance to the term's transition set, and two terms whose transition
+//! sets are `s_kl` apart satisfy `D_k + D_l >= s_kl`; with `k` the nearest term every other
+//! term has `D_l >= s_kl / 2`, giving `L = max_k (a_k + sum_{l != k} a_l sech^2(s_kl / (2 delta)))`.
+//! The border counts as one term with `a = sqrt(2) |r_obs| / (2 delta)`. For the paper
+//! scene this is 7.0711 (the corner value: the other terms are >= 1.59 apart, so their
+//! cross terms are below 1e-6). [`lipschitz_paper`] keeps the paper's formula for
+//! reproducing its numbers.
+
+use crate::scene::{Bounds, Disk, Obstacle, Point, QRect, Region, Scene};
+use core::f32::consts::SQRT_2;
+
+/// Errors from validating [`RewardParams`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum RewardError {
+    /// A reward constant is NaN or infinite.
+    NonFinite {
+        /// The field name.
+        field: &'static str,
+    },
+    /// `delta` is not a finite positive number.
+    InvalidDelta {
+        /// The offending value.
+        delta: f32,
+    },
+    /// `scale` is zero or not finite.
+    InvalidScale {
+        /// The offending value.
+        scale: f32,
+    },
+    /// `goal_center_frac` is outside `(0, 1]`.
+    InvalidGoalCenterFrac {
+        /// The offending value.
+        frac: f32,
+    },
+}
+
+impl core::fmt::Display for RewardError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonFinite { field } => write!(f, "reward parameter `{field}` is not finite"),
+            Self::InvalidDelta { delta } => write!(f, "tanh slope delta = {delta} must be > 0"),
+            Self::InvalidScale { scale } => {
+                write!(f, "reward scale {scale} must be finite and non-zero")
+            }
+            Self::InvalidGoalCenterFrac { frac } => {
+                write!(f, "goal_center_frac {frac} must be in (0, 1]")
+            }
+        }
+    }
+}
+
+impl core::error::Error for RewardError {}
+
+/// How the pieces of a stitched obstacle are combined inside its tanh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum StitchRule {
+    /// `max_j d_q,j`: the signed distance of the union of pieces; 1-Lipschitz, so the
+    /// term keeps the paper's `|r_obs| / (2 delta)`.
+    #[default]
+    Union,
+    /// The paper's literal `sum_j d_q,j`. Its zero set is not the union of the pieces
+    /// (with two far-apart pieces the sum is negative everywhere) and its Lipschitz constant
+    /// is `M_i |r_obs| / (2 delta)`, not the `|r_obs| / (2 delta)` the paper claims.
+    PaperSum,
+}
+
+/// Reward constants and the smoothing slope.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RewardParams {
+    /// Per-step travel penalty.
+    pub r_travel: f32,
+    /// Reward for being in the goal.
+    pub r_goal: f32,
+    /// Penalty for an obstacle or the outside of the map.
+    pub r_obs: f32,
+    /// tanh slope `delta` (> 0).
+    pub delta: f32,
+    /// Overall multiplier (the authors' saved models use 0.1).
+    pub scale: f32,
+    /// The goal tanh is centred at `goal_center_frac * R_goal` (authors: 0.95).
+    pub goal_center_frac: f32,
+    /// How stitched obstacles are combined.
+    pub stitch: StitchRule,
+}
+
+impl Default for RewardParams {
+    /// The paper's constants, see [`RewardParams::paper`].
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl RewardParams {
+    /// The paper: `-0.001, 1, -1`, `delta = 0.1`, no scaling, goal tanh at `R_goal`.
+    pub const fn paper() -> Self {
+        Self {
+            r_travel: -0.001,
+            r_goal: 1.0,
+            r_obs: -1.0,
+            delta: 0.1,
+            scale: 1.0,
+            goal_center_frac: 1.0,
+            stitch: StitchRule::Union,
+        }
+    }
+
+    /// The authors' code: paper constants, scale 0.1, goal tanh at `0.95 R_goal`.
+    pub const fn authors() -> Self {
+        Self {
+            scale: 0.1,
+            goal_center_frac: 0.95,
+            ..Self::paper()
+        }
+    }
+
+    /// Checks that all constants are finite, `delta > 0`, `scale != 0`, frac in `(0, 1]`.
+    pub fn validate(&self) -> Result<(), RewardError> {
+        for (v, field) in [
+            (self.r_travel, "r_travel"),
+            (self.r_goal, "r_goal"),
+            (self.r_obs, "r_obs"),
+        ] {
+            if !v.is_finite() {
+                return Err(RewardError::NonFinite { field });
+            }
+        }
+        if !(self.delta.is_finite() && self.delta > 0.0) {
+            return Err(RewardError::InvalidDelta { delta: self.delta });
+        }
+        if !self.scale.is_finite() || self.scale == 0.0 {
+            return Err(RewardError::InvalidScale { scale: self.scale });
+        }
+        let frac = self.goal_center_frac;
+        if !(frac > 0.0 && frac <= 1.0) {
+            return Err(RewardError::InvalidGoalCenterFrac { frac });
+        }
+        Ok(())
+    }
+}
+
+/// `1 + tanh(z)` computed as `2 / (1 + e^(-2z))`, which has no cancellation when
+/// `tanh(z)` is close to -1 (the usual case: far from the shape).
+fn one_plus_tanh(z: f32) -> f32 {
+    2.0 / (1.0 + libm::expf(-2.0 * z))
+}
+
+/// `sech^2(x)` as `4t / (1 + t)^2` with `t = e^(-2|x|)`, overflow-free for any `x`.
+fn sech2(x: f32) -> f32 {
+    let t = libm::expf(-2.0 * libm::fabsf(x));
+    4.0 * t / ((1.0 + t) * (1.0 + t))
+}
+
+/// The distance function `d_i` of an obstacle inside its tanh, positive inside.
+pub fn obstacle_distance(obstacle: &Obstacle, rule: StitchRule, p: &Point) -> f32 {
+    match (obstacle, rule) {
+        (Obstacle::Stitched(pieces), StitchRule::PaperSum) => {
+            pieces.iter().map(|r| r.signed_distance(p)).sum()
+        }
+        _ => obstacle.signed_distance(p),
+    }
+}
+
+fn collision_value(params: &RewardParams) -> f32 {
+    (params.r_travel + params.r_obs) * params.scale
+}
+
+/// Paper eqn. discont_reward: `scale * (r_travel + {r_goal in goal, r_obs on collision})`,
+/// with regions from [`Scene::classify`] (so outside the map and non-finite `p` collide).
+pub fn discontinuous<const M: usize>(scene: &Scene<M>, params: &RewardParams, p: &Point) -> f32 {
+    let bonus = match scene.classify(p) {
+        Region::Goal => params.r_goal,
+        Region::Collision => params.r_obs,
+        Region::Free => 0.0,
+    };
+    (params.r_travel + bonus) * params.scale
+}
+
+/// Paper eqn. cont_reward: the tanh-smoothed reward, times `scale`.
+///
+/// Goal term centred at `goal_center_frac * R_goal`, one border term per axis, one tanh per
+/// obstacle with `d_i` from [`obstacle_distance`]. A non-finite `p` returns the collision
+/// value `scale * (r_travel + r_obs)` (as [`discontinuous`] does) instead of NaN. The
+/// scene and parameters are assumed validated; otherwise the result may be NaN.
+pub fn smooth<const M: usize>(scene: &Scene<M>, params: &RewardParams, p: &Point) -> f32 {
+    if !(p.x.is_finite() && p.y.is_finite()) {
+        return collision_value(params);
+    }
+    let inv_delta = 1.0 / params.delta;
+    let goal_r = params.goal_center_frac * scene.goal.radius;
+    let goal_d = goal_r - libm::hypotf(p.x - scene.goal.center.x, p.y - scene.goal.center.y);
+    let goal = 0.5 * params.r_goal * one_plus_tanh(goal_d * inv_delta);
+
+    let b = &scene.bounds;
+    let border_sum = one_plus_tanh((b.lo.x - p.x) * inv_delta)
+        + one_plus_tanh((p.x - b.hi.x) * inv_delta)
+        + one_plus_tanh((b.lo.y - p.y) * inv_delta)
+        + one_plus_tanh((p.y - b.hi.y) * inv_delta);
+    let border = 0.5 * params.r_obs * border_sum;
+
+    let obs_sum: f32 = scene
+        .obstacles
+        .iter()
+        .map(|o| one_plus_tanh(obstacle_distance(o, params.stitch, p) * inv_delta))
+        .sum();
+    let obstacles = 0.5 * params.r_obs * obs_sum;
+
+    (params.r_travel + goal + border + obstacles) * params.scale
+}
+
+/// The paper's Theorem: `max(|r_goal|, |r_obs|) / (2 delta) * |scale|` (5 for the paper).
+///
+/// Not a valid bound near map corners or where terms touch; see the module docs and use
+/// [`lipschitz`] for anything safety-relevant. Returns `+inf` for invalid parameters.
+pub fn lipschitz_paper<const M: usize>(scene: &Scene<M>, params: &RewardParams) -> f32 {
+    let _ = scene;
+    if params.validate().is_err() {
+        return f32::INFINITY;
+    }
+    libm::fabsf(params.r_goal).max(libm::fabsf(params.r_obs)) / (2.0 * params.delta)
+        * libm::fabsf(params.scale)
+}
+
+/// Where a term's tanh argument is zero, as far as the separation bound is concerned.
+#[derive(Clone, Copy)]
+enum Geom<'a> {
+    /// Exact Euclidean signed distance to a circle of this radius.
+    Circle(Point, f32),
+    /// Distance to the four border lines.
+    Border(&'a Bounds),
+    /// 1-Lipschitz union of q-rectangles.
+    Union(&'a [QRect]),
+    /// No usable geometry (PaperSum): assumed to touch everything.
+    Opaque,
+}
+
+#[derive(Clone, Copy)]
+struct Term<'a> {
+    amp: f32,
+    geom: Geom<'a>,
+}
+
+fn term<'a, const M: usize>(
+    scene: &'a Scene<M>,
+    params: &RewardParams,
+    k: usize,
+) -> Option<Term<'a>> {
+    let a_goal = libm::fabsf(params.r_goal) / (2.0 * params.delta);
+    let a_obs = libm::fabsf(params.r_obs) / (2.0 * params.delta);
+    match k {
+        0 => Some(Term {
+            amp: a_goal,
+            geom: Geom::Circle(
+                scene.goal.center,
+                params.goal_center_frac * scene.goal.radius,
+            ),
+        }),
+        1 => Some(Term {
+            amp: SQRT_2 * a_obs,
+            geom: Geom::Border(&scene.bounds),
+        }),
+        _ => scene
+            .obstacles
+            .get(k - 2)
+            .map(|o| match (o, params.stitch) {
+                (Obstacle::Circle(Disk { center, radius }), _) => Term {
+                    amp: a_obs,
+                    geom: Geom::Circle(*center, *radius),
+                },
+                (Obstacle::Stitched(p), StitchRule::Union) => Term {
+                    amp: if p.is_empty() { 0.0 } else { a_obs },
+                    geom: Geom::Union(p),
+                },
+                (Obstacle::Stitched(p), StitchRule::PaperSum) => Term {
+                    amp: a_obs * p.len() as f32,
+                    geom: Geom::Opaque,
+                },
+            }),
+    }
+}
+
+/// Lower bound on the Euclidean distance from any point of a circle to a square piece.
+fn circle_piece_gap(c: Point, r: f32, piece: &QRect) -> f32 {
+    let dx = libm::fabsf(c.x - piece.center.x);
+    let dy = libm::fabsf(c.y - piece.center.y);
+    let h = piece.half_extent;
+    let near = libm::hypotf((dx - h).max(0.0), (dy - h).max(0.0));
+    let far = libm::hypotf(dx + h, dy + h);
+    (near - r).max(r - far).max(0.0)
+}
+
+/// Distance from the border lines to a square piece.
+fn border_piece_gap(b: &Bounds, piece: &QRect) -> f32 {
+    let h = piece.half_extent;
+    let c = piece.center;
+    [
+        libm::fabsf(c.x - b.lo.x),
+        libm::fabsf(c.x - b.hi.x),
+        libm::fabsf(c.y - b.lo.y),
+        libm::fabsf(c.y - b.hi.y),
+    ]
+    .into_iter()
+    .map(|d| (d - h).max(0.0))
+    .fold(f32::INFINITY, f32::min)
+}
+
+/// Lower bound on `D_k(p) + D_l(p)` for all `p` (see the module docs); 0 if unknown.
+fn separation(a: Geom<'_>, b: Geom<'_>) -> f32 {
+    // Inside a union, the 1-Lipschitz distance of a point `s` away from every square is
+    // at most `-s / sqrt(2)`, because the excess over the square is spread over two axes.
+    let union_gap = |pieces: &[QRect], gap: &dyn Fn(&QRect) -> f32| {
+        pieces.iter().map(gap).fold(f32::INFINITY, f32::min) / SQRT_2
+    };
+    let s = match (a, b) {
+        (Geom::Circle(c1, r1), Geom::Circle(c2, r2)) => {
+            let d = libm::hypotf(c1.x - c2.x, c1.y - c2.y);
+            (d - r1 - r2).max(libm::fabsf(r1 - r2) - d)
+        }
+        (Geom::Circle(c, r), Geom::Border(bd)) | (Geom::Border(bd), Geom::Circle(c, r)) => [
+            libm::fabsf(c.x - bd.lo.x),
+            libm::fabsf(c.x - bd.hi.x),
+            libm::fabsf(c.y - bd.lo.y),
+            libm::fabsf(c.y - bd.hi.y),
+        ]
+        .into_iter()
+        .map(|d| d - r)
+        .fold(f32::INFINITY, f32::min),
+        (Geom::Circle(c, r), Geom::Union(p)) | (Geom::Union(p), Geom::Circle(c, r)) => {
+            union_gap(p, &|q| circle_piece_gap(c, r, q))
+        }
+        (Geom::Border(bd), Geom::Union(p)) | (Geom::Union(p), Geom::Border(bd)) => {
+            union_gap(p, &|q| border_piece_gap(bd, q))
+        }
+        _ => 0.0,
+    };
+    // NaN (unvalidated geometry) and overlaps both mean "may touch".
+    s.max(0.0)
+}
+
+/// A Lipschitz bound of [`smooth`] valid everywhere in the plane, including map corners.
+///
+/// `max_k (a_k + sum_{l != k} a_l sech^2(s_kl / (2 delta))) * |scale|` with the border
+/// counted once at `sqrt(2) |r_obs| / (2 delta)`; see the module docs for the derivation.
+/// 7.0711 for the paper scene and constants (vs. the paper's 5). Returns `+inf` when the
+/// parameters or the scene's shapes are invalid, since no finite bound is known then.
+pub fn lipschitz<const M: usize>(scene: &Scene<M>, params: &RewardParams) -> f32 {
+    if params.validate().is_err()
+        || scene.bounds.validate().is_err()
+        || scene.goal.validate(crate::scene::ScenePart::Goal).is_err()
+        || scene
+            .obstacles
+            .iter()
+            .enumerate()
+            .any(|(i, o)| o.validate(i).is_err())
+    {
+        return f32::INFINITY;
+    }
+    let n = M + 2;
+    let half_inv_delta = 0.5 / params.delta;
+    let mut best = 0.0_f32;
+    for k in 0..n {
+        let Some(tk) = term(scene, params, k) else {
+            continue;
+        };
+        let mut total = tk.amp;
+        for l in (0..n).filter(|&l| l != k) {
+            if let Some(tl) = term(scene, params, l) {
+                total += tl.amp * sech2(separation(tk.geom, tl.geom) * half_inv_delta);
+            }
+        }
+        best = best.max(total);
+    }
+    best * libm::fabsf(params.scale)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Bounds;
+
+    fn close(a: f32, b: f64, tol: f64) -> bool {
+        (f64::from(a) - b).abs() <= tol
+    }
+
+    #[test]
+    fn params_validation() {
+        assert_eq!(RewardParams::paper().validate(), Ok(()));
+        assert_eq!(RewardParams::authors().validate(), Ok(()));
+        let p = RewardParams {
+            delta: 0.0,
+            ..RewardParams::paper()
+        };
+        assert_eq!(p.validate(), Err(RewardError::InvalidDelta { delta: 0.0 }));
+        let p = RewardParams {
+            r_obs: f32::NAN,
+            ..RewardParams::paper()
+        };
+        assert_eq!(p.validate(), Err(RewardError::NonFinite { field: "r_obs" }));
+        let p = RewardParams {
+            goal_center_frac: 1.5,
+            ..RewardParams::paper()
+        };
+        assert!(matches!(
+            p.validate(),
+            Err(RewardError::InvalidGoalCenterFrac { .. })
+        ));
+        let p = RewardParams {
+            scale: 0.0,
+            ..RewardParams::paper()
+        };
+        assert!(matches!(
+            p.validate(),
+            Err(RewardError::InvalidScale { .. })
+        ));
+        assert_eq!(lipschitz(&Scene::paper_default(), &p), f32::INFINITY);
+    }
+
+    #[test]
+    fn hand_computed_values() {
+        let s = Scene::paper_default();
+        let rp = RewardParams::paper();
+        // Goal centre: goal tanh(20) = 1 so +1; every other term is saturated at 0.
+        assert!(close(smooth(&s, &rp, &Point::new(6.0, 5.0)), 0.999, 1e-6));
+        // On an obstacle boundary: tanh(0) pays r_obs / 2.
+        assert!(close(smooth(&s, &rp, &Point::new(5.5, 0.0)), -0.501, 1e-6));
+        // On the goal boundary: r_goal / 2.
+        assert!(close(smooth(&s, &rp, &Point::new(6.0, 7.0)), 0.499, 1e-6));
+        // On a border (away from corners): r_obs / 2; far outside: r_obs.
+        assert!(close(
+            smooth(&s, &rp, &Point::new(0.0, -10.0)),
+            -0.501,
+            1e-6
+        ));
+        assert!(close(
+            smooth(&s, &rp, &Point::new(0.0, -12.0)),
+            -1.001,
+            1e-6
+        ));
+        // Far outside a corner both axes are saturated: 2 r_obs.
+        assert!(close(
+            smooth(&s, &rp, &Point::new(-12.0, 12.0)),
+            -2.001,
+            1e-6
+        ));
+        // Free space: just the travel penalty.
+        assert!(close(smooth(&s, &rp, &Point::new(-6.0, 6.0)), -0.001, 1e-7));
+        // Authors' variant: scale 0.1 and goal tanh at 1.9.
+        let ra = RewardParams::authors();
+        assert!(close(smooth(&s, &ra, &Point::new(6.0, 6.9)), 0.0499, 1e-7));
+        assert!(close(
+            smooth(&s, &ra, &Point::new(f32::NAN, 0.0)),
+            -0.1001,
+            1e-7
+        ));
+    }
+
+    #[test]
+    fn discontinuous_values() {
+        let s = Scene::paper_default();
+        let rp = RewardParams::paper();
+        assert_eq!(discontinuous(&s, &rp, &Point::new(6.0, 5.0)), 0.999);
+        assert_eq!(discontinuous(&s, &rp, &Point::new(3.5, 0.0)), -1.001);
+        assert_eq!(discontinuous(&s, &rp, &Point::new(0.0, 11.0)), -1.001);
+        assert_eq!(discontinuous(&s, &rp, &Point::new(0.0, 9.0)), -0.001);
+    }
+
+    /// Straightforward f64 evaluation of eqn. cont_reward for the paper scene.
+    fn reference(p: (f64, f64)) -> f64 {
+        let t = |z: f64| libm::tanh(z / 0.1);
+        let goal = 0.5 * (1.0 + t(2.0 - libm::hypot(p.0 - 6.0, p.1 - 5.0)));
+        let border = -0.5
+            * ((2.0 + t(-10.0 - p.0) + t(p.0 - 10.0)) + (2.0 + t(-10.0 - p.1) + t(p.1 - 10.0)));
+        let obs = -0.5 * (1.0 + t(2.0 - libm::hypot(p.0 + 3.5, p.1)))
+            - 0.5 * (1.0 + t(2.0 - libm::hypot(p.0 - 3.5, p.1)));
+        -0.001 + goal + border + obs
+    }
+
+    #[test]
+    fn matches_f64_reference() {
+        let s = Scene::paper_default();
+        let rp = RewardParams::paper();
+        let mut worst = 0.0_f64;
+        for i in 0..=240 {
+            for j in 0..=240 {
+                let x = -12.0 + 0.1 * f64::from(i);
+                let y = -12.0 + 0.1 * f64::from(j);
+                let got = smooth(&s, &rp, &Point::new(x as f32, y as f32));
+                let want = reference((f64::from(x as f32), f64::from(y as f32)));
+                worst = worst.max((f64::from(got) - want).abs());
+            }
+        }
+        assert!(worst < 1e-6, "worst abs error {worst}");
+    }
+
+    /// Largest central-difference slope over a small grid around `c`.
+    fn max_slope(s: &Scene<2>, rp: &RewardParams, c: (f32, f32)) -> f32 {
+        let h = 1e-3_f32;
+        let mut best = 0.0_f32;
+        for i in -20..=20 {
+            for j in -20..=20 {
+                let p = Point::new(c.0 + 0.01 * i as f32, c.1 + 0.01 * j as f32);
+                let gx = (smooth(s, rp, &(p + Point::new(h, 0.0)))
+                    - smooth(s, rp, &(p - Point::new(h, 0.0))))
+                    / (2.0 * h);
+                let gy = (smooth(s, rp, &(p + Point::new(0.0, h)))
+                    - smooth(s, rp, &(p - Point::new(0.0, h))))
+                    / (2.0 * h);
+                best = best.max(libm::hypotf(gx, gy));
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn paper_constant_is_five_but_fails_at_corners() {
+        let s = Scene::paper_default();
+        let rp = RewardParams::paper();
+        assert!((lipschitz_paper(&s, &rp) - 5.0).abs() < 1e-6);
+        assert!((lipschitz_paper(&s, &RewardParams::authors()) - 0.5).abs() < 1e-7);
+        let l = lipschitz(&s, &rp);
+        assert!((l - 5.0 * SQRT_2).abs() < 1e-4, "L = {l}");
+        // Border edge and obstacle boundary: the paper's 5 is attained, not exceeded.
+        assert!((max_slope(&s, &rp, (0.0, 10.0)) - 5.0).abs() < 0.01);
+        assert!((max_slope(&s, &rp, (5.5, 0.0)) - 5.0).abs() < 0.01);
+        // Corner: sqrt(2) * 5.
+        let corner = max_slope(&s, &rp, (10.0, 10.0));
+        assert!(corner > 7.0 && corner <= l * 1.001, "corner slope {corner}");
+    }
+
+    #[test]
+    fn touching_terms_raise_the_bound() {
+        // Goal tangent to the right border from inside: gradients align at (10, 0).
+        let mut s = Scene::paper_default();
+        s.goal.center = Point::new(8.0, 0.0);
+        s.obstacles[1] = Obstacle::Circle(Disk {
+            center: Point::new(0.0, 6.0),
+            radius: 2.0,
+        });
+        let rp = RewardParams::paper();
+        let slope = max_slope(&s, &rp, (10.0, 0.0));
+        assert!(slope > 9.9, "slope {slope}");
+        let l = lipschitz(&s, &rp);
+        assert!(slope <= l * 1.001 && l <= 12.1, "L = {l}");
+    }
+
+    #[test]
+    fn stitched_rules() {
+        let mut pieces = heapless::Vec::new();
+        for x in [-4.0_f32, -3.0] {
+            let r = QRect {
+                center: Point::new(x, 0.0),
+                half_extent: 1.0,
+                q: 8,
+            };
+            assert!(pieces.push(r).is_ok());
+        }
+        let obs = Obstacle::Stitched(pieces);
+        let s = Scene {
+            bounds: Bounds::default(),
+            goal: Disk {
+                center: Point::new(5.0, 5.0),
+                radius: 1.0,
+            },
+            obstacles: [obs.clone()],
+        };
+        let p = Point::new(-3.0, 0.0);
+        assert!((obstacle_distance(&obs, StitchRule::Union, &p) - 1.0).abs() < 1e-6);
+        // Sum: 1 + (1 - 1) = 1.
+        assert!((obstacle_distance(&obs, StitchRule::PaperSum, &p) - 1.0).abs() < 1e-6);
+        // The far edge of piece 2 is on the union boundary, but the sum is -1 there.
+        let edge = Point::new(-2.0, 0.0);
+        assert!(obstacle_distance(&obs, StitchRule::Union, &edge).abs() < 1e-6);
+        assert!((obstacle_distance(&obs, StitchRule::PaperSum, &edge) + 1.0).abs() < 1e-5);
+        let union = RewardParams::paper();
+        let sum = RewardParams {
+            stitch: StitchRule::PaperSum,
+            ..union
+        };
+        let lu = lipschitz(&s, &union);
+        let ls = lipschitz(&s, &sum);
+        assert!(lu >= 5.0 * SQRT_2 && lu < 7.1, "union L = {lu}");
+        // PaperSum has no usable geometry, so every other term is assumed to touch it.
+        assert!((ls - (15.0 + 5.0 * SQRT_2)).abs() < 1e-3, "sum L = {ls}");
+    }
+}

@@ -1,0 +1,742 @@
+//! Scene geometry: map bounds, goal disk, obstacles, region classification and the
+//! validation of the paper's Assumption 1 (goal/obstacle separation).
+//!
+//! Sign convention: every `signed_distance` is **positive inside** the shape, zero on its
+//! boundary and negative outside, matching the paper's `d_2` and `d_q` so that
+//! `tanh(d / delta)` is the smoothed indicator of the shape.
+//!
+//! Boundaries are closed everywhere: a point exactly on an obstacle boundary is a
+//! collision, a point exactly on the goal circle is in the goal, and a point exactly on
+//! the map border is inside the map. Closed sets make the discrete reward agree with the
+//! smoothed one at the level `tanh(0)`, where the smoothed term already pays half.
+
+use heapless::Vec as HVec;
+
+/// The robot position / point type used throughout the crate.
+pub type Point = nalgebra::Vector2<f32>;
+
+/// Maximum number of q-rectangle pieces in one stitched obstacle.
+pub const MAX_PIECES: usize = 4;
+
+/// Maximum number of obstacles a serialized [`SceneSpec`] can hold.
+pub const MAX_OBSTACLES: usize = 8;
+
+/// Which part of a scene a [`SceneError`] refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ScenePart {
+    /// The map bounds.
+    Bounds,
+    /// The goal disk.
+    Goal,
+    /// Obstacle with this index.
+    Obstacle(usize),
+    /// Piece `piece` of stitched obstacle `obstacle`.
+    Piece {
+        /// Obstacle index.
+        obstacle: usize,
+        /// Piece index within the obstacle.
+        piece: usize,
+    },
+}
+
+/// Errors from constructing or validating scene geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum SceneError {
+    /// A coordinate or length is NaN or infinite.
+    NonFinite {
+        /// Where the value lives.
+        part: ScenePart,
+        /// Field name within that part.
+        field: &'static str,
+    },
+    /// A radius or half extent is not strictly positive.
+    InvalidRadius {
+        /// Where the value lives.
+        part: ScenePart,
+        /// The offending value.
+        value: f32,
+    },
+    /// A q-rectangle exponent is odd or smaller than 2.
+    InvalidExponent {
+        /// Where the value lives.
+        part: ScenePart,
+        /// The offending exponent.
+        q: u8,
+    },
+    /// A stitched obstacle has no pieces.
+    EmptyObstacle {
+        /// Obstacle index.
+        obstacle: usize,
+    },
+    /// `lo < hi` does not hold on some axis.
+    InvalidBounds,
+    /// The goal centre lies outside the map bounds.
+    GoalOutOfBounds,
+    /// The requested minimum separation is negative or not finite.
+    InvalidMinSeparation {
+        /// The offending value.
+        value: f32,
+    },
+    /// Assumption 1 fails: goal and obstacle are closer than the required separation.
+    SeparationViolated {
+        /// Obstacle index.
+        obstacle: usize,
+        /// Computed (lower bound of the) goal/obstacle distance; negative if they overlap.
+        distance: f32,
+        /// The required minimum separation `L_min`.
+        required: f32,
+    },
+    /// A [`SceneSpec`] holds a different number of obstacles than the [`Scene`] type.
+    ObstacleCountMismatch {
+        /// Obstacle count of the target scene type.
+        expected: usize,
+        /// Obstacle count found in the spec.
+        found: usize,
+    },
+}
+
+impl core::fmt::Display for SceneError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonFinite { part, field } => write!(f, "{part:?}: `{field}` is not finite"),
+            Self::InvalidRadius { part, value } => {
+                write!(f, "{part:?}: radius/half extent {value} must be > 0")
+            }
+            Self::InvalidExponent { part, q } => {
+                write!(f, "{part:?}: exponent q = {q} must be an even integer >= 2")
+            }
+            Self::EmptyObstacle { obstacle } => {
+                write!(f, "stitched obstacle {obstacle} has no pieces")
+            }
+            Self::InvalidBounds => write!(f, "map bounds need lo < hi on both axes"),
+            Self::GoalOutOfBounds => write!(f, "goal centre lies outside the map bounds"),
+            Self::InvalidMinSeparation { value } => {
+                write!(f, "minimum separation {value} must be finite and >= 0")
+            }
+            Self::SeparationViolated {
+                obstacle,
+                distance,
+                required,
+            } => write!(
+                f,
+                "goal is {distance} from obstacle {obstacle}, Assumption 1 needs >= {required}"
+            ),
+            Self::ObstacleCountMismatch { expected, found } => {
+                write!(f, "scene needs {expected} obstacles, spec has {found}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for SceneError {}
+
+fn is_finite_point(p: &Point) -> bool {
+    p.x.is_finite() && p.y.is_finite()
+}
+
+fn check_point(p: &Point, part: ScenePart, field: &'static str) -> Result<(), SceneError> {
+    if is_finite_point(p) {
+        Ok(())
+    } else {
+        Err(SceneError::NonFinite { part, field })
+    }
+}
+
+fn check_radius(r: f32, part: ScenePart, field: &'static str) -> Result<(), SceneError> {
+    if !r.is_finite() {
+        Err(SceneError::NonFinite { part, field })
+    } else if r <= 0.0 {
+        Err(SceneError::InvalidRadius { part, value: r })
+    } else {
+        Ok(())
+    }
+}
+
+/// Axis-aligned map box `[lo, hi]` (the paper's `[p_lo, p_hi]`); closed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Bounds {
+    /// Lower corner.
+    pub lo: Point,
+    /// Upper corner.
+    pub hi: Point,
+}
+
+impl Default for Bounds {
+    /// The paper's map `[-10, 10]^2`.
+    fn default() -> Self {
+        Self {
+            lo: Point::new(-10.0, -10.0),
+            hi: Point::new(10.0, 10.0),
+        }
+    }
+}
+
+impl Bounds {
+    /// Whether `p` lies in the closed box; false for NaN coordinates.
+    pub fn contains(&self, p: &Point) -> bool {
+        p.x >= self.lo.x && p.x <= self.hi.x && p.y >= self.lo.y && p.y <= self.hi.y
+    }
+
+    /// Checks finiteness and `lo < hi` on both axes.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        check_point(&self.lo, ScenePart::Bounds, "lo")?;
+        check_point(&self.hi, ScenePart::Bounds, "hi")?;
+        if self.lo.x < self.hi.x && self.lo.y < self.hi.y {
+            Ok(())
+        } else {
+            Err(SceneError::InvalidBounds)
+        }
+    }
+}
+
+/// A closed disk; used for the goal region and circular obstacles.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Disk {
+    /// Centre.
+    pub center: Point,
+    /// Radius (> 0 once validated).
+    pub radius: f32,
+}
+
+impl Disk {
+    /// `R - ||p - c||`, positive inside; `hypot` keeps far-away points from overflowing.
+    pub fn signed_distance(&self, p: &Point) -> f32 {
+        self.radius - libm::hypotf(p.x - self.center.x, p.y - self.center.y)
+    }
+
+    /// Whether `p` lies in the closed disk.
+    pub fn contains(&self, p: &Point) -> bool {
+        self.signed_distance(p) >= 0.0
+    }
+
+    pub(crate) fn validate(&self, part: ScenePart) -> Result<(), SceneError> {
+        check_point(&self.center, part, "center")?;
+        check_radius(self.radius, part, "radius")
+    }
+}
+
+/// One piece of the paper's stitched polytope: a rounded square `||p - c||_q <= h`.
+///
+/// `d_q(p) = h - (|dx|^q + |dy|^q)^(1/q)`. Only one exponent shared by both axes is
+/// supported: the paper allows per-axis exponents `(|dx|^q1 + |dy|^q2)^(1/max q)`, but that
+/// expression is not a norm, is not 1-Lipschitz (its gradient is unbounded near the
+/// centre when `q1 != q2`) and therefore breaks the paper's Lipschitz constant
+/// `|A| / (2 delta)`. For equal `q >= 2` the q-norm never exceeds the 2-norm and is
+/// 1-Lipschitz in the Euclidean metric, so `d_q` is too and the constant holds.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QRect {
+    /// Centre of the piece.
+    pub center: Point,
+    /// Half side length of the square the piece approximates.
+    pub half_extent: f32,
+    /// Even exponent `q >= 2`; larger values give sharper corners.
+    pub q: u8,
+}
+
+/// `base^exp` by squaring; `core` has no `powi` and the base here is always in `[0, 1]`.
+fn powi_unit(base: f32, exp: u8) -> f32 {
+    let mut result = 1.0_f32;
+    let mut b = base;
+    let mut e = exp;
+    while e > 0 {
+        if e & 1 == 1 {
+            result *= b;
+        }
+        b *= b;
+        e >>= 1;
+    }
+    result
+}
+
+/// `(|dx|^q + |dy|^q)^(1/q)`, scaled by the larger magnitude so powering cannot overflow.
+pub fn q_norm(dx: f32, dy: f32, q: u8) -> f32 {
+    let ax = libm::fabsf(dx);
+    let ay = libm::fabsf(dy);
+    if ax.is_nan() || ay.is_nan() {
+        return f32::NAN;
+    }
+    if q == 2 {
+        return libm::hypotf(ax, ay);
+    }
+    let m = ax.max(ay);
+    if m == 0.0 {
+        return 0.0;
+    }
+    if m.is_infinite() || q == 0 {
+        return m;
+    }
+    let s = powi_unit(ax / m, q) + powi_unit(ay / m, q);
+    m * libm::powf(s, 1.0 / f32::from(q))
+}
+
+impl QRect {
+    /// Builds a validated piece.
+    pub fn new(center: Point, half_extent: f32, q: u8) -> Result<Self, SceneError> {
+        let r = Self {
+            center,
+            half_extent,
+            q,
+        };
+        r.validate(ScenePart::Piece {
+            obstacle: 0,
+            piece: 0,
+        })?;
+        Ok(r)
+    }
+
+    /// `h - ||p - c||_q`, positive inside.
+    pub fn signed_distance(&self, p: &Point) -> f32 {
+        self.half_extent - q_norm(p.x - self.center.x, p.y - self.center.y, self.q)
+    }
+
+    /// Euclidean distance from `p` to the axis-aligned square of half-width `h`.
+    ///
+    /// The q-ball lies inside that square, so this never exceeds the distance to the piece.
+    pub fn square_distance(&self, p: &Point) -> f32 {
+        let dx = (libm::fabsf(p.x - self.center.x) - self.half_extent).max(0.0);
+        let dy = (libm::fabsf(p.y - self.center.y) - self.half_extent).max(0.0);
+        libm::hypotf(dx, dy)
+    }
+
+    fn validate(&self, part: ScenePart) -> Result<(), SceneError> {
+        check_point(&self.center, part, "center")?;
+        check_radius(self.half_extent, part, "half_extent")?;
+        if self.q < 2 || self.q % 2 != 0 {
+            return Err(SceneError::InvalidExponent { part, q: self.q });
+        }
+        Ok(())
+    }
+}
+
+/// A static obstacle: a disk, or a union of q-rectangle pieces (the paper's stitching).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Obstacle {
+    /// Circular obstacle.
+    Circle(Disk),
+    /// Union of up to [`MAX_PIECES`] q-rectangles.
+    Stitched(HVec<QRect, MAX_PIECES>),
+}
+
+impl Obstacle {
+    /// Positive inside: `R - ||p - c||` for a circle, `max_j d_q,j` (the union) if stitched.
+    ///
+    /// NaN coordinates give NaN; an empty stitched obstacle (rejected by validation) is
+    /// nowhere, so it returns `-inf`.
+    pub fn signed_distance(&self, p: &Point) -> f32 {
+        if p.x.is_nan() || p.y.is_nan() {
+            return f32::NAN;
+        }
+        match self {
+            Self::Circle(d) => d.signed_distance(p),
+            Self::Stitched(pieces) => pieces
+                .iter()
+                .map(|r| r.signed_distance(p))
+                .fold(f32::NEG_INFINITY, f32::max),
+        }
+    }
+
+    /// Whether `p` is in the closed obstacle (`signed_distance >= 0`); false for NaN.
+    pub fn contains(&self, p: &Point) -> bool {
+        self.signed_distance(p) >= 0.0
+    }
+
+    /// The position fed into the MDP state: the circle centre, or the mean piece centre.
+    ///
+    /// An empty stitched obstacle (rejected by validation) reports the origin.
+    pub fn center(&self) -> Point {
+        match self {
+            Self::Circle(d) => d.center,
+            Self::Stitched(pieces) => {
+                if pieces.is_empty() {
+                    return Point::zeros();
+                }
+                let sum = pieces.iter().fold(Point::zeros(), |acc, r| acc + r.center);
+                sum / pieces.len() as f32
+            }
+        }
+    }
+
+    /// Conservative Euclidean distance from the goal disk to this obstacle.
+    ///
+    /// Exact for circles; for stitched obstacles it uses each piece's bounding square, so
+    /// it may underestimate (never overestimate) the true separation.
+    pub fn distance_to_disk(&self, disk: &Disk) -> f32 {
+        match self {
+            Self::Circle(o) => {
+                libm::hypotf(disk.center.x - o.center.x, disk.center.y - o.center.y)
+                    - disk.radius
+                    - o.radius
+            }
+            Self::Stitched(pieces) => pieces
+                .iter()
+                .map(|r| r.square_distance(&disk.center) - disk.radius)
+                .fold(f32::INFINITY, f32::min),
+        }
+    }
+
+    pub(crate) fn validate(&self, index: usize) -> Result<(), SceneError> {
+        match self {
+            Self::Circle(d) => d.validate(ScenePart::Obstacle(index)),
+            Self::Stitched(pieces) => {
+                if pieces.is_empty() {
+                    return Err(SceneError::EmptyObstacle { obstacle: index });
+                }
+                pieces.iter().enumerate().try_for_each(|(j, r)| {
+                    r.validate(ScenePart::Piece {
+                        obstacle: index,
+                        piece: j,
+                    })
+                })
+            }
+        }
+    }
+}
+
+/// Result of classifying a position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Region {
+    /// Inside the goal disk (and not colliding).
+    Goal,
+    /// Outside the map, inside an obstacle, or not a finite position.
+    Collision,
+    /// Anywhere else; the only non-terminal region.
+    Free,
+}
+
+/// A scene with exactly `M` obstacles (the paper's numerical example has `M = 2`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene<const M: usize = 2> {
+    /// Map bounds.
+    pub bounds: Bounds,
+    /// Goal disk.
+    pub goal: Disk,
+    /// Obstacles, in the order their centres appear in the MDP state.
+    pub obstacles: [Obstacle; M],
+}
+
+/// Serializable, obstacle-count-erased form of a [`Scene`]; what model files store.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SceneSpec {
+    /// Map bounds.
+    pub bounds: Bounds,
+    /// Goal disk.
+    pub goal: Disk,
+    /// Obstacles in state order.
+    pub obstacles: HVec<Obstacle, MAX_OBSTACLES>,
+}
+
+fn validate_parts(
+    bounds: &Bounds,
+    goal: &Disk,
+    obstacles: &[Obstacle],
+    min_separation: f32,
+) -> Result<(), SceneError> {
+    bounds.validate()?;
+    goal.validate(ScenePart::Goal)?;
+    if !bounds.contains(&goal.center) {
+        return Err(SceneError::GoalOutOfBounds);
+    }
+    for (i, o) in obstacles.iter().enumerate() {
+        o.validate(i)?;
+    }
+    if !(min_separation.is_finite() && min_separation >= 0.0) {
+        return Err(SceneError::InvalidMinSeparation {
+            value: min_separation,
+        });
+    }
+    for (i, o) in obstacles.iter().enumerate() {
+        let distance = o.distance_to_disk(goal);
+        if distance.is_nan() || distance < min_separation {
+            return Err(SceneError::SeparationViolated {
+                obstacle: i,
+                distance,
+                required: min_separation,
+            });
+        }
+    }
+    Ok(())
+}
+
+impl<const M: usize> Scene<M> {
+    /// Checks every number, shape parameter and Assumption 1 with `L_min = min_separation`.
+    ///
+    /// Separation is measured from the goal disk to each obstacle: exactly for circles,
+    /// and for q-rectangle pieces to the enclosing axis-aligned square, a conservative
+    /// lower bound because the q-ball lies inside that square.
+    pub fn validate(&self, min_separation: f32) -> Result<(), SceneError> {
+        validate_parts(&self.bounds, &self.goal, &self.obstacles, min_separation)
+    }
+
+    /// Region of `p`. Precedence: non-finite or outside the bounds, then inside any
+    /// obstacle (both `Collision`), then inside the goal (`Goal`), else `Free`.
+    ///
+    /// Collision wins over goal so an invalid scene with overlapping goal and obstacle
+    /// can never reward a crash.
+    pub fn classify(&self, p: &Point) -> Region {
+        if !is_finite_point(p) || !self.bounds.contains(p) {
+            return Region::Collision;
+        }
+        if self.obstacles.iter().any(|o| o.contains(p)) {
+            return Region::Collision;
+        }
+        if self.goal.contains(p) {
+            return Region::Goal;
+        }
+        Region::Free
+    }
+
+    /// Whether `p` is a terminal position (goal or collision).
+    pub fn is_terminal(&self, p: &Point) -> bool {
+        self.classify(p) != Region::Free
+    }
+
+    /// The serializable form of this scene.
+    pub fn to_spec(&self) -> SceneSpec {
+        const {
+            assert!(
+                M <= MAX_OBSTACLES,
+                "Scene has more obstacles than a SceneSpec holds"
+            )
+        };
+        let mut obstacles = HVec::new();
+        for o in &self.obstacles {
+            // Cannot fail: the const assertion above bounds M by the capacity.
+            if obstacles.push(o.clone()).is_err() {
+                break;
+            }
+        }
+        SceneSpec {
+            bounds: self.bounds,
+            goal: self.goal,
+            obstacles,
+        }
+    }
+}
+
+impl Scene<2> {
+    /// The paper's numerical example: map `[-10,10]^2`, radius-2 circles at `(±3.5, 0)`
+    /// and a radius-2 goal at `(6, 5)`.
+    ///
+    /// The goal is valid: it is 1.59 from the nearer obstacle (centre distance 5.59 > 4,
+    /// the authors' sampling rule) and its disk stays inside the map.
+    pub fn paper_default() -> Self {
+        Self {
+            bounds: Bounds::default(),
+            goal: Disk {
+                center: Point::new(6.0, 5.0),
+                radius: 2.0,
+            },
+            obstacles: [
+                Obstacle::Circle(Disk {
+                    center: Point::new(-3.5, 0.0),
+                    radius: 2.0,
+                }),
+                Obstacle::Circle(Disk {
+                    center: Point::new(3.5, 0.0),
+                    radius: 2.0,
+                }),
+            ],
+        }
+    }
+}
+
+impl SceneSpec {
+    /// Same checks as [`Scene::validate`], without knowing the obstacle count statically.
+    pub fn validate(&self, min_separation: f32) -> Result<(), SceneError> {
+        validate_parts(&self.bounds, &self.goal, &self.obstacles, min_separation)
+    }
+}
+
+impl<const M: usize> TryFrom<&SceneSpec> for Scene<M> {
+    type Error = SceneError;
+
+    /// Fails with [`SceneError::ObstacleCountMismatch`] if the spec has `!= M` obstacles.
+    fn try_from(spec: &SceneSpec) -> Result<Self, Self::Error> {
+        let found = spec.obstacles.len();
+        let arr: &[Obstacle; M] = spec
+            .obstacles
+            .as_slice()
+            .try_into()
+            .map_err(|_| SceneError::ObstacleCountMismatch { expected: M, found })?;
+        Ok(Self {
+            bounds: spec.bounds,
+            goal: spec.goal,
+            obstacles: arr.clone(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rect(x: f32, y: f32, h: f32, q: u8) -> QRect {
+        QRect {
+            center: Point::new(x, y),
+            half_extent: h,
+            q,
+        }
+    }
+
+    #[test]
+    fn paper_default_is_valid_and_classifies() {
+        let s = Scene::paper_default();
+        assert_eq!(s.validate(1.0), Ok(()));
+        assert_eq!(s.classify(&Point::new(6.0, 5.0)), Region::Goal);
+        assert_eq!(s.classify(&Point::new(3.5, 0.0)), Region::Collision);
+        assert_eq!(s.classify(&Point::new(5.5, 0.0)), Region::Collision);
+        assert_eq!(s.classify(&Point::new(0.0, 0.0)), Region::Free);
+        assert_eq!(s.classify(&Point::new(10.0, 10.0)), Region::Free);
+        assert_eq!(s.classify(&Point::new(10.001, 0.0)), Region::Collision);
+        assert_eq!(s.classify(&Point::new(f32::NAN, 0.0)), Region::Collision);
+        assert_eq!(
+            s.classify(&Point::new(f32::INFINITY, 0.0)),
+            Region::Collision
+        );
+        assert!(s.is_terminal(&Point::new(8.0, 5.0)));
+        assert!(!s.is_terminal(&Point::new(-8.0, 5.0)));
+    }
+
+    #[test]
+    fn validation_names_the_bad_field() {
+        let mut s = Scene::paper_default();
+        s.obstacles[1] = Obstacle::Circle(Disk {
+            center: Point::new(3.5, 0.0),
+            radius: -1.0,
+        });
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::InvalidRadius {
+                part: ScenePart::Obstacle(1),
+                value: -1.0
+            })
+        );
+        let mut s = Scene::paper_default();
+        s.goal.center.x = f32::NAN;
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::NonFinite {
+                part: ScenePart::Goal,
+                field: "center"
+            })
+        );
+        let mut s = Scene::paper_default();
+        s.goal.center = Point::new(11.0, 0.0);
+        assert_eq!(s.validate(0.0), Err(SceneError::GoalOutOfBounds));
+        let mut s = Scene::paper_default();
+        s.bounds.lo.x = 10.0;
+        assert_eq!(s.validate(0.0), Err(SceneError::InvalidBounds));
+        let s = Scene::paper_default();
+        match s.validate(2.0) {
+            Err(SceneError::SeparationViolated {
+                obstacle: 1,
+                distance,
+                required,
+            }) => {
+                assert!((distance - (libm::sqrtf(31.25) - 4.0)).abs() < 1e-5);
+                assert_eq!(required, 2.0);
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+        assert!(matches!(
+            s.validate(f32::NAN),
+            Err(SceneError::InvalidMinSeparation { .. })
+        ));
+    }
+
+    #[test]
+    fn stitched_validation_and_union() {
+        let mut pieces = HVec::new();
+        assert!(pieces.push(rect(-4.0, 0.0, 1.0, 8)).is_ok());
+        assert!(pieces.push(rect(-3.0, 0.0, 1.0, 8)).is_ok());
+        let obs = Obstacle::Stitched(pieces.clone());
+        assert_eq!(obs.center(), Point::new(-3.5, 0.0));
+        assert!(obs.contains(&Point::new(-4.9, 0.0)));
+        assert!(obs.contains(&Point::new(-2.1, 0.0)));
+        assert!(!obs.contains(&Point::new(-1.9, 0.0)));
+        assert!((obs.signed_distance(&Point::new(-3.0, 0.0)) - 1.0).abs() < 1e-6);
+        let mut s = Scene {
+            bounds: Bounds::default(),
+            goal: Disk {
+                center: Point::new(5.0, 5.0),
+                radius: 1.0,
+            },
+            obstacles: [obs],
+        };
+        assert_eq!(s.validate(1.0), Ok(()));
+        if let Obstacle::Stitched(p) = &mut s.obstacles[0] {
+            if let Some(r) = p.get_mut(1) {
+                r.q = 3;
+            }
+        }
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::InvalidExponent {
+                part: ScenePart::Piece {
+                    obstacle: 0,
+                    piece: 1
+                },
+                q: 3
+            })
+        );
+        s.obstacles[0] = Obstacle::Stitched(HVec::new());
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::EmptyObstacle { obstacle: 0 })
+        );
+        assert_eq!(
+            s.obstacles[0].signed_distance(&Point::zeros()),
+            f32::NEG_INFINITY
+        );
+        assert_eq!(s.obstacles[0].center(), Point::zeros());
+        assert!(QRect::new(Point::zeros(), 1.0, 0).is_err());
+        assert!(QRect::new(Point::zeros(), 0.0, 2).is_err());
+        assert!(QRect::new(Point::zeros(), 1.0, 254).is_ok());
+    }
+
+    #[test]
+    fn q_norm_is_robust_and_between_inf_and_2_norms() {
+        assert_eq!(q_norm(0.0, 0.0, 8), 0.0);
+        assert_eq!(q_norm(3.0, 4.0, 2), 5.0);
+        let big = q_norm(1e30, 1e30, 200);
+        assert!(big.is_finite() && big >= 1e30 && big <= 1.01e30);
+        let tiny = q_norm(1e-30, 0.0, 8);
+        assert!((tiny - 1e-30).abs() <= 1e-36);
+        assert_eq!(q_norm(f32::INFINITY, 1.0, 8), f32::INFINITY);
+        assert!(q_norm(f32::NAN, 1.0, 8).is_nan());
+        for &(x, y) in &[(0.3_f32, -0.7_f32), (5.0, 5.0), (-2.0, 0.1)] {
+            for q in [2_u8, 4, 10, 64] {
+                let n = q_norm(x, y, q);
+                assert!(n >= x.abs().max(y.abs()) * (1.0 - 1e-6));
+                assert!(n <= libm::hypotf(x, y) * (1.0 + 1e-6));
+            }
+        }
+        // Exactly symmetric corner: (2 * 1)^(1/4).
+        assert!((q_norm(1.0, 1.0, 4) - libm::powf(2.0, 0.25)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn spec_roundtrip_and_count_mismatch() {
+        let s = Scene::paper_default();
+        let spec = s.to_spec();
+        assert_eq!(spec.validate(1.0), Ok(()));
+        let back = Scene::<2>::try_from(&spec);
+        assert_eq!(back.as_ref(), Ok(&s));
+        assert_eq!(
+            Scene::<3>::try_from(&spec),
+            Err(SceneError::ObstacleCountMismatch {
+                expected: 3,
+                found: 2
+            })
+        );
+        let mut buf = [0u8; 256];
+        let bytes = postcard::to_slice(&spec, &mut buf).map(|b| &*b);
+        assert!(bytes.is_ok());
+        if let Ok(bytes) = bytes {
+            let decoded: Result<SceneSpec, _> = postcard::from_bytes(bytes);
+            assert_eq!(decoded, Ok(spec));
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! The model file: round trips, one error variant per kind of damage, and no panics on any bytes.
+
+mod common;
+
+use common::{f32_model, random_layers, reference_q, Rng};
+use policy_core::model::{Architecture, ModelError, ModelView, FORMAT_VERSION};
+use proptest::prelude::*;
+
+const SMALL: Architecture = Architecture {
+    inputs: 8,
+    hidden1: 6,
+    hidden2: 5,
+    outputs: 9,
+};
+
+fn small_file(seed: u64) -> Vec<u8> {
+    let mut rng = Rng(seed);
+    let layers = random_layers(SMALL, &mut rng);
+    f32_model(SMALL, &layers).encode().unwrap()
+}
+
+#[test]
+fn paper_network_round_trips_and_matches_f64_reference() {
+    let mut rng = Rng(1);
+    let layers = random_layers(Architecture::PAPER, &mut rng);
+    let bytes = f32_model(Architecture::PAPER, &layers).encode().unwrap();
+    let view = ModelView::from_bytes(&bytes).unwrap();
+    let net = view.f32_mlp::<8, 150, 150, 9>().unwrap();
+    for _ in 0..200 {
+        let state: [f32; 8] = core::array::from_fn(|_| rng.uniform(-10.0, 10.0));
+        let q = net.q_values(&state);
+        let reference = reference_q(&layers, &state);
+        for (a, b) in q.iter().zip(&reference) {
+            assert!((*a as f64 - b).abs() <= 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        // The dispatched (possibly FMA) path and the portable path agree closely.
+        let portable = net.q_values_portable(&state);
+        for (a, b) in q.iter().zip(&portable) {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        let greedy = net.act(&state);
+        assert_eq!(greedy.q, q);
+        assert!(q.iter().all(|&v| v <= q[greedy.action]));
+    }
+}
+
+#[test]
+fn envelope_damage_gets_its_own_error() {
+    let good = small_file(3);
+    assert!(ModelView::from_bytes(&good).is_ok());
+
+    for cut in [0, 5, 9, 10, good.len() / 2, good.len() - 1] {
+        assert!(
+            matches!(ModelView::from_bytes(&good[..cut]), Err(ModelError::Truncated { .. })),
+            "cut at {cut}"
+        );
+    }
+    let mut magic = good.clone();
+    magic[0] ^= 0x20;
+    assert_eq!(ModelView::from_bytes(&magic), Err(ModelError::BadMagic));
+
+    let mut version = good.clone();
+    version[4..6].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
+    assert_eq!(
+        ModelView::from_bytes(&version),
+        Err(ModelError::UnsupportedVersion {
+            found: FORMAT_VERSION + 1
+        })
+    );
+
+    let mut trailing = good.clone();
+    trailing.push(0);
+    assert_eq!(
+        ModelView::from_bytes(&trailing),
+        Err(ModelError::TrailingBytes { extra: 1 })
+    );
+
+    // Every single-bit flip inside the payload or the checksum is caught by the CRC.
+    for byte in (10..good.len()).step_by(7) {
+        let mut flipped = good.clone();
+        flipped[byte] ^= 1 << (byte % 8);
+        assert!(
+            matches!(
+                ModelView::from_bytes(&flipped),
+                Err(ModelError::ChecksumMismatch { .. })
+            ),
+            "flip at byte {byte}"
+        );
+    }
+}
+
+#[test]
+fn wrong_shape_and_wrong_scheme_are_reported() {
+    let bytes = small_file(4);
+    let view = ModelView::from_bytes(&bytes).unwrap();
+    assert_eq!(
+        view.f32_mlp::<8, 150, 150, 9>().unwrap_err(),
+        ModelError::ShapeMismatch {
+            field: "hidden1",
+            expected: 150,
+            found: 6
+        }
+    );
+    assert!(view.f32_mlp::<8, 6, 5, 9>().is_ok());
+    assert!(matches!(
+        view.fixed_mlp::<policy_core::fixed::Int8, 8, 6, 5, 9>(),
+        Err(ModelError::WrongQuantization { expected: "i8", .. })
+    ));
+}
+
+#[test]
+fn non_finite_weights_are_rejected_before_inference() {
+    let mut rng = Rng(5);
+    let mut layers = random_layers(SMALL, &mut rng);
+    layers[1].0[3] = f32::NAN;
+    let bytes = f32_model(SMALL, &layers).encode().unwrap();
+    let view = ModelView::from_bytes(&bytes).unwrap();
+    assert!(matches!(
+        view.f32_mlp::<8, 6, 5, 9>(),
+        Err(ModelError::Float(_))
+    ));
+}
+
+#[test]
+fn blob_length_mismatch_is_refused_by_the_writer() {
+    let mut rng = Rng(6);
+    let mut layers = random_layers(SMALL, &mut rng);
+    layers[2].1.pop();
+    assert!(matches!(
+        f32_model(SMALL, &layers).encode(),
+        Err(ModelError::ShapeMismatch {
+            field: "layer 2 bias",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn writer_into_a_slice_matches_the_allocating_writer() {
+    let mut rng = Rng(8);
+    let layers = random_layers(SMALL, &mut rng);
+    let model = f32_model(SMALL, &layers);
+    let bytes = model.encode().unwrap();
+    let mut buf = vec![0u8; bytes.len() + 100];
+    let n = policy_core::model::encode_into(&model.body(), &mut buf).unwrap();
+    assert_eq!(&buf[..n], &bytes[..]);
+    let mut small = vec![0u8; bytes.len() - 1];
+    assert!(matches!(
+        policy_core::model::encode_into(&model.body(), &mut small),
+        Err(ModelError::Encode { .. })
+    ));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn write_then_read_round_trips(seed in any::<u64>(), h1 in 1u16..20, h2 in 1u16..20, outs in 1u16..12) {
+        let arch = Architecture { inputs: 8, hidden1: h1, hidden2: h2, outputs: outs };
+        let mut rng = Rng(seed);
+        let layers = random_layers(arch, &mut rng);
+        let model = f32_model(arch, &layers);
+        let bytes = model.encode().unwrap();
+        let view = ModelView::from_bytes(&bytes).unwrap();
+        prop_assert_eq!(view.body(), &model.body());
+    }
+
+    #[test]
+    fn from_bytes_never_panics_on_arbitrary_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+        let _ = ModelView::from_bytes(&bytes);
+        let mut with_magic = b"WDRQ\x01\x00".to_vec();
+        with_magic.extend_from_slice(&bytes);
+        let _ = ModelView::from_bytes(&with_magic);
+    }
+
+    #[test]
+    fn from_bytes_never_panics_on_damaged_payloads(seed in any::<u64>(), edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8)) {
+        // Re-sealing the CRC after the edit drives the damage past the checksum into the decoder.
+        let mut bytes = small_file(seed);
+        let payload_len = bytes.len() - 14;
+        for (at, v) in edits {
+            bytes[10 + at % payload_len] = v;
+        }
+        let crc = policy_core::model::crc32(&bytes[10..10 + payload_len]).to_le_bytes();
+        let n = bytes.len();
+        bytes[n - 4..].copy_from_slice(&crc);
+        if let Ok(view) = ModelView::from_bytes(&bytes) {
+            if let Ok(net) = view.f32_mlp::<8, 6, 5, 9>() {
+                let _ = net.q_values(&[1.0; 8]);
+            }
+        }
+    }
+}

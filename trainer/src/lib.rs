@@ -1,0 +1,1 @@
+//! wdrq trainer library.

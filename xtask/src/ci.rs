@@ -1,0 +1,123 @@
+//! The `cargo xtask ci` pipeline: the ordered list of CI steps.
+
+use std::env;
+
+use crate::firmware;
+use crate::steps::{cargo, Context, Step, StepResult};
+use crate::tools;
+
+/// no_std targets that `policy-core` must build for.
+pub const NO_STD_TARGETS: [&str; 2] = ["thumbv6m-none-eabi", "thumbv7em-none-eabihf"];
+
+/// Every CI step, in run order.
+pub fn steps() -> Vec<Step> {
+    vec![
+        Step {
+            name: "ensure-tools",
+            about: "install missing rustup targets/components and qemu-system-arm",
+            run: |_| tools::ensure_all(),
+        },
+        Step {
+            name: "fmt",
+            about: "cargo fmt --all -- --check",
+            run: |ctx| cargo(&ctx.root, &["fmt", "--all", "--", "--check"]),
+        },
+        Step {
+            name: "clippy",
+            about: "clippy -D warnings: workspace, all targets; policy-core without default features",
+            run: clippy,
+        },
+        Step {
+            name: "test",
+            about: "cargo test: workspace all targets, then doc tests (WDRQ_TEST_RELEASE=1 for --release)",
+            run: test,
+        },
+        Step {
+            name: "no-std",
+            about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release",
+            run: no_std,
+        },
+        Step {
+            name: "firmware",
+            about: "build firmware/ and check its QEMU runs (skipped until firmware/ exists)",
+            run: firmware_step,
+        },
+        Step {
+            name: "bench-check",
+            about: "cargo bench --workspace --exclude xtask --no-run (compile benchmarks only)",
+            run: |ctx| {
+                cargo(
+                    &ctx.root,
+                    &["bench", "--workspace", "--exclude", "xtask", "--no-run"],
+                )
+            },
+        },
+    ]
+}
+
+fn clippy(ctx: &Context) -> StepResult {
+    cargo(
+        &ctx.root,
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    )?;
+    cargo(
+        &ctx.root,
+        &[
+            "clippy",
+            "-p",
+            "policy-core",
+            "--no-default-features",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    )
+}
+
+/// Whether `WDRQ_TEST_RELEASE` asks for `--release` tests (`1` or `true`).
+fn test_release() -> bool {
+    env::var("WDRQ_TEST_RELEASE")
+        .map(|v| v == "1" || v.eq_ignore_ascii_case("true"))
+        .unwrap_or(false)
+}
+
+fn test(ctx: &Context) -> StepResult {
+    let release: &[&str] = if test_release() { &["--release"] } else { &[] };
+    let all_targets = [&["test", "--workspace", "--all-targets"], release].concat();
+    cargo(&ctx.root, &all_targets)?;
+    let doc = [&["test", "--workspace", "--doc"], release].concat();
+    cargo(&ctx.root, &doc)
+}
+
+fn no_std(ctx: &Context) -> StepResult {
+    for target in NO_STD_TARGETS {
+        let base = [
+            "build",
+            "-p",
+            "policy-core",
+            "--no-default-features",
+            "--target",
+            target,
+        ];
+        cargo(&ctx.root, &base)?;
+        cargo(&ctx.root, &[&base[..], &["--release"]].concat())?;
+    }
+    Ok(())
+}
+
+fn firmware_step(ctx: &Context) -> StepResult {
+    match firmware::crate_dir(&ctx.root) {
+        Some(dir) => firmware::check(&dir),
+        None => {
+            println!("firmware: skipped (no firmware/ crate yet)");
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,93 @@
+//! `cargo xtask`: wdrq's CI pipeline and developer tasks.
+//!
+//! * `cargo xtask ci [--skip STEP]... [--list]` runs the CI steps (see [`ci::steps`]).
+//! * `cargo xtask firmware` builds `firmware/` and checks its QEMU output.
+//! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`.
+
+mod ci;
+mod firmware;
+mod steps;
+mod tools;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use steps::Context;
+
+/// wdrq developer tasks.
+#[derive(Parser)]
+#[command(name = "cargo xtask", bin_name = "cargo xtask")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the CI pipeline (what `.ci/run` does), failing fast.
+    Ci {
+        /// Skip a step by name (repeatable); see --list.
+        #[arg(long, value_name = "STEP")]
+        skip: Vec<String>,
+        /// Print the steps in run order and exit.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Build firmware/ and check each image's QEMU output against its expected file.
+    Firmware,
+    /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through.
+    Bench {
+        /// Extra arguments for `cargo bench`, e.g. `-- --save-baseline main`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("\nerror: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Cmd) -> Result<(), String> {
+    let ctx = Context {
+        root: workspace_root(),
+    };
+    match command {
+        Cmd::Ci { skip, list } => {
+            let steps = ci::steps();
+            steps::validate_skips(&steps, &skip)?;
+            if list {
+                steps::list(&steps);
+                Ok(())
+            } else {
+                steps::run_all(&ctx, &steps, &skip)
+            }
+        }
+        Cmd::Firmware => match firmware::crate_dir(&ctx.root) {
+            Some(dir) => firmware::check(&dir),
+            None => Err(format!(
+                "no firmware crate: {} does not exist",
+                ctx.root.join("firmware/Cargo.toml").display()
+            )),
+        },
+        Cmd::Bench { args } => {
+            let mut full = vec!["bench".to_owned(), "-p".into(), "policy-core".into()];
+            full.extend(args);
+            steps::cargo(&ctx.root, &full)
+        }
+    }
+}
+
+/// The workspace root: the parent of this crate's manifest directory.
+fn workspace_root() -> PathBuf {
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    manifest.parent().unwrap_or(manifest).to_path_buf()
+}

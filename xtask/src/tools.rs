@@ -1,0 +1,175 @@
+//! `ensure-tools`: installs the Rust targets, rustup components and QEMU that CI needs, only if missing.
+
+use std::env;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use crate::steps::{self, StepResult};
+
+/// Cross targets the workspace and firmware build for.
+pub const TARGETS: [&str; 3] = [
+    "thumbv6m-none-eabi",
+    "thumbv7em-none-eabihf",
+    "thumbv7m-none-eabi",
+];
+
+/// Installs whatever is missing of [`TARGETS`], rustfmt, clippy and `qemu-system-arm`.
+pub fn ensure_all() -> StepResult {
+    ensure_targets()?;
+    ensure_component("rustfmt", "fmt")?;
+    ensure_component("clippy", "clippy")?;
+    ensure_qemu()
+}
+
+/// Adds the rustup targets from [`TARGETS`] that `rustup target list --installed` does not show.
+pub fn ensure_targets() -> StepResult {
+    let out = Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .stderr(Stdio::inherit())
+        .output()
+        .map_err(|e| {
+            format!("could not run `rustup target list --installed`: {e} (is rustup installed?)")
+        })?;
+    if !out.status.success() {
+        return Err(format!(
+            "`rustup target list --installed` exited with {}",
+            out.status
+        ));
+    }
+    let installed = String::from_utf8_lossy(&out.stdout);
+    let missing = missing_targets(&installed, &TARGETS);
+    if missing.is_empty() {
+        println!("targets: all present ({})", TARGETS.join(", "));
+        return Ok(());
+    }
+    println!("targets: installing missing {}", missing.join(", "));
+    let mut args = vec!["target", "add"];
+    args.extend(missing);
+    steps::run(Path::new("."), "rustup", &args)
+}
+
+/// Returns the entries of `wanted` that do not appear as a line of `installed`.
+pub fn missing_targets<'a>(installed: &str, wanted: &[&'a str]) -> Vec<&'a str> {
+    let have: Vec<&str> = installed.lines().map(str::trim).collect();
+    wanted
+        .iter()
+        .copied()
+        .filter(|t| !have.contains(t))
+        .collect()
+}
+
+/// Adds rustup component `component` unless `cargo <subcommand> --version` already works.
+fn ensure_component(component: &str, subcommand: &str) -> StepResult {
+    let works = Command::new("cargo")
+        .args([subcommand, "--version"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if works {
+        println!("component {component}: present");
+        return Ok(());
+    }
+    println!("component {component}: `cargo {subcommand} --version` failed, installing");
+    steps::run(Path::new("."), "rustup", &["component", "add", component])
+}
+
+/// Installs `qemu-system-arm` with apt-get (via sudo when not root) unless it is on PATH.
+fn ensure_qemu() -> StepResult {
+    if let Some(path) = find_on_path("qemu-system-arm") {
+        println!("qemu-system-arm: present ({})", path.display());
+        return Ok(());
+    }
+    if find_on_path("apt-get").is_none() {
+        return Err(
+            "qemu-system-arm is not on PATH and apt-get is not available to install it; \
+             install QEMU's ARM system emulator (package `qemu-system-arm`) by hand"
+                .into(),
+        );
+    }
+    let root = is_root();
+    if !root && find_on_path("sudo").is_none() {
+        return Err(
+            "qemu-system-arm is not on PATH; installing it needs root, and sudo is not available"
+                .into(),
+        );
+    }
+    println!("qemu-system-arm: not on PATH, installing with apt-get");
+    apt_get(root, &["update"])?;
+    apt_get(root, &["install", "-y", "qemu-system-arm"])?;
+    match find_on_path("qemu-system-arm") {
+        Some(path) => {
+            println!("qemu-system-arm: installed ({})", path.display());
+            Ok(())
+        }
+        None => Err("apt-get installed qemu-system-arm but it is still not on PATH".into()),
+    }
+}
+
+/// Runs `apt-get args...` non-interactively, prefixed with `sudo env` when not root.
+fn apt_get(root: bool, args: &[&str]) -> StepResult {
+    let mut cmd = if root {
+        let mut c = Command::new("apt-get");
+        c.env("DEBIAN_FRONTEND", "noninteractive");
+        c
+    } else {
+        let mut c = Command::new("sudo");
+        c.args(["env", "DEBIAN_FRONTEND=noninteractive", "apt-get"]);
+        c
+    };
+    cmd.args(args).stdin(Stdio::null());
+    steps::run_command(&mut cmd)
+}
+
+/// Whether this process runs as uid 0 (per `id -u`; assumes not root if that fails).
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+/// Finds an executable file named `name` in a PATH directory.
+pub fn find_on_path(name: &str) -> Option<PathBuf> {
+    let path = env::var_os("PATH")?;
+    env::split_paths(&path)
+        .map(|dir| dir.join(name))
+        .find(|candidate| is_executable(candidate))
+}
+
+#[cfg(unix)]
+fn is_executable(path: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    path.metadata()
+        .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        .unwrap_or(false)
+}
+
+#[cfg(not(unix))]
+fn is_executable(path: &Path) -> bool {
+    path.is_file()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_targets_ignores_installed_and_whitespace() {
+        let installed = "thumbv6m-none-eabi\n  x86_64-unknown-linux-gnu \nthumbv7m-none-eabi\n";
+        assert_eq!(
+            missing_targets(installed, &TARGETS),
+            vec!["thumbv7em-none-eabihf"]
+        );
+        assert!(missing_targets(&TARGETS.join("\n"), &TARGETS).is_empty());
+        assert_eq!(missing_targets("", &TARGETS), TARGETS.to_vec());
+    }
+
+    #[test]
+    fn path_lookup() {
+        assert!(find_on_path("sh").is_some());
+        assert!(find_on_path("definitely-not-a-real-tool-xyz").is_none());
+    }
+}
