@@ -15,7 +15,9 @@ use policy_core::scene::Scene;
 use std::hint::black_box;
 
 fn random(seed: &mut u64, amp: f32) -> f32 {
-    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     ((*seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * amp
 }
 
@@ -51,9 +53,12 @@ fn float_model() -> Vec<u8> {
             label: heapless::String::new(),
         },
     };
-    OwnedModel::from_f32(header, [0, 1, 2].map(|k| (layers[k].0.as_slice(), layers[k].1.as_slice())))
-        .encode()
-        .expect("encode")
+    OwnedModel::from_f32(
+        header,
+        [0, 1, 2].map(|k| (layers[k].0.as_slice(), layers[k].1.as_slice())),
+    )
+    .encode()
+    .expect("encode")
 }
 
 fn bench(c: &mut Criterion) {
@@ -72,7 +77,9 @@ fn bench(c: &mut Criterion) {
     let i8_view = ModelView::from_bytes(&i8_bytes).expect("valid");
     let i16_view = ModelView::from_bytes(&i16_bytes).expect("valid");
     let int8 = i8_view.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("i8 net");
-    let int16 = i16_view.fixed_mlp::<Int16, 8, 150, 150, 9>().expect("i16 net");
+    let int16 = i16_view
+        .fixed_mlp::<Int16, 8, 150, 150, 9>()
+        .expect("i16 net");
     let q16: Vec<[i32; 8]> = states.iter().map(|s| s.map(to_q16)).collect();
 
     let mut group = c.benchmark_group("inference 8-150-150-9 (per state)");

@@ -57,6 +57,19 @@ pub const fn is_move_action(index: usize) -> bool {
     index < MOVE_ACTIONS
 }
 
+/// The paper's policy: the null action in a terminal state, otherwise the movement action
+/// with the largest Q-value (lowest index wins ties, NaN never wins).
+///
+/// The null action's Q-value is never compared, because the paper's greedy policy ranges over
+/// the movement actions only and keeps the null action for terminal states.
+pub fn policy_action<T: PartialOrd + Copy>(q: &[T], terminal: bool) -> usize {
+    if terminal {
+        NULL_ACTION
+    } else {
+        crate::mlp::argmax(&q[..q.len().min(MOVE_ACTIONS)])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -84,5 +97,13 @@ mod tests {
         assert_eq!(action_vector(usize::MAX), None);
         assert!(is_move_action(7));
         assert!(!is_move_action(NULL_ACTION));
+    }
+
+    #[test]
+    fn policy_skips_the_null_action_and_takes_it_when_terminal() {
+        let q = [0.1f32, 0.5, 0.5, -1.0, 0.0, 0.0, 0.0, 0.0, 9.0];
+        assert_eq!(super::policy_action(&q, false), 1);
+        assert_eq!(super::policy_action(&q, true), super::NULL_ACTION);
+        assert_eq!(super::policy_action(&[3i32, 4], false), 1);
     }
 }

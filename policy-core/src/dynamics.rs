@@ -57,6 +57,9 @@ impl Dynamics {
     }
 
     /// Successor `A x + B u + w` for an arbitrary input vector `u`.
+    ///
+    /// Pure arithmetic: non-finite inputs give non-finite outputs, which
+    /// [`crate::scene::Scene::classify`] treats as a collision.
     pub fn step(&self, x: &Point, u: &Point, w: &Point) -> Point {
         self.a * x + self.b * u + w
     }

@@ -218,10 +218,17 @@ impl core::fmt::Display for FixedError {
                 name(layer)
             ),
             Self::Multiplier { layer, channel } => {
-                write!(f, "{} channel {channel}: multiplier must be positive", name(layer))
+                write!(
+                    f,
+                    "{} channel {channel}: multiplier must be positive",
+                    name(layer)
+                )
             }
             Self::ActivationBits(bits) => {
-                write!(f, "activation width {bits} bits is not supported for this scheme")
+                write!(
+                    f,
+                    "activation width {bits} bits is not supported for this scheme"
+                )
             }
             Self::AccumulatorOverflow { layer, channel } => write!(
                 f,
@@ -247,21 +254,33 @@ pub struct FixedOutput<const O: usize> {
 
 /// A validated, borrowed integer network; inference through it cannot fail or panic.
 #[derive(Debug, Clone, Copy)]
-pub struct FixedMlp<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>
-{
+pub struct FixedMlp<
+    'a,
+    S: FixedScheme,
+    const I: usize,
+    const H1: usize,
+    const H2: usize,
+    const O: usize,
+> {
     input: &'a [u8],
     layers: [FixedLayer<'a>; 3],
     act_max: i16,
     _scheme: PhantomData<S>,
 }
 
+#[inline(always)]
 fn read_i32(bytes: &[u8], at: usize) -> i32 {
     let mut b = [0u8; 4];
     b.copy_from_slice(&bytes[at..at + 4]);
     i32::from_le_bytes(b)
 }
 
-fn check_len(layer: usize, part: &'static str, bytes: &[u8], expected: usize) -> Result<(), FixedError> {
+fn check_len(
+    layer: usize,
+    part: &'static str,
+    bytes: &[u8],
+    expected: usize,
+) -> Result<(), FixedError> {
     if bytes.len() == expected {
         Ok(())
     } else {
@@ -296,7 +315,11 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
     FixedMlp<'a, S, I, H1, H2, O>
 {
     /// Validates every length, shift, multiplier and accumulator bound once.
-    pub fn new(input: &'a [u8], layers: [FixedLayer<'a>; 3], act_bits: u8) -> Result<Self, FixedError> {
+    pub fn new(
+        input: &'a [u8],
+        layers: [FixedLayer<'a>; 3],
+        act_bits: u8,
+    ) -> Result<Self, FixedError> {
         let act_max: i16 = match (act_bits, S::WEIGHT_BYTES) {
             (8, 1) => 127,
             (16, _) => i16::MAX,
@@ -337,7 +360,11 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
     pub fn quantise_input(&self, state_q16: &[i32; I], clamps: &mut u32) -> [i16; I] {
         let mut x = [0i16; I];
         let max = self.act_max as i64;
-        for ((xi, &s), rec) in x.iter_mut().zip(state_q16).zip(self.input.chunks_exact(INPUT_RECORD_BYTES)) {
+        for ((xi, &s), rec) in x
+            .iter_mut()
+            .zip(state_q16)
+            .zip(self.input.chunks_exact(INPUT_RECORD_BYTES))
+        {
             let offset = read_i32(rec, 0) as i64;
             let v = requantize_i128(s as i64 - offset, read_i32(rec, 4), rec[8]);
             *xi = clamp_count(v, -max, max, clamps) as i16;
@@ -347,6 +374,81 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
 
     /// Q-values and the greedy action for a Q16.16 state.
     pub fn q_values(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 support was just checked; it is all `q_values_avx2` requires.
+                return unsafe { self.q_values_avx2(state_q16) };
+            }
+        }
+        self.q_values_portable(state_q16)
+    }
+
+    /// The same integer computation with explicit AVX2 kernels (integer results are identical).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    fn q_values_avx2(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
+        use crate::dot_x86::{dense_i16, dense_i8};
+        let mut clamps = 0u32;
+        let x = self.quantise_input(state_q16, &mut clamps);
+        let h1: [i16; H1] = self.hidden_avx2::<I, H1>(0, &x, &mut clamps);
+        let h2: [i16; H2] = self.hidden_avx2::<H1, H2>(1, &h1, &mut clamps);
+        let layer = &self.layers[2];
+        let mut acc = [0i64; O];
+        if S::WEIGHT_BYTES == 1 {
+            let mut acc32 = [0i32; O];
+            let mut scratch = [0u8; H2];
+            dense_i8(layer.weights, layer.bias, &h2, &mut scratch, &mut acc32);
+            for (a, &v) in acc.iter_mut().zip(&acc32) {
+                *a = v as i64;
+            }
+        } else {
+            dense_i16(layer.weights, layer.bias, &h2, &mut acc);
+        }
+        let mut q = [0i32; O];
+        for (j, (qj, &a)) in q.iter_mut().zip(&acc).enumerate() {
+            let v = S::requantize(a, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
+        }
+        FixedOutput {
+            q,
+            action: crate::mlp::argmax(&q),
+            clamps,
+        }
+    }
+
+    /// One hidden layer through the AVX2 kernels: the same values and clamp count as `hidden`.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    fn hidden_avx2<const IN: usize, const OUT: usize>(
+        &self,
+        k: usize,
+        x: &[i16; IN],
+        clamps: &mut u32,
+    ) -> [i16; OUT] {
+        use crate::dot_x86::{dense_i16, dense_i8, requant_hidden_i8};
+        let layer = &self.layers[k];
+        let mut out = [0i16; OUT];
+        if S::WEIGHT_BYTES == 1 {
+            let mut acc = [0i32; OUT];
+            let mut scratch = [0u8; IN];
+            dense_i8(layer.weights, layer.bias, x, &mut scratch, &mut acc);
+            let n = requant_hidden_i8(&acc, layer.requant, self.act_max, &mut out);
+            *clamps = clamps.saturating_add(n);
+        } else {
+            let mut acc = [0i64; OUT];
+            dense_i16(layer.weights, layer.bias, x, &mut acc);
+            let max = self.act_max as i64;
+            for (j, (o, &a)) in out.iter_mut().zip(&acc).enumerate() {
+                let (m, shift) = (read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+                *o = requant_hidden_wide(a.max(0), m, shift, max, clamps) as i16;
+            }
+        }
+        out
+    }
+
+    /// Q-values without CPU-specific dispatch (what firmware runs).
+    pub fn q_values_portable(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
         let mut clamps = 0u32;
         let x = self.quantise_input(state_q16, &mut clamps);
         let h1: [i16; H1] = self.hidden::<I, H1>(0, &x, &mut clamps);
@@ -355,7 +457,11 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let layer = &self.layers[2];
         for (j, qj) in q.iter_mut().enumerate() {
             let acc = self.accumulate::<H2>(layer, j, &h2);
-            let v = S::requantize(acc, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            let v = S::requantize(
+                acc,
+                read_i32(layer.requant, j * 5),
+                layer.requant[j * 5 + 4],
+            );
             *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
         }
         FixedOutput {
@@ -390,10 +496,30 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let max = self.act_max as i64;
         for (j, o) in out.iter_mut().enumerate() {
             let acc = self.accumulate::<IN>(layer, j, x).max(0);
-            let v = S::requantize(acc, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            let v = S::requantize(
+                acc,
+                read_i32(layer.requant, j * 5),
+                layer.requant[j * 5 + 4],
+            );
             *o = clamp_count(v, 0, max, clamps) as i16;
         }
         out
+    }
+}
+
+/// `clamp_count(requantize_i128(v, m, shift), 0, max, clamps)` for `v >= 0`, `max >= 0` and a
+/// validated record (`m > 0`, `shift` in `1..=62`), with one 64 x 64 -> 128-bit multiply and a
+/// shift below 64: for `p = v * m >= 0`, `(p + 2^(s-1)) >> s == ((p >> (s-1)) + 1) >> 1`.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[inline(always)]
+fn requant_hidden_wide(v: i64, m: i32, shift: u8, max: i64, clamps: &mut u32) -> i64 {
+    let p = v.max(0) as u128 * m.max(0) as u128;
+    let r = ((p >> (shift.wrapping_sub(1) & 63)) + 1) >> 1;
+    if r > max as u128 {
+        *clamps = clamps.saturating_add(1);
+        max
+    } else {
+        r as i64
     }
 }
 
@@ -424,6 +550,37 @@ mod tests {
         assert_eq!(requantize_i128(i64::MAX, i32::MAX, 1), i64::MAX);
     }
 
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn wide_hidden_requant_equals_the_rule() {
+        let mut seed = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for k in 0..200_000 {
+            let v = match k % 4 {
+                0 => i64::MAX >> (next() % 64),
+                1 => (next() >> (next() % 64)) as i64 & i64::MAX,
+                2 => (next() % 70_000) as i64,
+                _ => 0,
+            };
+            let m = match k % 3 {
+                0 => i32::MAX,
+                _ => ((next() >> 33) as i32).max(1),
+            };
+            let shift = 1 + (next() % 62) as u8;
+            for max in [127i64, 32767] {
+                let (mut c1, mut c2) = (0u32, 0u32);
+                let want = clamp_count(requantize_i128(v, m, shift), 0, max, &mut c1);
+                let got = requant_hidden_wide(v, m, shift, max, &mut c2);
+                assert_eq!((got, c2), (want, c1), "v {v} m {m} shift {shift} max {max}");
+            }
+        }
+    }
+
     #[test]
     fn q16_conversion_saturates() {
         assert_eq!(to_q16(1.5), 98304);
@@ -440,22 +597,35 @@ mod tests {
         let w = [1u8];
         let b = [0u8; 4];
         let good = [1, 0, 0, 0, 1];
-        let layer = FixedLayer { weights: &w, bias: &b, requant: &good };
+        let layer = FixedLayer {
+            weights: &w,
+            bias: &b,
+            requant: &good,
+        };
         assert!(FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 8).is_ok());
         let bad_shift = [1, 0, 0, 0, 0];
-        let l2 = FixedLayer { requant: &bad_shift, ..layer };
+        let l2 = FixedLayer {
+            requant: &bad_shift,
+            ..layer
+        };
         assert!(matches!(
             FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, l2, layer], 8),
             Err(FixedError::Shift { layer: 1, .. })
         ));
         let bad_m = [0, 0, 0, 0x80, 3];
-        let l3 = FixedLayer { requant: &bad_m, ..layer };
+        let l3 = FixedLayer {
+            requant: &bad_m,
+            ..layer
+        };
         assert!(matches!(
             FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, layer, l3], 8),
             Err(FixedError::Multiplier { layer: 2, .. })
         ));
         let big_bias = i32::MAX.to_le_bytes();
-        let l4 = FixedLayer { bias: &big_bias, ..layer };
+        let l4 = FixedLayer {
+            bias: &big_bias,
+            ..layer
+        };
         assert!(matches!(
             FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [l4, layer, layer], 8),
             Err(FixedError::AccumulatorOverflow { layer: 0, .. })
@@ -477,7 +647,11 @@ mod tests {
         let w = [2u8]; // weight 2
         let b = 1i32.to_le_bytes();
         let unit = [1, 0, 0, 0, 1]; // R(v; 1, 1) = round(v / 2)
-        let layer = FixedLayer { weights: &w, bias: &b, requant: &unit };
+        let layer = FixedLayer {
+            weights: &w,
+            bias: &b,
+            requant: &unit,
+        };
         let net = FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 8).unwrap();
         // s = 3.0 -> x = 3; h1 = R(2*3+1) = R(7) = 4; h2 = R(2*4+1) = 5 (4.5 -> 5); q = R(11) = 6.
         let out = net.q_values(&[3 << 16]);

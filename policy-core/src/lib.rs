@@ -9,10 +9,14 @@ extern crate alloc;
 extern crate std;
 
 pub mod actions;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod dot_x86;
 pub mod dynamics;
 pub mod fixed;
 pub mod hull;
 pub mod mlp;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod mlp_x86;
 pub mod model;
 #[cfg(feature = "alloc")]
 pub mod quantize;

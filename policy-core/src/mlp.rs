@@ -90,7 +90,9 @@ fn check_words(
     Ok(())
 }
 
-impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> F32Mlp<'a, I, H1, H2, O> {
+impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize>
+    F32Mlp<'a, I, H1, H2, O>
+{
     /// Checks lengths and finiteness once, so that inference afterwards cannot fail or panic.
     pub fn new(
         layers: [F32Layer<'a>; 3],
@@ -131,8 +133,11 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> F32Ml
     pub fn q_values_normalised(&self, x: &[f32; I]) -> [f32; O] {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above), which is the only
+            if std::is_x86_feature_detected!("avx2")
+                && std::is_x86_feature_detected!("fma")
+                && std::is_x86_feature_detected!("popcnt")
+            {
+                // SAFETY: the CPU supports AVX2, FMA and POPCNT (checked just above), the only
                 // requirement `forward_avx2_fma` adds over the portable path.
                 return unsafe { forward_avx2_fma::<I, H1, H2, O>(&self.layers, x) };
             }
@@ -197,28 +202,43 @@ impl MulAdd for Separate {
     }
 }
 
+/// The forward pass through the explicit AVX2/FMA kernels of `mlp_x86`: active inputs only,
+/// register-blocked, fused (see that module for the order of summation).
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-struct Fused;
-
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-impl MulAdd for Fused {
-    #[inline(always)]
-    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
-        a.mul_add(b, c)
-    }
-}
-
-/// The portable forward pass compiled again with AVX2 and FMA enabled.
-///
-/// # Safety
-/// The caller must have checked that the running CPU supports `avx2` and `fma`.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_avx2_fma<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+#[target_feature(enable = "avx2,fma,popcnt")]
+fn forward_avx2_fma<const I: usize, const H1: usize, const H2: usize, const O: usize>(
     layers: &[F32Layer<'_>; 3],
     x: &[f32; I],
 ) -> [f32; O] {
-    forward::<Fused, I, H1, H2, O>(layers, x)
+    use crate::mlp_x86::{active, dense};
+    let (mut rows0, mut vals0) = ([0u32; I], [0.0f32; I]);
+    let mut h1 = [0.0f32; H1];
+    dense(
+        layers[0].weights,
+        layers[0].bias,
+        active(x, H1, &mut rows0, &mut vals0),
+        &mut h1,
+        true,
+    );
+    let (mut rows1, mut vals1) = ([0u32; H1], [0.0f32; H1]);
+    let mut h2 = [0.0f32; H2];
+    dense(
+        layers[1].weights,
+        layers[1].bias,
+        active(&h1, H2, &mut rows1, &mut vals1),
+        &mut h2,
+        true,
+    );
+    let (mut rows2, mut vals2) = ([0u32; H2], [0.0f32; H2]);
+    let mut q = [0.0f32; O];
+    dense(
+        layers[2].weights,
+        layers[2].bias,
+        active(&h2, O, &mut rows2, &mut vals2),
+        &mut q,
+        false,
+    );
+    q
 }
 
 #[inline(always)]
@@ -231,28 +251,78 @@ fn forward<K: MulAdd, const I: usize, const H1: usize, const H2: usize, const O:
     dense::<K, H2, O>(&layers[2], &h2, false)
 }
 
+/// Outputs computed per register block: 64 lanes are eight AVX registers of accumulators, which
+/// stay in registers across the whole input loop instead of round-tripping through memory.
+const BLOCK: usize = 64;
+
 #[inline(always)]
 fn dense<K: MulAdd, const IN: usize, const OUT: usize>(
     layer: &F32Layer<'_>,
     x: &[f32; IN],
     relu: bool,
 ) -> [f32; OUT] {
-    let mut acc = [0.0f32; OUT];
-    for (a, b) in acc.iter_mut().zip(layer.bias) {
-        *a = f32::from_le_bytes(*b);
-    }
-    // Lengths were checked in `F32Mlp::new`, so `chunks_exact` yields exactly IN rows of OUT.
-    for (row, &xi) in layer.weights.chunks_exact(OUT).zip(x.iter()) {
-        if xi == 0.0 {
-            continue;
+    // ReLU leaves about half the hidden units at zero; gather the rest once for all blocks.
+    let mut active_idx = [0usize; IN];
+    let mut active_val = [0.0f32; IN];
+    let mut n = 0;
+    for (i, &xi) in x.iter().enumerate() {
+        if xi != 0.0 {
+            active_idx[n] = i;
+            active_val[n] = xi;
+            n += 1;
         }
-        for (a, w) in acc.iter_mut().zip(row) {
-            *a = K::mul_add(xi, f32::from_le_bytes(*w), *a);
+    }
+    let (idx, val) = (&active_idx[..n], &active_val[..n]);
+    let mut out = [0.0f32; OUT];
+    let mut start = 0;
+    while start + BLOCK <= OUT {
+        let acc = block::<K, BLOCK>(layer, OUT, start, idx, val);
+        out[start..start + BLOCK].copy_from_slice(&acc);
+        start += BLOCK;
+    }
+    let tail = &mut out[start..];
+    for (o, b) in tail
+        .iter_mut()
+        .zip(&layer.bias[start.min(layer.bias.len())..])
+    {
+        *o = f32::from_le_bytes(*b);
+    }
+    for (&i, &xi) in idx.iter().zip(val) {
+        // Lengths were checked in `F32Mlp::new`, so the row always exists.
+        if let Some(row) = layer.weights.get(i * OUT + start..(i + 1) * OUT) {
+            for (o, w) in tail.iter_mut().zip(row) {
+                *o = K::mul_add(xi, f32::from_le_bytes(*w), *o);
+            }
         }
     }
     if relu {
-        for a in acc.iter_mut() {
-            *a = a.max(0.0);
+        for o in out.iter_mut() {
+            *o = o.max(0.0);
+        }
+    }
+    out
+}
+
+#[inline(always)]
+fn block<K: MulAdd, const B: usize>(
+    layer: &F32Layer<'_>,
+    stride: usize,
+    start: usize,
+    idx: &[usize],
+    val: &[f32],
+) -> [f32; B] {
+    let mut acc = [0.0f32; B];
+    if let Some(bias) = layer.bias.get(start..start + B) {
+        for (a, b) in acc.iter_mut().zip(bias) {
+            *a = f32::from_le_bytes(*b);
+        }
+    }
+    for (&i, &xi) in idx.iter().zip(val) {
+        let at = i * stride + start;
+        if let Some(row) = layer.weights.get(at..at + B) {
+            for (a, w) in acc.iter_mut().zip(row) {
+                *a = K::mul_add(xi, f32::from_le_bytes(*w), *a);
+            }
         }
     }
     acc
@@ -308,7 +378,21 @@ mod tests {
     fn fold_rejects_mismatched_lengths() {
         let mut w = [0.0; 6];
         let mut b = [0.0; 3];
-        assert!(!fold_dueling(&[1.0, 2.0], 0.0, &[0.0; 5], &[0.0; 3], &mut w, &mut b));
-        assert!(fold_dueling(&[1.0, 2.0], 0.0, &[0.0; 6], &[0.0; 3], &mut w, &mut b));
+        assert!(!fold_dueling(
+            &[1.0, 2.0],
+            0.0,
+            &[0.0; 5],
+            &[0.0; 3],
+            &mut w,
+            &mut b
+        ));
+        assert!(fold_dueling(
+            &[1.0, 2.0],
+            0.0,
+            &[0.0; 6],
+            &[0.0; 3],
+            &mut w,
+            &mut b
+        ));
     }
 }

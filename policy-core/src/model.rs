@@ -22,7 +22,9 @@ use heapless::Vec as HVec;
 use serde::{Deserialize, Serialize};
 
 use crate::dynamics::Dynamics;
-use crate::fixed::{FixedError, FixedLayer, FixedMlp, FixedScheme, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES};
+use crate::fixed::{
+    FixedError, FixedLayer, FixedMlp, FixedScheme, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES,
+};
 use crate::mlp::{F32Layer, F32Mlp, ShapeError};
 use crate::reward::RewardParams;
 use crate::scene::SceneSpec;
@@ -73,7 +75,8 @@ impl Architecture {
 
     /// `(inputs, outputs)` of each of the three layers.
     pub fn layer_dims(&self) -> [(usize, usize); 3] {
-        let [i, h1, h2, o] = [self.inputs, self.hidden1, self.hidden2, self.outputs].map(usize::from);
+        let [i, h1, h2, o] =
+            [self.inputs, self.hidden1, self.hidden2, self.outputs].map(usize::from);
         [(i, h1), (h1, h2), (h2, o)]
     }
 
@@ -103,7 +106,9 @@ impl Quantization {
     pub fn name(&self) -> &'static str {
         match self {
             Self::F32 => "f32",
-            Self::Int8 { activation_bits: 16 } => "i8a16",
+            Self::Int8 {
+                activation_bits: 16,
+            } => "i8a16",
             Self::Int8 { .. } => "i8",
             Self::Int16 => "i16",
         }
@@ -378,7 +383,10 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             found: inputs,
         });
     }
-    for (field, v) in [("norm_offset", &h.norm_offset), ("norm_scale", &h.norm_scale)] {
+    for (field, v) in [
+        ("norm_offset", &h.norm_offset),
+        ("norm_scale", &h.norm_scale),
+    ] {
         if v.len() != inputs {
             return Err(ModelError::ShapeMismatch {
                 field,
@@ -398,7 +406,9 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
         Quantization::Int16 => (2, 8, REQUANT_RECORD_BYTES, INPUT_RECORD_BYTES),
     };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
-    for ((layer, (n_in, n_out)), names) in body.layers.iter().zip(arch.layer_dims()).zip(LAYER_FIELDS) {
+    for ((layer, (n_in, n_out)), names) in
+        body.layers.iter().zip(arch.layer_dims()).zip(LAYER_FIELDS)
+    {
         expect_len(names[0], layer.weights, n_in * n_out * w_bytes)?;
         expect_len(names[1], layer.bias, n_out * b_bytes)?;
         expect_len(names[2], layer.requant, n_out * r_bytes)?;
@@ -502,7 +512,13 @@ impl<'a> ModelView<'a> {
     }
 
     /// The integer network, if the file holds weights of scheme `S` and exactly this shape.
-    pub fn fixed_mlp<S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    pub fn fixed_mlp<
+        S: FixedScheme,
+        const I: usize,
+        const H1: usize,
+        const H2: usize,
+        const O: usize,
+    >(
         &self,
     ) -> Result<FixedMlp<'a, S, I, H1, H2, O>, ModelError> {
         let (bits, wanted) = match (self.body.header.quant, S::WEIGHT_BYTES) {
@@ -542,7 +558,9 @@ fn open_envelope(bytes: &[u8]) -> Result<&[u8], ModelError> {
         return Err(ModelError::UnsupportedVersion { found: version });
     }
     let len = u32::from_le_bytes([head[6], head[7], head[8], head[9]]) as usize;
-    let total = ENVELOPE_HEAD.saturating_add(len).saturating_add(ENVELOPE_TAIL);
+    let total = ENVELOPE_HEAD
+        .saturating_add(len)
+        .saturating_add(ENVELOPE_TAIL);
     if bytes.len() < total {
         return Err(truncated(total));
     }

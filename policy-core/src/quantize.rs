@@ -70,7 +70,10 @@ fn decode_words(bytes: &[u8]) -> Vec<f32> {
 fn dense(layer: &FloatLayer, x: &[f32], relu: bool) -> Vec<f32> {
     let mut out = layer.b.clone();
     for (i, &xi) in x.iter().enumerate() {
-        for (o, w) in out.iter_mut().zip(&layer.w[i * layer.n_out..(i + 1) * layer.n_out]) {
+        for (o, w) in out
+            .iter_mut()
+            .zip(&layer.w[i * layer.n_out..(i + 1) * layer.n_out])
+        {
             *o += xi * w;
         }
     }
@@ -192,7 +195,11 @@ pub fn quantize(
 
     let (act_max, w_max, w_bytes, quant) = match target {
         Target::Int8 { activation_bits } => {
-            let a = if activation_bits == 16 { 32767.0 } else { 127.0 };
+            let a = if activation_bits == 16 {
+                32767.0
+            } else {
+                127.0
+            };
             (a, 127.0, 1usize, Quantization::Int8 { activation_bits })
         }
         Target::Int16 => (32767.0, 32767.0, 2usize, Quantization::Int16),
@@ -228,7 +235,11 @@ pub fn quantize(
         };
         for j in 0..n_out {
             let col_max = (0..n_in).fold(0.0f32, |m, i| m.max(layer.w[i * n_out + j].abs()));
-            let s_w = if col_max > 0.0 { col_max as f64 / w_max } else { 1.0 };
+            let s_w = if col_max > 0.0 {
+                col_max as f64 / w_max
+            } else {
+                1.0
+            };
             for i in 0..n_in {
                 let q = libm::round(layer.w[i * n_out + j] as f64 / s_w);
                 if q.abs() > w_max {

@@ -599,7 +599,7 @@ mod tests {
         };
         let lu = lipschitz(&s, &union);
         let ls = lipschitz(&s, &sum);
-        assert!(lu >= 5.0 * SQRT_2 && lu < 7.1, "union L = {lu}");
+        assert!((5.0 * SQRT_2..7.1).contains(&lu), "union L = {lu}");
         // PaperSum has no usable geometry, so every other term is assumed to touch it.
         assert!((ls - (15.0 + 5.0 * SQRT_2)).abs() < 1e-3, "sum L = {ls}");
     }

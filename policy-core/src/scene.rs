@@ -303,7 +303,7 @@ impl QRect {
     fn validate(&self, part: ScenePart) -> Result<(), SceneError> {
         check_point(&self.center, part, "center")?;
         check_radius(self.half_extent, part, "half_extent")?;
-        if self.q < 2 || self.q % 2 != 0 {
+        if self.q < 2 || self.q & 1 != 0 {
             return Err(SceneError::InvalidExponent { part, q: self.q });
         }
         Ok(())
@@ -573,77 +573,78 @@ mod tests {
     use super::*;
 
     fn rect(x: f32, y: f32, h: f32, q: u8) -> QRect {
+        let center = Point::new(x, y);
         QRect {
-            center: Point::new(x, y),
+            center,
             half_extent: h,
             q,
         }
+    }
+
+    /// Validation result of the paper scene after applying `edit`.
+    fn edited(edit: impl FnOnce(&mut Scene<2>)) -> Result<(), SceneError> {
+        let mut s = Scene::paper_default();
+        edit(&mut s);
+        s.validate(0.0)
     }
 
     #[test]
     fn paper_default_is_valid_and_classifies() {
         let s = Scene::paper_default();
         assert_eq!(s.validate(1.0), Ok(()));
-        assert_eq!(s.classify(&Point::new(6.0, 5.0)), Region::Goal);
-        assert_eq!(s.classify(&Point::new(3.5, 0.0)), Region::Collision);
-        assert_eq!(s.classify(&Point::new(5.5, 0.0)), Region::Collision);
-        assert_eq!(s.classify(&Point::new(0.0, 0.0)), Region::Free);
-        assert_eq!(s.classify(&Point::new(10.0, 10.0)), Region::Free);
-        assert_eq!(s.classify(&Point::new(10.001, 0.0)), Region::Collision);
-        assert_eq!(s.classify(&Point::new(f32::NAN, 0.0)), Region::Collision);
-        assert_eq!(
-            s.classify(&Point::new(f32::INFINITY, 0.0)),
-            Region::Collision
-        );
+        for (x, y, want) in [
+            (6.0, 5.0, Region::Goal),
+            (6.0, 7.0, Region::Goal),
+            (3.5, 0.0, Region::Collision),
+            (5.5, 0.0, Region::Collision),
+            (10.001, 0.0, Region::Collision),
+            (f32::NAN, 0.0, Region::Collision),
+            (f32::INFINITY, 0.0, Region::Collision),
+            (0.0, 0.0, Region::Free),
+            (10.0, 10.0, Region::Free),
+        ] {
+            assert_eq!(s.classify(&Point::new(x, y)), want, "({x}, {y})");
+        }
         assert!(s.is_terminal(&Point::new(8.0, 5.0)));
         assert!(!s.is_terminal(&Point::new(-8.0, 5.0)));
     }
 
     #[test]
     fn validation_names_the_bad_field() {
-        let mut s = Scene::paper_default();
-        s.obstacles[1] = Obstacle::Circle(Disk {
+        let bad_disk = Obstacle::Circle(Disk {
             center: Point::new(3.5, 0.0),
             radius: -1.0,
         });
+        let part = ScenePart::Obstacle(1);
         assert_eq!(
-            s.validate(0.0),
-            Err(SceneError::InvalidRadius {
-                part: ScenePart::Obstacle(1),
-                value: -1.0
-            })
+            edited(|s| s.obstacles[1] = bad_disk),
+            Err(SceneError::InvalidRadius { part, value: -1.0 })
         );
-        let mut s = Scene::paper_default();
-        s.goal.center.x = f32::NAN;
+        let (part, field) = (ScenePart::Goal, "center");
         assert_eq!(
-            s.validate(0.0),
-            Err(SceneError::NonFinite {
-                part: ScenePart::Goal,
-                field: "center"
-            })
+            edited(|s| s.goal.center.x = f32::NAN),
+            Err(SceneError::NonFinite { part, field })
         );
-        let mut s = Scene::paper_default();
-        s.goal.center = Point::new(11.0, 0.0);
-        assert_eq!(s.validate(0.0), Err(SceneError::GoalOutOfBounds));
-        let mut s = Scene::paper_default();
-        s.bounds.lo.x = 10.0;
-        assert_eq!(s.validate(0.0), Err(SceneError::InvalidBounds));
+        assert_eq!(
+            edited(|s| s.goal.center.x = 11.0),
+            Err(SceneError::GoalOutOfBounds)
+        );
+        assert_eq!(
+            edited(|s| s.bounds.lo.x = 10.0),
+            Err(SceneError::InvalidBounds)
+        );
         let s = Scene::paper_default();
-        match s.validate(2.0) {
-            Err(SceneError::SeparationViolated {
-                obstacle: 1,
-                distance,
-                required,
-            }) => {
-                assert!((distance - (libm::sqrtf(31.25) - 4.0)).abs() < 1e-5);
-                assert_eq!(required, 2.0);
-            }
-            other => panic!("unexpected {other:?}"),
-        }
-        assert!(matches!(
-            s.validate(f32::NAN),
-            Err(SceneError::InvalidMinSeparation { .. })
-        ));
+        let Err(SceneError::SeparationViolated {
+            obstacle: 1,
+            distance,
+            required,
+        }) = s.validate(2.0)
+        else {
+            panic!("separation not checked");
+        };
+        assert!((distance - (libm::sqrtf(31.25) - 4.0)).abs() < 1e-5 && required == 2.0);
+        let nan = s.validate(f32::NAN);
+        assert!(matches!(nan, Err(SceneError::InvalidMinSeparation { .. })));
     }
 
     #[test]
@@ -653,33 +654,30 @@ mod tests {
         assert!(pieces.push(rect(-3.0, 0.0, 1.0, 8)).is_ok());
         let obs = Obstacle::Stitched(pieces.clone());
         assert_eq!(obs.center(), Point::new(-3.5, 0.0));
-        assert!(obs.contains(&Point::new(-4.9, 0.0)));
-        assert!(obs.contains(&Point::new(-2.1, 0.0)));
+        assert!(obs.contains(&Point::new(-4.9, 0.0)) && obs.contains(&Point::new(-2.1, 0.0)));
         assert!(!obs.contains(&Point::new(-1.9, 0.0)));
         assert!((obs.signed_distance(&Point::new(-3.0, 0.0)) - 1.0).abs() < 1e-6);
+        let goal = Disk {
+            center: Point::new(5.0, 5.0),
+            radius: 1.0,
+        };
         let mut s = Scene {
             bounds: Bounds::default(),
-            goal: Disk {
-                center: Point::new(5.0, 5.0),
-                radius: 1.0,
-            },
+            goal,
             obstacles: [obs],
         };
         assert_eq!(s.validate(1.0), Ok(()));
-        if let Obstacle::Stitched(p) = &mut s.obstacles[0] {
-            if let Some(r) = p.get_mut(1) {
-                r.q = 3;
-            }
+        if let Some(r) = pieces.get_mut(1) {
+            r.q = 3;
         }
+        s.obstacles[0] = Obstacle::Stitched(pieces);
+        let part = ScenePart::Piece {
+            obstacle: 0,
+            piece: 1,
+        };
         assert_eq!(
             s.validate(0.0),
-            Err(SceneError::InvalidExponent {
-                part: ScenePart::Piece {
-                    obstacle: 0,
-                    piece: 1
-                },
-                q: 3
-            })
+            Err(SceneError::InvalidExponent { part, q: 3 })
         );
         s.obstacles[0] = Obstacle::Stitched(HVec::new());
         assert_eq!(
@@ -700,20 +698,17 @@ mod tests {
     fn q_norm_is_robust_and_between_inf_and_2_norms() {
         assert_eq!(q_norm(0.0, 0.0, 8), 0.0);
         assert_eq!(q_norm(3.0, 4.0, 2), 5.0);
-        let big = q_norm(1e30, 1e30, 200);
-        assert!(big.is_finite() && big >= 1e30 && big <= 1.01e30);
-        let tiny = q_norm(1e-30, 0.0, 8);
-        assert!((tiny - 1e-30).abs() <= 1e-36);
+        assert!((1e30..=1.01e30).contains(&q_norm(1e30, 1e30, 200)));
+        assert!((q_norm(1e-30, 0.0, 8) - 1e-30).abs() <= 1e-36);
         assert_eq!(q_norm(f32::INFINITY, 1.0, 8), f32::INFINITY);
         assert!(q_norm(f32::NAN, 1.0, 8).is_nan());
-        for &(x, y) in &[(0.3_f32, -0.7_f32), (5.0, 5.0), (-2.0, 0.1)] {
+        for (x, y) in [(0.3_f32, -0.7_f32), (5.0, 5.0), (-2.0, 0.1)] {
             for q in [2_u8, 4, 10, 64] {
                 let n = q_norm(x, y, q);
                 assert!(n >= x.abs().max(y.abs()) * (1.0 - 1e-6));
                 assert!(n <= libm::hypotf(x, y) * (1.0 + 1e-6));
             }
         }
-        // Exactly symmetric corner: (2 * 1)^(1/4).
         assert!((q_norm(1.0, 1.0, 4) - libm::powf(2.0, 0.25)).abs() < 1e-6);
     }
 
@@ -722,21 +717,15 @@ mod tests {
         let s = Scene::paper_default();
         let spec = s.to_spec();
         assert_eq!(spec.validate(1.0), Ok(()));
-        let back = Scene::<2>::try_from(&spec);
-        assert_eq!(back.as_ref(), Ok(&s));
-        assert_eq!(
-            Scene::<3>::try_from(&spec),
-            Err(SceneError::ObstacleCountMismatch {
-                expected: 3,
-                found: 2
-            })
-        );
+        assert_eq!(Scene::<2>::try_from(&spec).as_ref(), Ok(&s));
+        let mismatch = SceneError::ObstacleCountMismatch {
+            expected: 3,
+            found: 2,
+        };
+        assert_eq!(Scene::<3>::try_from(&spec), Err(mismatch));
         let mut buf = [0u8; 256];
-        let bytes = postcard::to_slice(&spec, &mut buf).map(|b| &*b);
-        assert!(bytes.is_ok());
-        if let Ok(bytes) = bytes {
-            let decoded: Result<SceneSpec, _> = postcard::from_bytes(bytes);
-            assert_eq!(decoded, Ok(spec));
-        }
+        let decoded = postcard::to_slice(&spec, &mut buf)
+            .and_then(|bytes| postcard::from_bytes::<SceneSpec>(bytes));
+        assert_eq!(decoded, Ok(spec));
     }
 }

@@ -56,7 +56,9 @@ pub const fn state_len(obstacles: usize) -> usize {
 
 /// Builds the state vector for robot position `x` in `scene`.
 ///
-/// `S` must equal `state_len(M)`; a mismatch is a compile-time error.
+/// `S` must equal `state_len(M)`; a mismatch is a compile-time error. Values are copied
+/// as-is, so a non-finite `x` stays non-finite: classify the position first
+/// ([`Scene::classify`] reports it as a collision).
 pub fn assemble<const M: usize, const S: usize>(x: &Point, scene: &Scene<M>) -> [f32; S] {
     const { assert!(S == state_len(M), "state length S must equal state_len(M)") };
     let mut s = [0.0_f32; S];

@@ -20,7 +20,9 @@ fn dueling_head_folds_exactly_into_a_plain_layer() {
     let adv_b = rng.vec(9, 0.1);
     let mut w = vec![0.0; 9 * h];
     let mut b = vec![0.0; 9];
-    assert!(fold_dueling(&value_w, value_b, &adv_w, &adv_b, &mut w, &mut b));
+    assert!(fold_dueling(
+        &value_w, value_b, &adv_w, &adv_b, &mut w, &mut b
+    ));
     layers[2] = (w.clone(), b.clone());
 
     let bytes = f32_model(arch, &layers).encode().unwrap();
@@ -31,7 +33,12 @@ fn dueling_head_folds_exactly_into_a_plain_layer() {
         // Dueling head in f64: Q_k = V + A_k - mean(A).
         let v: f64 = value_b as f64 + (0..h).map(|i| value_w[i] as f64 * hidden[i]).sum::<f64>();
         let a: Vec<f64> = (0..9)
-            .map(|k| adv_b[k] as f64 + (0..h).map(|i| adv_w[k * h + i] as f64 * hidden[i]).sum::<f64>())
+            .map(|k| {
+                adv_b[k] as f64
+                    + (0..h)
+                        .map(|i| adv_w[k * h + i] as f64 * hidden[i])
+                        .sum::<f64>()
+            })
             .collect();
         let mean = a.iter().sum::<f64>() / 9.0;
         for k in 0..9 {
@@ -58,7 +65,8 @@ fn spec_fixed(view: &ModelView<'_>, state: &[i32; 8], act_max: i128, wbytes: usi
     };
     let mut x: Vec<i128> = (0..8)
         .map(|i| {
-            let off = i32::from_le_bytes(body.input_quant[i * 9..i * 9 + 4].try_into().unwrap()) as i128;
+            let off =
+                i32::from_le_bytes(body.input_quant[i * 9..i * 9 + 4].try_into().unwrap()) as i128;
             let (m, s) = rec(body.input_quant, i * 9 + 4);
             r(state[i] as i128 - off, m, s).clamp(-act_max, act_max)
         })
@@ -120,8 +128,22 @@ fn fixed_point_matches_float_and_the_integer_spec() {
 
     // (scheme, act max, weight bytes, worst and mean |dQ| relative to the state's max |Q|)
     for (target, act_max, wbytes, worst_tol, mean_tol) in [
-        (Target::Int8 { activation_bits: 8 }, 127i128, 1usize, 0.15f64, 0.02f64),
-        (Target::Int8 { activation_bits: 16 }, 32767, 1, 0.05, 0.01),
+        (
+            Target::Int8 { activation_bits: 8 },
+            127i128,
+            1usize,
+            0.15f64,
+            0.02f64,
+        ),
+        (
+            Target::Int8 {
+                activation_bits: 16,
+            },
+            32767,
+            1,
+            0.05,
+            0.01,
+        ),
         (Target::Int16, 32767, 2, 2e-3, 2e-4),
     ] {
         let (owned, report) = quantize(&float_view, target, &calib_refs).unwrap();
@@ -136,11 +158,15 @@ fn fixed_point_matches_float_and_the_integer_spec() {
         let mut clamps = 0u32;
         for s in &test_states {
             let sq: [i32; 8] = s.map(to_q16);
-            let fixed = if wbytes == 1 {
-                view.fixed_mlp::<Int8, 8, 150, 150, 9>().unwrap().q_values(&sq)
+            // The dispatched (AVX2 on capable hosts) and portable paths must agree bit for bit.
+            let (fixed, portable) = if wbytes == 1 {
+                let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().unwrap();
+                (net.q_values(&sq), net.q_values_portable(&sq))
             } else {
-                view.fixed_mlp::<Int16, 8, 150, 150, 9>().unwrap().q_values(&sq)
+                let net = view.fixed_mlp::<Int16, 8, 150, 150, 9>().unwrap();
+                (net.q_values(&sq), net.q_values_portable(&sq))
             };
+            assert_eq!(fixed, portable);
             let spec = spec_fixed(&view, &sq, act_max, wbytes);
             let fixed_wide: Vec<i128> = fixed.q.iter().map(|&v| v as i128).collect();
             assert_eq!(fixed_wide, spec, "{target:?} differs from the integer spec");
@@ -155,7 +181,9 @@ fn fixed_point_matches_float_and_the_integer_spec() {
             agree += usize::from(fixed.action == float.act(s).action);
         }
         let mean = sum / test_states.len() as f64;
-        println!("{target:?}: worst {worst:.2e}, mean {mean:.2e}, agreement {agree}, clamps {clamps}");
+        println!(
+            "{target:?}: worst {worst:.2e}, mean {mean:.2e}, agreement {agree}, clamps {clamps}"
+        );
         assert!(worst < worst_tol, "{target:?}: worst relative |dQ| {worst}");
         assert!(mean < mean_tol, "{target:?}: mean relative |dQ| {mean}");
         let rate = agree as f64 / test_states.len() as f64;

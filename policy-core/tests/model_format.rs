@@ -31,7 +31,10 @@ fn paper_network_round_trips_and_matches_f64_reference() {
         let q = net.q_values(&state);
         let reference = reference_q(&layers, &state);
         for (a, b) in q.iter().zip(&reference) {
-            assert!((*a as f64 - b).abs() <= 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+            assert!(
+                (*a as f64 - b).abs() <= 1e-4 * (1.0 + b.abs()),
+                "{a} vs {b}"
+            );
         }
         // The dispatched (possibly FMA) path and the portable path agree closely.
         let portable = net.q_values_portable(&state);
@@ -51,7 +54,10 @@ fn envelope_damage_gets_its_own_error() {
 
     for cut in [0, 5, 9, 10, good.len() / 2, good.len() - 1] {
         assert!(
-            matches!(ModelView::from_bytes(&good[..cut]), Err(ModelError::Truncated { .. })),
+            matches!(
+                ModelView::from_bytes(&good[..cut]),
+                Err(ModelError::Truncated { .. })
+            ),
             "cut at {cut}"
         );
     }

@@ -1,1 +1,15 @@
-//! wdrq trainer library.
+//! wdrq trainer library: networks, optimiser, replay memory and Lipschitz estimators for
+//! Lipschitz-approximated Wasserstein distributionally robust DQN (and the DQN baseline).
+
+#![deny(missing_docs)]
+
+pub mod cli;
+pub mod commands;
+pub mod env;
+pub mod export;
+pub mod lipschitz;
+pub mod nn;
+pub mod noise;
+pub mod replay;
+pub mod scene_file;
+pub mod train;

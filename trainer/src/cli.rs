@@ -1,0 +1,301 @@
+//! The `wdrq` command line: argument definitions only (the work is in `commands`).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Train, evaluate, export and inspect risk-averse path-planning policies (DQN and DRDQN).
+#[derive(Debug, Parser)]
+#[command(name = "wdrq", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a DQN or DRDQN policy, evaluate it and export the float model.
+    Train(TrainArgs),
+    /// Evaluate a model: reached / collided / wandered and total reward.
+    Eval(EvalArgs),
+    /// Quantise a float model to int8 or int16 (or re-export f32).
+    Export(ExportArgs),
+    /// Print a model's header (and optionally its weights) as text or JSON.
+    Inspect(InspectArgs),
+    /// Lipschitz bounds of a model's Q-network.
+    Lipschitz(LipschitzArgs),
+    /// Measure training, DR-target and evaluation throughput.
+    Bench(BenchArgs),
+}
+
+/// Learner choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AlgoArg {
+    /// Deep Q-learning baseline (dueling, prioritised replay, Double DQN).
+    Dqn,
+    /// Lipschitz-approximated Wasserstein DRDQN.
+    Drdqn,
+}
+
+/// Lipschitz estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LipschitzArg {
+    /// Product of spectral norms, all inputs.
+    Naive,
+    /// Product of spectral norms, robot-position inputs only.
+    NaivePosition,
+    /// LipSDP layer formulation on the position inputs.
+    LipsdpLayer,
+}
+
+/// Sample-set diameter rule for Lemma 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DiameterArg {
+    /// Exact diameter (convex hull), as the paper's Lemma states.
+    Exact,
+    /// The authors' code: `2 * max ||w - mean||_inf`.
+    Authors,
+}
+
+/// Reward Lipschitz constant in `L_h`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RewardLipArg {
+    /// The paper's Theorem (5 for the paper's constants).
+    Paper,
+    /// The bound that also holds at map corners.
+    Valid,
+}
+
+/// Loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LossArg {
+    /// Squared TD error (the paper).
+    Mse,
+    /// Huber with delta 1.
+    Huber,
+}
+
+/// Inference path for evaluation and export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum QuantArg {
+    /// Float.
+    F32,
+    /// int16 weights and activations.
+    I16,
+    /// int8 weights, int8 activations.
+    I8,
+}
+
+/// Where training noise samples come from.
+#[derive(Debug, Clone, Args)]
+pub struct NoiseArgs {
+    /// CSV (`w_x,w_y` per line) or JSON file of noise samples.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["noise_cov", "noise"])]
+    pub noise_file: Option<PathBuf>,
+    /// Generate Gaussian samples N(0, S I).
+    #[arg(long, value_name = "S", conflicts_with = "noise")]
+    pub noise_cov: Option<f32>,
+    /// Generate samples from a family: gaussian:S, laplace:S, uniform:S, mixture:S,
+    /// drift:S:BX,BY or zero.
+    #[arg(long, value_name = "SPEC")]
+    pub noise: Option<String>,
+    /// Number of generated samples.
+    #[arg(long, value_name = "N", default_value_t = 10_000)]
+    pub noise_count: usize,
+}
+
+/// `wdrq train`.
+#[derive(Debug, Clone, Args)]
+pub struct TrainArgs {
+    /// Learner.
+    #[arg(long, value_enum, default_value_t = AlgoArg::Drdqn)]
+    pub algo: AlgoArg,
+    /// Wasserstein radius (paper: 0.067; 0 gives the sample-average target).
+    #[arg(long, conflicts_with = "beta")]
+    pub epsilon: Option<f32>,
+    /// Compute the radius from Lemma 1 with this confidence (paper: 0.1).
+    #[arg(long)]
+    pub beta: Option<f32>,
+    /// Diameter rule for `--beta`.
+    #[arg(long, value_enum, default_value_t = DiameterArg::Exact)]
+    pub diameter: DiameterArg,
+    /// Lipschitz estimator for the target network.
+    #[arg(long, value_enum, default_value_t = LipschitzArg::LipsdpLayer)]
+    pub lipschitz: LipschitzArg,
+    /// Reward Lipschitz constant in `L_h`.
+    #[arg(long, value_enum, default_value_t = RewardLipArg::Paper)]
+    pub reward_lipschitz: RewardLipArg,
+    /// Training noise samples.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
+    /// Scene generator: authors, uniform, uniform:MIN_SEP, or a TOML/JSON scene file.
+    #[arg(long, default_value = "authors")]
+    pub scenes: String,
+    /// Environment steps (default: the main job's budget, see the README).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of the run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Unbiased Monte Carlo subsample of K noise samples per DR target.
+    #[arg(long, value_name = "K")]
+    pub dr_samples: Option<usize>,
+    /// Compress the noise samples into K weighted k-means atoms (radius grows by the
+    /// transport cost).
+    #[arg(long, value_name = "K")]
+    pub noise_atoms: Option<usize>,
+    /// Use every noise sample in the DR target (overrides the main job's atoms).
+    #[arg(long, conflicts_with = "noise_atoms")]
+    pub full_samples: bool,
+    /// Adam learning rate.
+    #[arg(long)]
+    pub lr: Option<f32>,
+    /// Minibatch size.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Target sync period Gamma.
+    #[arg(long)]
+    pub sync_every: Option<u64>,
+    /// Replay capacity.
+    #[arg(long)]
+    pub replay: Option<usize>,
+    /// Random warm-up steps.
+    #[arg(long)]
+    pub warmup: Option<u64>,
+    /// Loss.
+    #[arg(long, value_enum)]
+    pub loss: Option<LossArg>,
+    /// Force a dueling head on (or, with `--no-dueling`, off).
+    #[arg(long, conflicts_with = "no_dueling")]
+    pub dueling: bool,
+    /// Force a plain head.
+    #[arg(long)]
+    pub no_dueling: bool,
+    /// Plain max in the DQN target instead of Double DQN.
+    #[arg(long)]
+    pub no_double: bool,
+    /// Uniform replay instead of prioritised.
+    #[arg(long)]
+    pub uniform_replay: bool,
+    /// Output model file.
+    #[arg(long, default_value = "wdrq-out/drdqn.wdrq")]
+    pub out: PathBuf,
+    /// Minutes between checkpoints.
+    #[arg(long, default_value_t = 2.0)]
+    pub checkpoint_minutes: f64,
+    /// Continue from the checkpoint next to `--out`.
+    #[arg(long)]
+    pub resume: bool,
+    /// Evaluation episodes after training (0 skips).
+    #[arg(long, default_value_t = 10_000)]
+    pub eval_episodes: usize,
+    /// Noise covariance of the post-training evaluation.
+    #[arg(long, default_value_t = 0.15)]
+    pub eval_noise_cov: f32,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `wdrq eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Episodes.
+    #[arg(long, default_value_t = 10_000)]
+    pub episodes: usize,
+    /// Evaluation ("true") noise.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
+    /// Scene generator: authors, uniform, uniform:MIN_SEP, or a TOML/JSON scene file.
+    #[arg(long, default_value = "authors")]
+    pub scenes: String,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Inference path (a float model is quantised on the fly for i8/i16).
+    #[arg(long, value_enum)]
+    pub quant: Option<QuantArg>,
+    /// Calibration states for on-the-fly quantisation.
+    #[arg(long, default_value_t = 4096)]
+    pub calibration_states: usize,
+    /// Worker threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `wdrq export`.
+#[derive(Debug, Clone, Args)]
+pub struct ExportArgs {
+    /// Float model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Target format.
+    #[arg(long, value_enum)]
+    pub quant: QuantArg,
+    /// Calibration states drawn from the scene generator.
+    #[arg(long, default_value_t = 4096)]
+    pub calibration_states: usize,
+    /// Scene generator for calibration.
+    #[arg(long, default_value = "authors")]
+    pub scenes: String,
+    /// Seed for calibration states.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Output model file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `wdrq inspect`.
+#[derive(Debug, Clone, Args)]
+pub struct InspectArgs {
+    /// Model file.
+    pub model: PathBuf,
+    /// JSON output.
+    #[arg(long)]
+    pub json: bool,
+    /// Include every weight (JSON arrays, for numpy).
+    #[arg(long)]
+    pub weights: bool,
+}
+
+/// `wdrq lipschitz`.
+#[derive(Debug, Clone, Args)]
+pub struct LipschitzArgs {
+    /// Float model file.
+    pub model: PathBuf,
+    /// Estimators to run (default: all three).
+    #[arg(long, value_enum)]
+    pub method: Vec<LipschitzArg>,
+    /// JSON output.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `wdrq bench`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// Scale the workloads (1.0 = the README's figures).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// JSON output.
+    #[arg(long)]
+    pub json: bool,
+}

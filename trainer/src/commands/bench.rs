@@ -1,0 +1,174 @@
+//! `wdrq bench`: the trainer's throughput figures, measured in this process.
+
+use std::time::Instant;
+
+use policy_core::scene::Scene;
+use policy_core::state::{assemble, InputNorm};
+use rand::RngExt;
+use serde::Serialize;
+
+use super::common::{eval_noise_cov, in_pool, with_policy, CliResult};
+use crate::cli::BenchArgs;
+use crate::env::{episode_rng, evaluate, SceneGenerator};
+use crate::export::{to_model, ExportMeta};
+use crate::nn::mlp::{Head, Mlp};
+use crate::noise::{NoiseDist, NoiseSource};
+use crate::replay::SampleBatch;
+use crate::train::target::{dr_targets, DrContext};
+use crate::train::{Algo, NoiseAtoms, TrainConfig, Trainer};
+
+/// The measured figures.
+#[derive(Debug, Serialize)]
+pub struct BenchReport {
+    /// DQN env steps per second, one gradient step of batch 32 each, one core.
+    pub dqn_steps_per_second: f64,
+    /// DR-target next-state evaluations per second at N = 1e4, all cores.
+    pub dr_target_evals_per_second: f64,
+    /// Milliseconds per DR target batch of 32 x 1e4.
+    pub dr_target_ms_per_step: f64,
+    /// Seconds for the evaluation workload, f32, all cores.
+    pub eval_seconds: f64,
+    /// Episodes in the evaluation workload.
+    pub eval_episodes: usize,
+    /// Worker threads available.
+    pub threads: usize,
+}
+
+fn dqn_steps_per_second(scale: f64) -> CliResult<f64> {
+    let mut config = TrainConfig::paper(Algo::Dqn);
+    let steps = (20_000.0 * scale).max(2_000.0) as u64;
+    config.steps = steps + 1_000;
+    config.warmup = 1_000;
+    let samples = NoiseDist::Gaussian { cov: 0.15 }
+        .generate(10_000, 1)
+        .map_err(|e| e.to_string())?;
+    let mut trainer = Trainer::new(
+        config,
+        SceneGenerator::Authors,
+        samples,
+        NoiseSource::Dist(NoiseDist::Gaussian { cov: 0.15 }),
+    )
+    .map_err(|e| e.to_string())?;
+    for _ in 0..1_000 {
+        trainer.step().map_err(|e| e.to_string())?;
+    }
+    let started = Instant::now();
+    for _ in 0..steps {
+        trainer.step().map_err(|e| e.to_string())?;
+    }
+    Ok(steps as f64 / started.elapsed().as_secs_f64())
+}
+
+fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
+    let net = Mlp::default_arch(Head::Plain, 3);
+    let mut rng = episode_rng(5, 0);
+    let samples = NoiseDist::Gaussian { cov: 0.15 }
+        .generate(10_000, 2)
+        .map_err(|e| e.to_string())?;
+    let atoms = NoiseAtoms::uniform(&samples.samples);
+    let generator = SceneGenerator::Authors;
+    let mut batch = SampleBatch::default();
+    for i in 0..32 {
+        let (scene, start) = generator
+            .sample(&mut rng, 20.0)
+            .map_err(|e| e.to_string())?;
+        let s: [f32; 8] = assemble(&start, &scene);
+        batch.indices.push(i);
+        batch.states.extend_from_slice(&s);
+        batch.next_states.extend_from_slice(&s);
+        batch.actions.push(rng.random_range(0..8));
+        batch.rewards.push(0.0);
+        batch.terminals.push(false);
+        batch.positions.extend_from_slice(&[start.x, start.y]);
+        batch.weights.push(1.0);
+    }
+    let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
+        .map_err(|e| e.to_string())?;
+    let config = TrainConfig::paper(Algo::DrDqn);
+    let ctx = DrContext {
+        atoms: &atoms,
+        penalty: 0.3,
+        gamma: 0.9,
+        dynamics: &config.dynamics,
+        reward: &config.reward,
+        norm: &norm,
+        generator: &generator,
+    };
+    let mut out = vec![0.0; 32];
+    dr_targets(&net, &batch, &ctx, &mut out).map_err(|e| e.to_string())?;
+    let reps = (10.0 * scale).max(2.0) as usize;
+    let started = Instant::now();
+    for _ in 0..reps {
+        dr_targets(&net, &batch, &ctx, &mut out).map_err(|e| e.to_string())?;
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let evals = (reps * 32 * atoms.points.len()) as f64;
+    Ok((evals / secs, secs / reps as f64 * 1e3))
+}
+
+fn eval_seconds(scale: f64) -> CliResult<(f64, usize)> {
+    let net = Mlp::default_arch(Head::Plain, 4);
+    let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
+        .map_err(|e| e.to_string())?;
+    let config = TrainConfig::paper(Algo::Dqn);
+    let meta = ExportMeta {
+        algorithm: policy_core::model::Algorithm::Placeholder,
+        epsilon: 0.0,
+        gamma: 0.9,
+        seed: 4,
+        steps: 0,
+        label: "bench".into(),
+        scene: Scene::<2>::paper_default().to_spec(),
+        reward: config.reward,
+        dynamics: config.dynamics,
+    };
+    let bytes = to_model(&net, &norm, &meta)
+        .map_err(|e| e.to_string())?
+        .encode()
+        .map_err(|e| e.to_string())?;
+    let episodes = ((100_000.0 * scale) as usize).max(1_000);
+    let noise = eval_noise_cov(0.15)?;
+    let started = Instant::now();
+    with_policy(&bytes, |policy| {
+        evaluate(
+            policy,
+            episodes,
+            &SceneGenerator::Authors,
+            &noise,
+            &config.reward,
+            &config.dynamics,
+            9,
+        )
+    })?
+    .map_err(|e| e.to_string())?;
+    Ok((started.elapsed().as_secs_f64(), episodes))
+}
+
+/// Runs `wdrq bench`.
+pub fn run(a: &BenchArgs) -> CliResult<()> {
+    let dqn = in_pool(Some(1), || dqn_steps_per_second(a.scale))??;
+    let (dr, dr_ms) = dr_target_throughput(a.scale)?;
+    let (eval, episodes) = eval_seconds(a.scale)?;
+    let report = BenchReport {
+        dqn_steps_per_second: dqn,
+        dr_target_evals_per_second: dr,
+        dr_target_ms_per_step: dr_ms,
+        eval_seconds: eval,
+        eval_episodes: episodes,
+        threads: rayon::current_num_threads(),
+    };
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!("DQN training (1 core, batch 32, 1 gradient step per env step): {dqn:.0} env steps/s (target >= 10000)");
+        println!(
+            "DR target (N = 1e4, batch 32, {} threads): {dr:.3e} next-state evals/s, {dr_ms:.1} ms a step (target >= 4e6/s)",
+            report.threads
+        );
+        println!("eval ({episodes} episodes x 50 steps, f32, {} threads): {eval:.2} s (target <= 5 s for 1e5)", report.threads);
+    }
+    Ok(())
+}

@@ -1,0 +1,107 @@
+//! `wdrq eval`: the paper's Table I and II figures for one model and one noise.
+
+use policy_core::model::{ModelView, Quantization};
+use serde::Serialize;
+
+use super::common::{
+    eval_noise, in_pool, quantise_model, read_model, scene_generator, with_policy, CliResult,
+};
+use crate::cli::{EvalArgs, QuantArg};
+use crate::env::{evaluate, EvalReport};
+
+/// `wdrq eval --json` output.
+#[derive(Debug, Serialize)]
+pub struct EvalOutput {
+    /// Model file.
+    pub model: String,
+    /// Inference path used.
+    pub quant: &'static str,
+    /// Whether a float model was quantised for this run.
+    pub quantised_on_the_fly: bool,
+    /// The figures.
+    pub report: EvalReport,
+}
+
+/// Prints a report the way the paper's tables read.
+pub fn print_report(r: &EvalReport) {
+    println!(
+        "  {} episodes: reached {:.2}%  collided {:.2}%  wandered {:.2}%  reward {:.3} +- {:.3}",
+        r.episodes,
+        100.0 * r.reached,
+        100.0 * r.collided,
+        100.0 * r.wandered,
+        r.reward_mean,
+        r.reward_std
+    );
+}
+
+/// Runs `wdrq eval`.
+pub fn run(a: &EvalArgs) -> CliResult<()> {
+    let file = read_model(&a.model)?;
+    let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
+    let header = view.header().clone();
+    let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
+    let dynamics = scene_dynamics.unwrap_or(header.dynamics);
+    let noise = eval_noise(&a.noise)?;
+    let file_quant = header.quant;
+    let wanted = a.quant.unwrap_or(match file_quant {
+        Quantization::F32 => QuantArg::F32,
+        Quantization::Int16 => QuantArg::I16,
+        _ => QuantArg::I8,
+    });
+    let matches_file = matches!(
+        (wanted, file_quant),
+        (QuantArg::F32, Quantization::F32)
+            | (QuantArg::I16, Quantization::Int16)
+            | (QuantArg::I8, Quantization::Int8 { .. })
+    );
+    let bytes = if matches_file {
+        file.clone()
+    } else if file_quant == Quantization::F32 {
+        let (model, _, _) =
+            quantise_model(&view, wanted, &generator, a.calibration_states, a.seed)?;
+        model.encode().map_err(|e| e.to_string())?
+    } else {
+        return Err(format!(
+            "{}: holds {} weights; only a float model can be evaluated as {:?}",
+            a.model.display(),
+            file_quant.name(),
+            wanted
+        ));
+    };
+    let report = with_policy(&bytes, |policy| {
+        in_pool(a.threads, || {
+            evaluate(
+                policy,
+                a.episodes,
+                &generator,
+                &noise,
+                &header.reward,
+                &dynamics,
+                a.seed,
+            )
+        })
+    })??
+    .map_err(|e| e.to_string())?;
+    let quant = match wanted {
+        QuantArg::F32 => "f32",
+        QuantArg::I16 => "i16",
+        QuantArg::I8 => "i8",
+    };
+    if a.json {
+        let out = EvalOutput {
+            model: a.model.display().to_string(),
+            quant,
+            quantised_on_the_fly: !matches_file,
+            report,
+        };
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!("{} ({quant}):", a.model.display());
+        print_report(&report);
+    }
+    Ok(())
+}

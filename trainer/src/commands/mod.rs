@@ -1,0 +1,21 @@
+//! The `wdrq` subcommands.
+
+pub mod bench;
+pub mod common;
+pub mod eval;
+pub mod model_tools;
+pub mod train;
+
+use crate::cli::{Cli, Command};
+
+/// Runs the parsed command line.
+pub fn run(cli: &Cli) -> Result<(), String> {
+    match &cli.command {
+        Command::Train(a) => train::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Export(a) => model_tools::export(a),
+        Command::Inspect(a) => model_tools::inspect(a),
+        Command::Lipschitz(a) => model_tools::lipschitz(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}

@@ -1,0 +1,287 @@
+//! `wdrq export`, `wdrq inspect` and `wdrq lipschitz`: working with model files.
+
+use policy_core::fixed::{to_q16, Int16, Int8};
+use policy_core::model::{ModelView, Quantization};
+use serde::Serialize;
+use serde_json::json;
+
+use super::common::{quantise_model, read_model, scene_generator, CliResult};
+use super::train::write_atomic;
+use crate::cli::{ExportArgs, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
+use crate::export::{from_model, plain_layers};
+use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
+
+/// `wdrq export` report.
+#[derive(Debug, Serialize)]
+pub struct ExportReport {
+    /// Output file.
+    pub out: String,
+    /// Format written.
+    pub quant: &'static str,
+    /// Bytes written.
+    pub bytes: usize,
+    /// Calibration states used.
+    pub calibration_states: usize,
+    /// Weights clamped while quantising.
+    pub weight_clamps: usize,
+    /// Biases clamped to keep the accumulator bound.
+    pub bias_clamps: usize,
+    /// Activation and output saturations over the calibration states at inference.
+    pub inference_clamps: u64,
+    /// Calibration states whose integer inference saturated anything.
+    pub states_with_clamps: usize,
+}
+
+/// Runs `wdrq export`.
+pub fn export(a: &ExportArgs) -> CliResult<()> {
+    let file = read_model(&a.model)?;
+    let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
+    if view.header().quant != Quantization::F32 {
+        return Err(format!(
+            "{}: holds {} weights; export quantises float models",
+            a.model.display(),
+            view.header().quant.name()
+        ));
+    }
+    let (generator, _) = scene_generator(&a.scenes)?;
+    let (bytes, report) = if a.quant == QuantArg::F32 {
+        let report = ExportReport {
+            out: a.out.display().to_string(),
+            quant: "f32",
+            bytes: file.len(),
+            calibration_states: 0,
+            weight_clamps: 0,
+            bias_clamps: 0,
+            inference_clamps: 0,
+            states_with_clamps: 0,
+        };
+        (file.clone(), report)
+    } else {
+        let (model, q, calib) =
+            quantise_model(&view, a.quant, &generator, a.calibration_states, a.seed)?;
+        let bytes = model.encode().map_err(|e| e.to_string())?;
+        let qview = ModelView::from_bytes(&bytes).map_err(|e| e.to_string())?;
+        let clamps: Vec<u32> = match a.quant {
+            QuantArg::I8 => {
+                let net = qview
+                    .fixed_mlp::<Int8, 8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?;
+                calib
+                    .iter()
+                    .map(|s| net.q_values(&s.map(to_q16)).clamps)
+                    .collect()
+            }
+            _ => {
+                let net = qview
+                    .fixed_mlp::<Int16, 8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?;
+                calib
+                    .iter()
+                    .map(|s| net.q_values(&s.map(to_q16)).clamps)
+                    .collect()
+            }
+        };
+        let report = ExportReport {
+            out: a.out.display().to_string(),
+            quant: if a.quant == QuantArg::I8 { "i8" } else { "i16" },
+            bytes: bytes.len(),
+            calibration_states: q.calibration_states,
+            weight_clamps: q.weight_clamps,
+            bias_clamps: q.bias_clamps,
+            inference_clamps: clamps.iter().map(|&c| c as u64).sum(),
+            states_with_clamps: clamps.iter().filter(|&&c| c > 0).count(),
+        };
+        (bytes, report)
+    };
+    write_atomic(&a.out, &bytes)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "wrote {} ({}, {} bytes); calibration {} states: {} weight / {} bias clamps, \
+             {} saturations in {} states at inference",
+            report.out,
+            report.quant,
+            report.bytes,
+            report.calibration_states,
+            report.weight_clamps,
+            report.bias_clamps,
+            report.inference_clamps,
+            report.states_with_clamps
+        );
+    }
+    Ok(())
+}
+
+fn blob_values(quant: Quantization, bytes: &[u8], kind: &str) -> serde_json::Value {
+    let words4 = |b: &[u8]| {
+        b.chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect::<Vec<_>>()
+    };
+    match (quant, kind) {
+        (Quantization::F32, _) => json!(words4(bytes).into_iter().map(f32::from_le_bytes).collect::<Vec<_>>()),
+        (Quantization::Int8 { .. }, "weights") => json!(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>()),
+        (Quantization::Int16, "weights") => json!(bytes
+            .chunks_exact(2)
+            .map(|c| i16::from_le_bytes([c[0], c[1]]))
+            .collect::<Vec<_>>()),
+        (Quantization::Int16, "bias") => json!(bytes
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect::<Vec<_>>()),
+        (_, "bias") => json!(words4(bytes).into_iter().map(i32::from_le_bytes).collect::<Vec<_>>()),
+        _ => json!(bytes
+            .chunks_exact(5)
+            .map(|c| json!({"multiplier": i32::from_le_bytes([c[0], c[1], c[2], c[3]]), "shift": c[4]}))
+            .collect::<Vec<_>>()),
+    }
+}
+
+/// Runs `wdrq inspect`.
+pub fn inspect(a: &InspectArgs) -> CliResult<()> {
+    let file = read_model(&a.model)?;
+    let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
+    let h = view.header();
+    let mut doc = json!({
+        "file": a.model.display().to_string(),
+        "bytes": file.len(),
+        "model_id": format!("{:08x}", view.model_id()),
+        "header": serde_json::to_value(h).map_err(|e| e.to_string())?,
+        "macs": h.arch.macs(),
+    });
+    if a.weights {
+        let layers: Vec<_> = view
+            .body()
+            .layers
+            .iter()
+            .zip(h.arch.layer_dims())
+            .map(|(l, (n_in, n_out))| {
+                json!({
+                    "inputs": n_in,
+                    "outputs": n_out,
+                    "layout": if h.quant == Quantization::F32 { "input-major" } else { "output-major" },
+                    "weights": blob_values(h.quant, l.weights, "weights"),
+                    "bias": blob_values(h.quant, l.bias, "bias"),
+                    "requant": blob_values(h.quant, l.requant, "requant"),
+                })
+            })
+            .collect();
+        doc["layers"] = json!(layers);
+    }
+    if a.json || a.weights {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{}: {} bytes, model id {:08x}",
+            a.model.display(),
+            file.len(),
+            view.model_id()
+        );
+        println!(
+            "  network {}-{}-{}-{} ({} MACs), weights {}",
+            h.arch.inputs,
+            h.arch.hidden1,
+            h.arch.hidden2,
+            h.arch.outputs,
+            h.arch.macs(),
+            h.quant.name()
+        );
+        println!(
+            "  trained: {:?}, epsilon {}, gamma {}, seed {}, {} steps, label {:?}",
+            h.training.algorithm,
+            h.training.epsilon,
+            h.training.gamma,
+            h.training.seed,
+            h.training.steps,
+            h.training.label.as_str()
+        );
+        println!(
+            "  reward: travel {} goal {} obs {} delta {} scale {}",
+            h.reward.r_travel, h.reward.r_goal, h.reward.r_obs, h.reward.delta, h.reward.scale
+        );
+        println!(
+            "  input normalisation: offset {:?} scale {:?}",
+            h.norm_offset, h.norm_scale
+        );
+    }
+    Ok(())
+}
+
+/// Runs `wdrq lipschitz`.
+pub fn lipschitz(a: &LipschitzArgs) -> CliResult<()> {
+    let file = read_model(&a.model)?;
+    let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
+    let net = from_model(&view).map_err(|e| e.to_string())?;
+    let layers = plain_layers(&net).map_err(|e| e.to_string())?;
+    // Fold the input normalisation in so the bounds are per metre of robot position.
+    let scale = &view.header().norm_scale;
+    let mut first = layers[0].w.clone();
+    for row in first.chunks_exact_mut(layers[0].inputs) {
+        for (w, s) in row.iter_mut().zip(scale.iter()) {
+            *w *= s;
+        }
+    }
+    let mut weights: Vec<LayerWeights<'_>> = layers
+        .iter()
+        .map(|l| LayerWeights {
+            w: &l.w,
+            rows: l.outputs,
+            cols: l.inputs,
+        })
+        .collect();
+    weights[0].w = &first;
+    let methods: Vec<LipschitzMethod> = if a.method.is_empty() {
+        vec![
+            LipschitzMethod::Naive,
+            LipschitzMethod::NaivePosition,
+            LipschitzMethod::LipSdpLayer,
+        ]
+    } else {
+        a.method
+            .iter()
+            .map(|m| match m {
+                LipschitzArg::Naive => LipschitzMethod::Naive,
+                LipschitzArg::NaivePosition => LipschitzMethod::NaivePosition,
+                LipschitzArg::LipsdpLayer => LipschitzMethod::LipSdpLayer,
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
+    for m in methods {
+        let started = std::time::Instant::now();
+        let report = estimate(m, &weights, &[0, 1]).map_err(|e| e.to_string())?;
+        out.push(json!({
+            "method": m.to_string(),
+            "per_action": report.per_action,
+            "max": report.max,
+            "seconds": started.elapsed().as_secs_f64(),
+        }));
+        if !a.json {
+            println!(
+                "{:<15} max K_a = {:.4}  ({:.2} s)  per action {:?}",
+                m.to_string(),
+                report.max,
+                started.elapsed().as_secs_f64(),
+                report
+                    .per_action
+                    .iter()
+                    .map(|k| (k * 1e4).round() / 1e4)
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,298 @@
+//! `wdrq train`: the main job.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use policy_core::model::Algorithm;
+use policy_core::radius::DiameterRule;
+use policy_core::scene::Scene;
+use serde::Serialize;
+
+use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
+use crate::cli::{AlgoArg, DiameterArg, LipschitzArg, LossArg, RewardLipArg, TrainArgs};
+use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::export::{to_model, ExportMeta};
+use crate::lipschitz::LipschitzMethod;
+use crate::nn::loss::LossKind;
+use crate::train::checkpoint;
+use crate::train::{Algo, RadiusChoice, RewardLipschitz, TrainConfig, Trainer};
+
+/// Steps of the main job's DRDQN run (about ten minutes on two cores; see the README).
+pub const MAIN_JOB_DRDQN_STEPS: u64 = 60_000;
+/// Steps of a default DQN run.
+pub const MAIN_JOB_DQN_STEPS: u64 = 300_000;
+/// Noise atoms the main job compresses the 1e4 samples into.
+pub const MAIN_JOB_ATOMS: usize = 64;
+
+/// What `wdrq train` reports at the end.
+#[derive(Debug, Serialize)]
+pub struct TrainSummary {
+    /// Model written.
+    pub model: PathBuf,
+    /// Learner.
+    pub algo: &'static str,
+    /// Steps trained.
+    pub steps: u64,
+    /// Wall time of training in seconds.
+    pub train_seconds: f64,
+    /// Radius used (before atom transport).
+    pub epsilon: f32,
+    /// Final penalty `eps * L_h` (DRDQN).
+    pub final_penalty: Option<f64>,
+    /// Final `L_h` (DRDQN).
+    pub final_l_h: Option<f64>,
+    /// Goal rate of the last 10 training windows.
+    pub recent_train_goal_rate: f64,
+    /// Post-training evaluation.
+    pub eval: Option<EvalReport>,
+    /// The full configuration.
+    pub config: TrainConfig,
+}
+
+/// Builds the configuration from flags on top of the paper's defaults.
+pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
+    let algo = match a.algo {
+        AlgoArg::Dqn => Algo::Dqn,
+        AlgoArg::Drdqn => Algo::DrDqn,
+    };
+    let mut c = TrainConfig::paper(algo);
+    c.seed = a.seed;
+    c.steps = a.steps.unwrap_or(match algo {
+        Algo::Dqn => MAIN_JOB_DQN_STEPS,
+        Algo::DrDqn => MAIN_JOB_DRDQN_STEPS,
+    });
+    c.radius = match (a.epsilon, a.beta) {
+        (Some(e), _) => RadiusChoice::Given(e),
+        (None, Some(beta)) => RadiusChoice::Beta {
+            beta,
+            rule: match a.diameter {
+                DiameterArg::Exact => DiameterRule::Exact,
+                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
+            },
+        },
+        (None, None) => RadiusChoice::Given(0.067),
+    };
+    c.lipschitz = match a.lipschitz {
+        LipschitzArg::Naive => LipschitzMethod::Naive,
+        LipschitzArg::NaivePosition => LipschitzMethod::NaivePosition,
+        LipschitzArg::LipsdpLayer => LipschitzMethod::LipSdpLayer,
+    };
+    c.reward_lipschitz = match a.reward_lipschitz {
+        RewardLipArg::Paper => RewardLipschitz::Paper,
+        RewardLipArg::Valid => RewardLipschitz::Valid,
+    };
+    c.dr_samples = a.dr_samples;
+    c.noise_atoms = if a.full_samples || a.dr_samples.is_some() {
+        a.noise_atoms
+    } else {
+        Some(a.noise_atoms.unwrap_or(MAIN_JOB_ATOMS))
+    };
+    if let Some(v) = a.lr {
+        c.lr = v;
+    }
+    if let Some(v) = a.batch {
+        c.batch = v;
+    }
+    if let Some(v) = a.sync_every {
+        c.sync_every = v;
+    }
+    if let Some(v) = a.replay {
+        c.replay_capacity = v;
+    }
+    if let Some(v) = a.warmup {
+        c.warmup = v;
+    }
+    if let Some(l) = a.loss {
+        c.loss = match l {
+            LossArg::Mse => LossKind::Mse,
+            LossArg::Huber => LossKind::huber(),
+        };
+    }
+    if a.dueling {
+        c.dueling = true;
+    }
+    if a.no_dueling {
+        c.dueling = false;
+    }
+    c.double_dqn = !a.no_double;
+    c.uniform_replay = a.uniform_replay;
+    c
+}
+
+fn checkpoint_path(out: &Path) -> PathBuf {
+    out.with_extension("ckpt")
+}
+
+/// Runs `wdrq train`.
+pub fn run(a: &TrainArgs) -> CliResult<()> {
+    let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
+    let mut config = config_from_args(a);
+    if let Some(d) = scene_dynamics {
+        config.dynamics = d;
+    }
+    let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
+    let ckpt = checkpoint_path(&a.out);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let mut trainer = if a.resume && ckpt.exists() {
+        let state = checkpoint::load(&ckpt).map_err(|e| e.to_string())?;
+        if state.config != config {
+            return Err(format!(
+                "{}: the checkpoint was made with other settings; rerun with the same flags \
+                 (or delete it to start over)",
+                ckpt.display()
+            ));
+        }
+        eprintln!("resuming from {} at step {}", ckpt.display(), state.step);
+        Trainer::from_state(state, generator.clone(), samples, env_noise)
+    } else {
+        Trainer::new(config.clone(), generator.clone(), samples, env_noise)
+    }
+    .map_err(|e| e.to_string())?;
+
+    let bar = if a.quiet || a.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(config.steps)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    bar.set_position(trainer.state().step);
+    let every = Duration::from_secs_f64(a.checkpoint_minutes.max(0.05) * 60.0);
+    let mut last_ckpt = Instant::now();
+    let started = Instant::now();
+    let result = super::common::in_pool(a.threads, || {
+        trainer.run(|t, outcome| {
+            bar.inc(1);
+            if outcome.episode_done && t.state().step % 500 < 50 {
+                let s = t.state();
+                bar.set_message(format!(
+                    "goal {:.2} penalty {:.3}",
+                    s.log.recent_goal_rate(5),
+                    s.lipschitz.penalty
+                ));
+            }
+            if outcome.at_boundary && last_ckpt.elapsed() >= every {
+                checkpoint::save(&ckpt, t.state())?;
+                last_ckpt = Instant::now();
+            }
+            Ok(())
+        })
+    })?;
+    result.map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+    let train_seconds = started.elapsed().as_secs_f64();
+
+    let state = trainer.state();
+    let meta = ExportMeta {
+        algorithm: match config.algo {
+            Algo::Dqn => Algorithm::Dqn,
+            Algo::DrDqn => Algorithm::DrDqn,
+        },
+        epsilon: if config.algo == Algo::DrDqn {
+            trainer.epsilon()
+        } else {
+            0.0
+        },
+        gamma: config.gamma,
+        seed: config.seed,
+        steps: state.step,
+        label: match config.algo {
+            Algo::Dqn => "dqn".into(),
+            Algo::DrDqn => format!("drdqn {}", config.lipschitz),
+        },
+        scene: match &generator {
+            SceneGenerator::Fixed(s) => s.to_spec(),
+            _ => Scene::<2>::paper_default().to_spec(),
+        },
+        reward: config.reward,
+        dynamics: config.dynamics,
+    };
+    let model = to_model(trainer.network(), trainer.norm(), &meta).map_err(|e| e.to_string())?;
+    let bytes = model.encode().map_err(|e| e.to_string())?;
+    write_atomic(&a.out, &bytes)?;
+    let curves = a.out.with_extension("curves");
+    std::fs::create_dir_all(&curves).map_err(|e| format!("{}: {e}", curves.display()))?;
+    for (name, text) in state.log.to_csv() {
+        write_atomic(&curves.join(name), text.as_bytes())?;
+    }
+
+    let eval = if a.eval_episodes > 0 {
+        let noise = eval_noise_cov(a.eval_noise_cov)?;
+        let report = with_policy(&bytes, |policy| {
+            super::common::in_pool(a.threads, || {
+                evaluate(
+                    policy,
+                    a.eval_episodes,
+                    &generator,
+                    &noise,
+                    &config.reward,
+                    &config.dynamics,
+                    config.seed.wrapping_add(1_000_003),
+                )
+            })
+        })??
+        .map_err(|e| e.to_string())?;
+        Some(report)
+    } else {
+        None
+    };
+    let summary = TrainSummary {
+        model: a.out.clone(),
+        algo: config.algo.name(),
+        steps: state.step,
+        train_seconds,
+        epsilon: trainer.epsilon(),
+        final_penalty: (config.algo == Algo::DrDqn).then_some(state.lipschitz.penalty),
+        final_l_h: (config.algo == Algo::DrDqn).then_some(state.lipschitz.l_h),
+        recent_train_goal_rate: state.log.recent_goal_rate(10),
+        eval,
+        config: config.clone(),
+    };
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+    write_atomic(&a.out.with_extension("json"), json.as_bytes())?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print_summary(&summary);
+    }
+    // The finished model supersedes the checkpoint.
+    let _ = std::fs::remove_file(&ckpt);
+    Ok(())
+}
+
+fn print_summary(s: &TrainSummary) {
+    println!(
+        "trained {} for {} steps in {:.1} s -> {}",
+        s.algo,
+        s.steps,
+        s.train_seconds,
+        s.model.display()
+    );
+    if let (Some(p), Some(l)) = (s.final_penalty, s.final_l_h) {
+        println!(
+            "  epsilon {:.4}, L_h {:.3}, penalty eps*L_h {:.4} per step",
+            s.epsilon, l, p
+        );
+    }
+    println!(
+        "  training goal rate (last windows): {:.3}",
+        s.recent_train_goal_rate
+    );
+    if let Some(e) = &s.eval {
+        super::eval::print_report(e);
+    }
+}
+
+/// Writes a file through a temporary name and a rename, so readers never see half a file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}

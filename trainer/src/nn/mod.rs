@@ -1,0 +1,285 @@
+//! Dense neural networks for training: MLP, losses, Adam, and the one GEMM wrapper.
+//!
+//! Every matrix product in this module goes through [`gemm`], a thin checked wrapper
+//! around `matrixmultiply::sgemm` (runtime-dispatched AVX2/FMA kernels), so no
+//! hand-written matrix-multiply loops exist anywhere in the trainer.
+
+pub mod adam;
+pub mod loss;
+pub mod mlp;
+
+pub use adam::{Adam, AdamConfig, AdamStepInfo};
+pub use loss::{elementwise_loss, q_loss, LossKind};
+pub use mlp::{Head, Layer, Mlp, TileScratch, Workspace, DEFAULT_SIZES, TILE_ROWS};
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// Errors from the neural-network code (bad shapes, bad configuration, divergence).
+#[derive(Clone, Debug, PartialEq)]
+pub enum NnError {
+    /// A buffer had the wrong length.
+    Shape {
+        /// Which argument was wrong.
+        what: &'static str,
+        /// The length that was required.
+        expected: usize,
+        /// The length that was given.
+        got: usize,
+    },
+    /// The network architecture is unusable (empty, zero widths, inconsistent layers).
+    Architecture(String),
+    /// An argument was out of its valid range.
+    Invalid(String),
+    /// A loss or gradient came out NaN or infinite (the update was not applied).
+    NonFinite(&'static str),
+}
+
+impl fmt::Display for NnError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NnError::Shape {
+                what,
+                expected,
+                got,
+            } => write!(f, "{what}: expected length {expected}, got {got}"),
+            NnError::Architecture(m) => write!(f, "invalid architecture: {m}"),
+            NnError::Invalid(m) => write!(f, "invalid argument: {m}"),
+            NnError::NonFinite(m) => write!(f, "non-finite value in {m}"),
+        }
+    }
+}
+
+impl std::error::Error for NnError {}
+
+/// Returns `Err(NnError::Shape)` unless `got == expected`.
+pub(crate) fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), NnError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(NnError::Shape {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+/// Gradient of a loss w.r.t. one [`Layer`]'s parameters (same shapes as the layer).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LayerGrads {
+    /// dL/dW, `outputs x inputs` row-major like [`Layer::w`].
+    pub w: Vec<f32>,
+    /// dL/db, one entry per output.
+    pub b: Vec<f32>,
+}
+
+/// Gradients (or any per-parameter buffer, e.g. Adam moments) shaped like an [`Mlp`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grads {
+    /// One entry per layer of the network, in order.
+    pub layers: Vec<LayerGrads>,
+}
+
+impl Grads {
+    /// All-zero buffers with the shapes of `net`'s parameters.
+    pub fn zeros_like(net: &Mlp) -> Self {
+        Grads {
+            layers: net
+                .layers
+                .iter()
+                .map(|l| LayerGrads {
+                    w: vec![0.0; l.w.len()],
+                    b: vec![0.0; l.b.len()],
+                })
+                .collect(),
+        }
+    }
+
+    /// Sets every entry to zero (keeps the allocation).
+    pub fn zero(&mut self) {
+        for l in &mut self.layers {
+            l.w.fill(0.0);
+            l.b.fill(0.0);
+        }
+    }
+
+    /// Euclidean norm over all entries, accumulated in f64.
+    pub fn norm(&self) -> f64 {
+        let mut total = 0.0;
+        for l in &self.layers {
+            total += sum_sq(&l.w) + sum_sq(&l.b);
+        }
+        total.sqrt()
+    }
+
+    /// Multiplies every entry by `factor`.
+    pub fn scale(&mut self, factor: f32) {
+        for l in &mut self.layers {
+            l.w.iter_mut()
+                .chain(l.b.iter_mut())
+                .for_each(|x| *x *= factor);
+        }
+    }
+
+    /// Iterates over all entries in layer order (weights then biases of each layer).
+    pub fn iter(&self) -> impl Iterator<Item = f32> + '_ {
+        self.layers
+            .iter()
+            .flat_map(|l| l.w.iter().chain(l.b.iter()).copied())
+    }
+
+    /// Whether the shapes match `net`'s parameters exactly.
+    pub fn matches(&self, net: &Mlp) -> bool {
+        self.layers.len() == net.layers.len()
+            && self
+                .layers
+                .iter()
+                .zip(&net.layers)
+                .all(|(g, l)| g.w.len() == l.w.len() && g.b.len() == l.b.len())
+    }
+}
+
+/// Sum of squares in f64 with 8 independent accumulators: a single running sum is
+/// latency-bound (one dependent add per element), which made this the slowest part of
+/// an optimiser step.
+fn sum_sq(x: &[f32]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = x.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f64::from(v) * f64::from(v);
+        }
+    }
+    let tail: f64 = tail.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Largest index touched by a `rows x cols` matrix with strides `(rs, cs)`, plus one.
+fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
+    if rows == 0 || cols == 0 {
+        0
+    } else {
+        (rows - 1) * rs + (cols - 1) * cs + 1
+    }
+}
+
+/// `C <- alpha * A * B + beta * C` for f32 matrices given as slices with element strides.
+///
+/// Dimensions are `(m, k, n)`; each matrix is `(slice, row stride, col stride)`.
+/// `A` is `m x k` with strides `(rsa, csa)` (element `(i, j)` at `a[i * rsa + j * csa]`),
+/// `B` is `k x n`, `C` is `m x n`. Panics (an internal invariant, not user input) if a
+/// matrix does not fit in its slice or if `C`'s strides could make two elements alias.
+pub(crate) fn gemm(
+    (m, k, n): (usize, usize, usize),
+    alpha: f32,
+    (a, rsa, csa): (&[f32], usize, usize),
+    (b, rsb, csb): (&[f32], usize, usize),
+    beta: f32,
+    (c, rsc, csc): (&mut [f32], usize, usize),
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // These checks are O(1) and guard every pointer the kernel will form, so they stay in
+    // release builds: a wrong stride here would otherwise be silent memory corruption.
+    assert!(extent(m, k, rsa, csa) <= a.len(), "gemm: A out of bounds");
+    assert!(extent(k, n, rsb, csb) <= b.len(), "gemm: B out of bounds");
+    assert!(extent(m, n, rsc, csc) <= c.len(), "gemm: C out of bounds");
+    // Sufficient condition for the (i, j) -> i*rsc + j*csc map to be injective: one stride
+    // steps over a whole row/column of the other. matrixmultiply requires non-aliasing C.
+    assert!(
+        (csc >= 1 && rsc >= n * csc)
+            || (rsc >= 1 && csc >= m * rsc)
+            || (m == 1 && csc >= 1)
+            || (n == 1 && rsc >= 1),
+        "gemm: C strides alias"
+    );
+    let max_stride = isize::MAX as usize;
+    assert!(
+        [rsa, csa, rsb, csb, rsc, csc]
+            .iter()
+            .all(|&s| s <= max_stride),
+        "gemm: stride overflow"
+    );
+    // SAFETY: the asserts above prove that every element (i, j) the kernel reads from A
+    // (i < m, j < k), from B (i < k, j < n) and reads/writes in C (i < m, j < n) lies
+    // inside the corresponding slice, that all strides fit in isize, and that distinct C
+    // elements never share an address. `c` is a unique `&mut` borrow, so it cannot
+    // overlap `a` or `b`. With k == 0 the kernel only scales C by beta.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            alpha,
+            a.as_ptr(),
+            rsa as isize,
+            csa as isize,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            rsc as isize,
+            csc as isize,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gemm;
+
+    fn naive(m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
+        let mut c = vec![0.0f32; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn gemm_matches_naive_row_major_and_transposed() {
+        let (m, k, n) = (5, 7, 3);
+        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+        let want = naive(m, k, n, &a, &b);
+        let mut c = vec![1.0f32; m * n];
+        gemm((m, k, n), 1.0, (&a, k, 1), (&b, n, 1), 0.0, (&mut c, n, 1));
+        for (x, y) in c.iter().zip(&want) {
+            assert!((x - y).abs() < 1e-5);
+        }
+        // B given transposed (n x k row-major) via strides; accumulate with beta = 1.
+        let mut bt = vec![0.0f32; n * k];
+        for p in 0..k {
+            for j in 0..n {
+                bt[j * k + p] = b[p * n + j];
+            }
+        }
+        gemm((m, k, n), 2.0, (&a, k, 1), (&bt, 1, k), 1.0, (&mut c, n, 1));
+        for (x, y) in c.iter().zip(&want) {
+            assert!((x - 3.0 * y).abs() < 1e-4);
+        }
+        // Column-major C output.
+        let mut cc = vec![0.0f32; m * n];
+        gemm((m, k, n), 1.0, (&a, k, 1), (&b, n, 1), 0.0, (&mut cc, 1, m));
+        for i in 0..m {
+            for j in 0..n {
+                assert!((cc[j * m + i] - want[i * n + j]).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "out of bounds")]
+    fn gemm_rejects_short_buffer() {
+        let a = [1.0f32; 5];
+        let b = [1.0f32; 6];
+        let mut c = [0.0f32; 4];
+        gemm((2, 3, 2), 1.0, (&a, 3, 1), (&b, 2, 1), 0.0, (&mut c, 2, 1));
+    }
+}
