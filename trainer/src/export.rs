@@ -2,10 +2,9 @@
 //!
 //! The trainer keeps row-major `outputs x inputs` weights (what its GEMMs want); model files
 //! keep `f32` layers input-major (what policy-core's inference kernel wants). A dueling head is
-//! folded into a plain last layer with policy-core's own fold, so inference never sees it.
+//! folded into a plain last layer (through policy-core's fold), so inference never sees it.
 
 use policy_core::dynamics::Dynamics;
-use policy_core::mlp::fold_dueling;
 use policy_core::model::{
     Algorithm, Architecture, ModelHeader, ModelView, OwnedModel, QuantScales, Quantization,
     TrainingMeta,
@@ -87,38 +86,10 @@ pub fn plain_layers(net: &Mlp) -> Result<Vec<Layer>, ExportError> {
             net.layers.len()
         )));
     }
-    let mut layers = net.layers.clone();
-    if net.head == Head::Dueling {
-        let last = &net.layers[2];
-        let (h, outs) = (last.inputs, last.outputs);
-        if outs < 2 {
-            return Err(ExportError::Shape(
-                "dueling head needs V and advantages".into(),
-            ));
-        }
-        let actions = outs - 1;
-        let mut w_in_major = vec![0.0; h * actions];
-        let mut b = vec![0.0; actions];
-        if !fold_dueling(
-            &last.w[..h],
-            last.b[0],
-            &last.w[h..],
-            &last.b[1..],
-            &mut w_in_major,
-            &mut b,
-        ) {
-            return Err(ExportError::Shape(
-                "dueling head sizes are inconsistent".into(),
-            ));
-        }
-        layers[2] = Layer {
-            w: transpose(&w_in_major, h, actions),
-            b,
-            inputs: h,
-            outputs: actions,
-        };
-    }
-    Ok(layers)
+    Ok(match net.head {
+        Head::Dueling => net.fold_dueling().layers,
+        Head::Plain => net.layers.clone(),
+    })
 }
 
 /// An `f32` model file for `net` trained on inputs normalised by `norm`.

@@ -296,11 +296,11 @@ fn report(acc: &Acc, episodes: usize) -> EvalReport {
     }
 }
 
-/// The greedy policy of a float network over all of its outputs.
+/// The paper's greedy policy of a float network: the best movement action.
 pub fn mlp_policy<'a, const H1: usize, const H2: usize, const O: usize>(
     mlp: &'a F32Mlp<'a, STATE_LEN, H1, H2, O>,
 ) -> impl Fn(&[f32; STATE_LEN]) -> usize + Sync + 'a {
-    move |s| mlp.act(s).action
+    move |s| policy_core::actions::policy_action(&mlp.q_values(s), false)
 }
 
 /// A stateless baseline that picks one of the 8 movement actions uniformly.

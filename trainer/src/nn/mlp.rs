@@ -614,19 +614,26 @@ impl Mlp {
             _ => return self.clone(),
         };
         let (h, a) = (last.inputs, last.outputs - 1);
-        let row = |j: usize| &last.w[j * h..(j + 1) * h];
+        // policy-core owns the fold (export and inference rely on it); it writes the folded
+        // layer input-major, so transpose back to this crate's row-major layout.
+        let mut w_in_major = vec![0.0f32; a * h];
+        let mut b = vec![0.0f32; a];
+        if !policy_core::mlp::fold_dueling(
+            &last.w[..h],
+            last.b[0],
+            &last.w[h..],
+            &last.b[1..],
+            &mut w_in_major,
+            &mut b,
+        ) {
+            return self.clone();
+        }
         let mut w = vec![0.0f32; a * h];
         for c in 0..h {
-            let mean = (1..=a).map(|j| f64::from(row(j)[c])).sum::<f64>() / a as f64;
-            let v = f64::from(row(0)[c]);
             for k in 0..a {
-                w[k * h + c] = (v + f64::from(row(k + 1)[c]) - mean) as f32;
+                w[k * h + c] = w_in_major[c * a + k];
             }
         }
-        let bmean = last.b[1..].iter().map(|&x| f64::from(x)).sum::<f64>() / a as f64;
-        let b = (0..a)
-            .map(|k| (f64::from(last.b[0]) + f64::from(last.b[k + 1]) - bmean) as f32)
-            .collect();
         layers.push(Layer {
             w,
             b,
