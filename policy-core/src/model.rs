@@ -18,16 +18,16 @@
 //! Weight layouts: `f32` layers are input-major little-endian words (see [`crate::mlp`]);
 //! integer layers are output-major with the records described in [`crate::fixed`].
 
-use heapless::Vec as HVec;
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::Dynamics;
 use crate::fixed::{
     FixedError, FixedLayer, FixedMlp, FixedScheme, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES,
 };
 use crate::mlp::{F32Layer, F32Mlp, ShapeError};
-use crate::reward::RewardParams;
-use crate::scene::SceneSpec;
+
+pub use crate::header::{
+    Algorithm, Architecture, ModelHeader, QuantScales, Quantization, TrainingMeta, MAX_INPUTS,
+};
 
 /// First four bytes of every model file.
 pub const MAGIC: [u8; 4] = *b"WDRQ";
@@ -35,8 +35,6 @@ pub const MAGIC: [u8; 4] = *b"WDRQ";
 pub const FORMAT_VERSION: u16 = 1;
 /// File extension of model files.
 pub const EXTENSION: &str = "wdrq";
-/// Most network inputs a model may declare.
-pub const MAX_INPUTS: usize = 32;
 /// Most units a layer may declare (keeps size arithmetic far from overflow).
 pub const MAX_UNITS: usize = 4096;
 /// Bytes of the envelope before the payload.
@@ -49,145 +47,6 @@ const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 /// CRC-32 of a payload, as stored in the envelope.
 pub fn crc32(payload: &[u8]) -> u32 {
     CRC.checksum(payload)
-}
-
-/// Layer widths of the network `inputs -> hidden1 -> hidden2 -> outputs`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Architecture {
-    /// State dimension `n_S`.
-    pub inputs: u16,
-    /// First hidden layer width.
-    pub hidden1: u16,
-    /// Second hidden layer width.
-    pub hidden2: u16,
-    /// Number of Q-values (actions).
-    pub outputs: u16,
-}
-
-impl Architecture {
-    /// The paper's 8 -> 150 -> 150 -> 9 network.
-    pub const PAPER: Self = Self {
-        inputs: 8,
-        hidden1: 150,
-        hidden2: 150,
-        outputs: 9,
-    };
-
-    /// `(inputs, outputs)` of each of the three layers.
-    pub fn layer_dims(&self) -> [(usize, usize); 3] {
-        let [i, h1, h2, o] =
-            [self.inputs, self.hidden1, self.hidden2, self.outputs].map(usize::from);
-        [(i, h1), (h1, h2), (h2, o)]
-    }
-
-    /// Multiply-accumulates per inference.
-    pub fn macs(&self) -> usize {
-        self.layer_dims().iter().map(|(a, b)| a * b).sum()
-    }
-}
-
-/// How the weights are stored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[non_exhaustive]
-pub enum Quantization {
-    /// Little-endian `f32` weights and biases.
-    F32,
-    /// int8 per-channel weights, int8 or int16 activations, `i32` accumulators.
-    Int8 {
-        /// 8 or 16.
-        activation_bits: u8,
-    },
-    /// int16 per-channel weights, int16 activations, `i64` accumulators.
-    Int16,
-}
-
-impl Quantization {
-    /// A short name: `f32`, `i8`, `i8a16` or `i16`.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::F32 => "f32",
-            Self::Int8 {
-                activation_bits: 16,
-            } => "i8a16",
-            Self::Int8 { .. } => "i8",
-            Self::Int16 => "i16",
-        }
-    }
-}
-
-/// Real value of one integer unit at each stage (1.0 everywhere for `f32` models).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct QuantScales {
-    /// First-layer input activations.
-    pub input: f32,
-    /// First hidden layer activations.
-    pub hidden1: f32,
-    /// Second hidden layer activations.
-    pub hidden2: f32,
-    /// Q-values.
-    pub output: f32,
-}
-
-impl QuantScales {
-    /// Scales of a float model.
-    pub const UNIT: Self = Self {
-        input: 1.0,
-        hidden1: 1.0,
-        hidden2: 1.0,
-        output: 1.0,
-    };
-}
-
-/// Which learner produced the weights.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[non_exhaustive]
-pub enum Algorithm {
-    /// Deep Q-learning (the baseline).
-    Dqn,
-    /// Lipschitz-approximated Wasserstein distributionally robust DQN.
-    DrDqn,
-    /// Untrained weights, for fixtures and tests.
-    Placeholder,
-}
-
-/// How the model was trained.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrainingMeta {
-    /// The learner.
-    pub algorithm: Algorithm,
-    /// Wasserstein radius used in the target (0 for DQN).
-    pub epsilon: f32,
-    /// Discount factor.
-    pub gamma: f32,
-    /// RNG seed of the run.
-    pub seed: u64,
-    /// Environment steps trained.
-    pub steps: u64,
-    /// Free-form label, e.g. the Lipschitz method (`naive-position`).
-    pub label: heapless::String<32>,
-}
-
-/// Everything in a model file except the weight blobs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelHeader {
-    /// Layer widths.
-    pub arch: Architecture,
-    /// Weight format.
-    pub quant: Quantization,
-    /// Integer unit sizes.
-    pub scales: QuantScales,
-    /// Input normalisation offsets: `x = (s - offset) * scale`.
-    pub norm_offset: HVec<f32, MAX_INPUTS>,
-    /// Input normalisation scales.
-    pub norm_scale: HVec<f32, MAX_INPUTS>,
-    /// The scene the policy was trained for (geometry of the default scene generator).
-    pub scene: SceneSpec,
-    /// Reward parameters used in training.
-    pub reward: RewardParams,
-    /// Robot dynamics used in training.
-    pub dynamics: Dynamics,
-    /// Training metadata.
-    pub training: TrainingMeta,
 }
 
 /// One layer's byte blobs as stored in the payload.

@@ -136,13 +136,22 @@ impl TrainLog {
         for l in &self.losses {
             let _ = writeln!(losses, "{},{},{}", l.step, l.loss, l.epsilon);
         }
-        let mut syncs = String::from("step,method,l_r,k_max,l_h,epsilon,transport,penalty\n");
+        let actions = self.syncs.first().map_or(0, |s| s.k.len());
+        let mut syncs = String::from("step,method,l_r,k_max,l_h,epsilon,transport,penalty");
+        for a in 0..actions {
+            let _ = write!(syncs, ",k_{a}");
+        }
+        syncs.push('\n');
         for s in &self.syncs {
-            let _ = writeln!(
+            let _ = write!(
                 syncs,
                 "{},{},{},{},{},{},{},{}",
                 s.step, s.method, s.l_r, s.k_max, s.l_h, s.epsilon, s.transport, s.penalty
             );
+            for k in &s.k {
+                let _ = write!(syncs, ",{k}");
+            }
+            syncs.push('\n');
         }
         let mut dr = String::from("step,nominal_mean,terminal_fraction\n");
         for d in &self.dr {
