@@ -24,4 +24,5 @@ pub mod quantize;
 pub mod radius;
 pub mod reward;
 pub mod scene;
+pub mod shapes;
 pub mod state;
