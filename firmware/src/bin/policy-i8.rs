@@ -1,0 +1,195 @@
+//! int8 inference on the golden states: the DSP (`SMLAD`) kernel on cores that have it
+//! (mps2-an386), policy-core's portable integer path otherwise (lm3s6965evb). Both print the
+//! same lines, which must equal the host's portable fixed-point inference bit for bit.
+//!
+//! On DSP cores the image also checks, on the chip, that the DSP kernel equals the portable
+//! path on every golden state and on 512 pseudo-random states, and that its requantisation
+//! and input-quantisation rules equal policy-core's on 100000 random operands each (exit
+//! status 3 otherwise).
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::hprintln;
+use policy_core::actions::policy_action;
+use policy_core::fixed::FixedOutput;
+#[cfg(not(wdrq_dsp))]
+use policy_core::fixed::Int8;
+use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
+use wdrq_firmware::report::Ints;
+use wdrq_firmware::{golden, load, models, status, ARCH};
+
+/// The int8 model, in flash (`.rodata`).
+#[no_mangle]
+static WDRQ_MODEL_I8: [u8; models::I8_LEN] =
+    *include_bytes!(concat!(env!("OUT_DIR"), "/model-i8.wdrq"));
+
+/// Repetitions per state when counting instructions.
+const REPS: u32 = 16;
+
+fn print(name: &str, out: &FixedOutput<9>) {
+    hprintln!(
+        "{} action={} clamps={} q={}",
+        name,
+        policy_action(&out.q, false),
+        out.clamps,
+        Ints(&out.q)
+    );
+}
+
+fn reject(e: policy_core::model::ModelError) -> ! {
+    hprintln!("model rejected: {}", e);
+    board::exit(status::MODEL_REJECTED)
+}
+
+#[entry]
+fn main() -> ! {
+    let paint = StackPaint::paint();
+    let cp = cortex_m::Peripherals::take().unwrap();
+    let counter = InsnCounter::new(cp.SYST);
+    metric("insn_per_tick_x1000", counter.milli_insns_per_tick());
+
+    #[cfg(wdrq_dsp)]
+    let (model, load_stack) = board::stack_probe(|| load::dsp_int8_model(&WDRQ_MODEL_I8));
+    #[cfg(not(wdrq_dsp))]
+    let (model, load_stack) = board::stack_probe(|| load::int_model::<Int8>(&WDRQ_MODEL_I8));
+    let model = model.unwrap_or_else(|e| reject(e));
+    metric("stack_model_load", load_stack);
+
+    hprintln!(
+        "wdrq policy-i8 model={:08x} quant={} arch={} states={}",
+        model.id,
+        model.quant,
+        ARCH,
+        golden::COUNT
+    );
+
+    #[cfg(wdrq_dsp)]
+    {
+        metric("kernel", "smlad");
+        let mut ok = true;
+        for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
+            let out = model.net.q_values(s);
+            if out != model.net.portable().q_values_portable(s) {
+                hprintln!(
+                    "{} MISMATCH between the DSP kernel and the portable path",
+                    name
+                );
+                ok = false;
+            }
+            print(name, &out);
+        }
+        hprintln!("end");
+        let mut rng = board::XorShift(0x2545_f491);
+        let mut same = 0;
+        let mut hidden_clamped = 0;
+        const RANDOM: u32 = 512;
+        for _ in 0..RANDOM {
+            let s = rng.state_q16();
+            let out = model.net.q_values(&s);
+            let reference = model.net.portable().q_values_portable(&s);
+            if out == reference {
+                same += 1;
+            }
+            let mut input_clamps = 0;
+            model.net.portable().quantise_input(&s, &mut input_clamps);
+            if reference.clamps > input_clamps {
+                hidden_clamped += 1;
+            }
+        }
+        metric("selfcheck_dsp_random_identical", same);
+        metric("selfcheck_dsp_random_total", RANDOM);
+        metric("selfcheck_dsp_random_with_layer_clamps", hidden_clamped);
+        let mut rq_same = 0;
+        const RQ: u32 = 100_000;
+        for n in 0..RQ {
+            let v = match n {
+                0 => i32::MIN,
+                1 => i32::MAX,
+                _ => rng.next_u32() as i32 >> (rng.next_u32() % 32),
+            };
+            let m = (rng.next_u32() >> 1).max(1) as i32;
+            let shift = 1 + (n % 62) as u8;
+            let fast = wdrq_firmware::dsp::requantize(v, m, shift);
+            if fast == policy_core::fixed::requantize_i64(i64::from(v), m, shift) {
+                rq_same += 1;
+            }
+        }
+        metric("selfcheck_requant_identical", rq_same);
+        metric("selfcheck_requant_total", RQ);
+        // The i64 input step against policy-core's i128 one, over the whole i32 range.
+        let mut in_same = 0;
+        for n in 0..RQ {
+            let (s, off) = match n {
+                0 => (i32::MIN, i32::MAX),
+                1 => (i32::MAX, i32::MIN),
+                _ => (
+                    rng.next_u32() as i32,
+                    rng.next_u32() as i32 >> (rng.next_u32() % 32),
+                ),
+            };
+            let m = if n < 2 {
+                i32::MAX
+            } else {
+                (rng.next_u32() >> 1).max(1) as i32
+            };
+            let shift = 1 + (n % 62) as u8;
+            let fast = wdrq_firmware::dsp::quantise_one(s, off, m, shift);
+            let reference =
+                policy_core::fixed::requantize_i128(i64::from(s) - i64::from(off), m, shift);
+            if fast == reference {
+                in_same += 1;
+            }
+        }
+        metric("selfcheck_input_identical", in_same);
+        metric("selfcheck_input_total", RQ);
+        ok &= same == RANDOM && rq_same == RQ && in_same == RQ;
+
+        let dsp = counter.over(REPS, &golden::Q16, |s| {
+            core::hint::black_box(model.net.q_values(s));
+        });
+        report_spread("insns", dsp);
+
+        let portable = counter.over(REPS, &golden::Q16, |s| {
+            core::hint::black_box(model.net.portable().q_values_portable(s));
+        });
+        report_spread("insns_portable", portable);
+        let (_, stack) = board::stack_probe(|| {
+            core::hint::black_box(model.net.q_values(core::hint::black_box(&golden::Q16[0])))
+        });
+        metric("stack_inference", stack);
+        let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
+        metric("stack_semihosting_print", print_stack);
+        metric("stack_high_water", paint.high_water());
+        board::exit(if ok {
+            status::OK
+        } else {
+            status::SELF_CHECK_FAILED
+        })
+    }
+
+    #[cfg(not(wdrq_dsp))]
+    {
+        metric("kernel", "portable");
+        for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
+            print(name, &model.net.q_values_portable(s));
+        }
+        hprintln!("end");
+        let spread = counter.over(REPS, &golden::Q16, |s| {
+            core::hint::black_box(model.net.q_values_portable(s));
+        });
+        report_spread("insns", spread);
+        let (_, stack) = board::stack_probe(|| {
+            core::hint::black_box(
+                model
+                    .net
+                    .q_values_portable(core::hint::black_box(&golden::Q16[0])),
+            )
+        });
+        metric("stack_inference", stack);
+        let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
+        metric("stack_semihosting_print", print_stack);
+        metric("stack_high_water", paint.high_water());
+        board::exit(status::OK)
+    }
+}

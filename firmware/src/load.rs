@@ -1,0 +1,95 @@
+//! Boot-time model loading: zero-copy, validated views of blobs that `include_bytes!` put in
+//! flash. Nothing is copied to RAM: the networks borrow the weight bytes in place.
+
+use policy_core::fixed::{FixedMlp, FixedScheme, Int16, Int8};
+use policy_core::mlp::F32Mlp;
+use policy_core::model::{ModelError, ModelView};
+
+/// The float network.
+pub type F32Net = F32Mlp<'static, 8, 150, 150, 9>;
+/// The int8 network.
+pub type Int8Net = FixedMlp<'static, Int8, 8, 150, 150, 9>;
+/// The int16 network.
+pub type Int16Net = FixedMlp<'static, Int16, 8, 150, 150, 9>;
+
+/// A validated network with its model id (payload CRC-32) and quantisation name.
+pub struct Loaded<N> {
+    /// The network.
+    pub net: N,
+    /// Payload CRC-32.
+    pub id: u32,
+    /// `f32`, `i8`, `i8a16` or `i16`.
+    pub quant: &'static str,
+}
+
+/// Validates a float model.
+pub fn f32_model(bytes: &'static [u8]) -> Result<Loaded<F32Net>, ModelError> {
+    let view = ModelView::from_bytes(bytes)?;
+    Ok(Loaded {
+        net: view.f32_mlp()?,
+        id: view.model_id(),
+        quant: view.header().quant.name(),
+    })
+}
+
+/// Validates an integer model.
+pub fn int_model<S: FixedScheme>(
+    bytes: &'static [u8],
+) -> Result<Loaded<FixedMlp<'static, S, 8, 150, 150, 9>>, ModelError> {
+    let view = ModelView::from_bytes(bytes)?;
+    Ok(Loaded {
+        net: view.fixed_mlp()?,
+        id: view.model_id(),
+        quant: view.header().quant.name(),
+    })
+}
+
+/// Validates an int8 model and wraps it for the DSP kernel (same bytes, same checks).
+#[cfg(wdrq_dsp)]
+pub fn dsp_int8_model(
+    bytes: &'static [u8],
+) -> Result<Loaded<crate::dsp::PaperDsp<'static>>, ModelError> {
+    use policy_core::fixed::FixedLayer;
+    use policy_core::model::Quantization;
+
+    let view = ModelView::from_bytes(bytes)?;
+    // The shape and scheme checks with policy-core's own errors.
+    view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
+    let act_bits = match view.header().quant {
+        Quantization::Int8 { activation_bits } => activation_bits,
+        _ => 0,
+    };
+    let body = view.body();
+    let layers = body.layers.map(|l| FixedLayer {
+        weights: l.weights,
+        bias: l.bias,
+        requant: l.requant,
+    });
+    Ok(Loaded {
+        net: crate::dsp::PaperDsp::new(body.input_quant, layers, act_bits)?,
+        id: view.model_id(),
+        quant: view.header().quant.name(),
+    })
+}
+
+/// Validates a float model and wraps it for the register-blocked f32 kernel (same bytes).
+#[cfg(wdrq_fpu)]
+pub fn fast_f32_model(
+    bytes: &'static [u8],
+) -> Result<Loaded<crate::fpu::FastF32<'static>>, ModelError> {
+    let view = ModelView::from_bytes(bytes)?;
+    let portable = view.f32_mlp()?;
+    let l = &view.body().layers;
+    Ok(Loaded {
+        net: crate::fpu::FastF32::new(
+            portable,
+            [
+                (l[0].weights, l[0].bias),
+                (l[1].weights, l[1].bias),
+                (l[2].weights, l[2].bias),
+            ],
+        ),
+        id: view.model_id(),
+        quant: view.header().quant.name(),
+    })
+}
