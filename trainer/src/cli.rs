@@ -86,6 +86,8 @@ pub enum QuantArg {
     I16,
     /// int8 weights, int8 activations.
     I8,
+    /// int8 weights, int16 activations.
+    I8a16,
 }
 
 /// Where training noise samples come from.

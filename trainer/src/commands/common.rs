@@ -119,6 +119,9 @@ pub fn quantise_model(
 ) -> CliResult<(OwnedModel, QuantReport, Vec<[f32; 8]>)> {
     let target = match quant {
         QuantArg::I8 => Target::Int8 { activation_bits: 8 },
+        QuantArg::I8a16 => Target::Int8 {
+            activation_bits: 16,
+        },
         QuantArg::I16 => Target::Int16,
         QuantArg::F32 => return Err("f32 is not a quantised format".into()),
     };

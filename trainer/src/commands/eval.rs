@@ -47,13 +47,22 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
     let wanted = a.quant.unwrap_or(match file_quant {
         Quantization::F32 => QuantArg::F32,
         Quantization::Int16 => QuantArg::I16,
+        Quantization::Int8 {
+            activation_bits: 16,
+        } => QuantArg::I8a16,
         _ => QuantArg::I8,
     });
     let matches_file = matches!(
         (wanted, file_quant),
         (QuantArg::F32, Quantization::F32)
             | (QuantArg::I16, Quantization::Int16)
-            | (QuantArg::I8, Quantization::Int8 { .. })
+            | (QuantArg::I8, Quantization::Int8 { activation_bits: 8 })
+            | (
+                QuantArg::I8a16,
+                Quantization::Int8 {
+                    activation_bits: 16
+                }
+            )
     );
     let bytes = if matches_file {
         file.clone()
@@ -87,6 +96,7 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
         QuantArg::F32 => "f32",
         QuantArg::I16 => "i16",
         QuantArg::I8 => "i8",
+        QuantArg::I8a16 => "i8a16",
     };
     if a.json {
         let out = EvalOutput {

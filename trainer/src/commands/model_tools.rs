@@ -62,7 +62,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         let bytes = model.encode().map_err(|e| e.to_string())?;
         let qview = ModelView::from_bytes(&bytes).map_err(|e| e.to_string())?;
         let clamps: Vec<u32> = match a.quant {
-            QuantArg::I8 => {
+            QuantArg::I8 | QuantArg::I8a16 => {
                 let net = qview
                     .fixed_mlp::<Int8, 8, 150, 150, 9>()
                     .map_err(|e| e.to_string())?;
@@ -83,7 +83,11 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         };
         let report = ExportReport {
             out: a.out.display().to_string(),
-            quant: if a.quant == QuantArg::I8 { "i8" } else { "i16" },
+            quant: match a.quant {
+                QuantArg::I8 => "i8",
+                QuantArg::I8a16 => "i8a16",
+                _ => "i16",
+            },
             bytes: bytes.len(),
             calibration_states: q.calibration_states,
             weight_clamps: q.weight_clamps,
