@@ -30,6 +30,10 @@ pub struct BenchReport {
     pub eval_seconds: f64,
     /// Episodes in the evaluation workload.
     pub eval_episodes: usize,
+    /// Policy steps those episodes took (they end at the first terminal state).
+    pub eval_policy_steps: f64,
+    /// Seconds 1e5 full 50-step episodes (5e6 policy steps) take at the measured rate.
+    pub eval_seconds_full_episodes: f64,
     /// Worker threads available.
     pub threads: usize,
 }
@@ -106,7 +110,7 @@ fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
     Ok((evals / secs, secs / reps as f64 * 1e3))
 }
 
-fn eval_seconds(scale: f64) -> CliResult<(f64, usize)> {
+fn eval_seconds(scale: f64) -> CliResult<(f64, usize, f64)> {
     let net = Mlp::default_arch(Head::Plain, 4);
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
@@ -129,7 +133,7 @@ fn eval_seconds(scale: f64) -> CliResult<(f64, usize)> {
     let episodes = ((100_000.0 * scale) as usize).max(1_000);
     let noise = eval_noise_cov(0.15)?;
     let started = Instant::now();
-    with_policy(&bytes, |policy| {
+    let report = with_policy(&bytes, |policy| {
         evaluate(
             policy,
             episodes,
@@ -141,20 +145,27 @@ fn eval_seconds(scale: f64) -> CliResult<(f64, usize)> {
         )
     })?
     .map_err(|e| e.to_string())?;
-    Ok((started.elapsed().as_secs_f64(), episodes))
+    Ok((
+        started.elapsed().as_secs_f64(),
+        episodes,
+        report.mean_steps * episodes as f64,
+    ))
 }
 
 /// Runs `wdrq bench`.
 pub fn run(a: &BenchArgs) -> CliResult<()> {
     let dqn = in_pool(Some(1), || dqn_steps_per_second(a.scale))??;
     let (dr, dr_ms) = dr_target_throughput(a.scale)?;
-    let (eval, episodes) = eval_seconds(a.scale)?;
+    let (eval, episodes, policy_steps) = eval_seconds(a.scale)?;
+    let full = eval / policy_steps.max(1.0) * 5e6;
     let report = BenchReport {
         dqn_steps_per_second: dqn,
         dr_target_evals_per_second: dr,
         dr_target_ms_per_step: dr_ms,
         eval_seconds: eval,
         eval_episodes: episodes,
+        eval_policy_steps: policy_steps,
+        eval_seconds_full_episodes: full,
         threads: rayon::current_num_threads(),
     };
     if a.json {
@@ -168,7 +179,11 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
             "DR target (N = 1e4, batch 32, {} threads): {dr:.3e} next-state evals/s, {dr_ms:.1} ms a step (target >= 4e6/s)",
             report.threads
         );
-        println!("eval ({episodes} episodes x 50 steps, f32, {} threads): {eval:.2} s (target <= 5 s for 1e5)", report.threads);
+        println!(
+            "eval ({episodes} episodes, {policy_steps:.0} policy steps, f32, {} threads): {eval:.2} s; \
+             1e5 full 50-step episodes at this rate: {full:.2} s (target <= 5 s)",
+            report.threads
+        );
     }
     Ok(())
 }
