@@ -55,13 +55,11 @@ fn model_bytes(t: &Trainer, algo: Algorithm) -> Vec<u8> {
         .unwrap()
 }
 
-fn goal_rate(bytes: &[u8], seed: u64) -> f64 {
-    let view = ModelView::from_bytes(bytes).unwrap();
-    let net = view.f32_mlp::<8, HIDDEN, HIDDEN, 9>().unwrap();
-    let policy = |s: &[f32; 8]| policy_action(&net.q_values(s), false);
+/// Goal rate of `policy` over 400 evaluation episodes on the fixed scene.
+fn goal_rate_of(policy: &(dyn Fn(&[f32; 8]) -> usize + Sync), seed: u64) -> f64 {
     let c = TrainConfig::paper(Algo::Dqn);
     evaluate(
-        &policy,
+        policy,
         400,
         &SceneGenerator::Fixed(Scene::<2>::paper_default()),
         &NoiseSource::Dist(NoiseDist::Gaussian { cov: 0.15 }),
@@ -73,21 +71,15 @@ fn goal_rate(bytes: &[u8], seed: u64) -> f64 {
     .reached
 }
 
+fn goal_rate(bytes: &[u8], seed: u64) -> f64 {
+    let view = ModelView::from_bytes(bytes).unwrap();
+    let net = view.f32_mlp::<8, HIDDEN, HIDDEN, 9>().unwrap();
+    goal_rate_of(&|s: &[f32; 8]| policy_action(&net.q_values(s), false), seed)
+}
+
 fn random_goal_rate(seed: u64) -> f64 {
-    let c = TrainConfig::paper(Algo::Dqn);
     let random = RandomPolicy::new(seed);
-    let policy = |s: &[f32; 8]| random.act(s);
-    evaluate(
-        &policy,
-        400,
-        &SceneGenerator::Fixed(Scene::<2>::paper_default()),
-        &NoiseSource::Dist(NoiseDist::Gaussian { cov: 0.15 }),
-        &c.reward,
-        &c.dynamics,
-        seed,
-    )
-    .unwrap()
-    .reached
+    goal_rate_of(&|s: &[f32; 8]| random.act(s), seed)
 }
 
 #[test]
