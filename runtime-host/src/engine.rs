@@ -1,0 +1,481 @@
+//! Model loading and request evaluation: turns an [`ActionRequest`] into an [`ActionResponse`]
+//! with policy-core's inference, validating every field first so no input can crash the server.
+//!
+//! # Terminal states
+//! The paper's policy takes the null action in terminal states (goal or collision). The server
+//! does not guess: by default a state is non-terminal and the answer is the best of the eight
+//! movement actions. The client either asserts a terminal state with [`FLAG_TERMINAL`], or asks
+//! the server to classify it with [`FLAG_AUTO_TERMINAL`]: the robot position is tested against the
+//! model's training scene (map bounds, goal radius, obstacle shapes) moved to the goal and
+//! obstacle centres carried in the state, with the precedence of `Scene::classify`.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use policy_core::actions::{policy_action, ACTION_VECTORS, NULL_ACTION};
+use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8};
+use policy_core::mlp::F32Mlp;
+use policy_core::model::{ModelError, ModelView, Quantization};
+use policy_core::quantize::{quantize, Target};
+use policy_core::scene::{Disk, Point, SceneSpec};
+
+use crate::wire::{
+    status, ActionRequest, ActionResponse, FLAG_AUTO_TERMINAL, FLAG_TERMINAL, KNOWN_FLAGS,
+    RESP_COLLISION, RESP_GOAL, RESP_TERMINAL, STATE_LEN,
+};
+
+type PaperF32<'a> = F32Mlp<'a, 8, 150, 150, 9>;
+type PaperFixed<'a, S> = FixedMlp<'a, S, 8, 150, 150, 9>;
+
+/// Which inference kernel to serve with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum QuantChoice {
+    /// Whatever the model file holds.
+    #[default]
+    File,
+    /// Float weights.
+    F32,
+    /// int16 weights (an `f32` file is quantised at load time).
+    I16,
+    /// int8 weights (an `f32` file is quantised at load time).
+    I8,
+}
+
+impl std::str::FromStr for QuantChoice {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "file" => Ok(Self::File),
+            "f32" => Ok(Self::F32),
+            "i16" => Ok(Self::I16),
+            "i8" => Ok(Self::I8),
+            other => Err(format!(
+                "unknown quantisation {other:?} (use f32, i16 or i8)"
+            )),
+        }
+    }
+}
+
+impl fmt::Display for QuantChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::File => "file",
+            Self::F32 => "f32",
+            Self::I16 => "i16",
+            Self::I8 => "i8",
+        })
+    }
+}
+
+/// Why a model file cannot be served.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum LoadError {
+    /// The file could not be read.
+    Io {
+        /// The path that failed.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The bytes are not a valid model, or not of the paper's 8-150-150-9 shape.
+    Model(ModelError),
+    /// The requested kernel cannot run this file's weights.
+    QuantMismatch {
+        /// Scheme in the file.
+        file: &'static str,
+        /// Scheme requested.
+        requested: QuantChoice,
+    },
+    /// Quantising the float model at load time failed.
+    Quantize(ModelError),
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
+            Self::Model(e) => write!(f, "invalid model: {e}"),
+            Self::QuantMismatch { file, requested } => write!(
+                f,
+                "model holds {file} weights; --quant {requested} needs an f32 file or a {requested} file"
+            ),
+            Self::Quantize(e) => write!(f, "quantisation at load time failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for LoadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            Self::Model(e) | Self::Quantize(e) => Some(e),
+            Self::QuantMismatch { .. } => None,
+        }
+    }
+}
+
+/// Reads a model file and returns bytes ready for [`Engine::new`] (see [`prepare`]).
+pub fn load_file(path: &Path, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
+    let bytes = std::fs::read(path).map_err(|source| LoadError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    prepare(bytes, choice)
+}
+
+/// Validates model bytes for `choice`, quantising an `f32` model when an integer kernel is asked
+/// for; the returned bytes always build an [`Engine`].
+pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
+    let view = ModelView::from_bytes(&bytes).map_err(LoadError::Model)?;
+    let file = view.header().quant;
+    let target = match (file, choice) {
+        (_, QuantChoice::File)
+        | (Quantization::F32, QuantChoice::F32)
+        | (Quantization::Int16, QuantChoice::I16)
+        | (Quantization::Int8 { .. }, QuantChoice::I8) => None,
+        (Quantization::F32, QuantChoice::I16) => Some(Target::Int16),
+        (Quantization::F32, QuantChoice::I8) => Some(Target::Int8 { activation_bits: 8 }),
+        (file, requested) => {
+            return Err(LoadError::QuantMismatch {
+                file: file.name(),
+                requested,
+            })
+        }
+    };
+    let Some(target) = target else {
+        Engine::new(&bytes)?;
+        return Ok(bytes);
+    };
+    let states = calibration_states(&view.header().scene, 2048);
+    let refs: Vec<&[f32]> = states.iter().map(|s| s.as_slice()).collect();
+    let (owned, _report) = quantize(&view, target, &refs).map_err(LoadError::Quantize)?;
+    let out = owned.encode().map_err(LoadError::Quantize)?;
+    Engine::new(&out)?;
+    Ok(out)
+}
+
+/// Deterministic calibration states: robot positions spread over the map, with the goal and the
+/// obstacles of the training scene.
+fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
+    let mut rng = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut next = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let (lo, hi) = (scene.bounds.lo, scene.bounds.hi);
+    let mut tail = [0.0f32; 6];
+    tail[0] = scene.goal.center.x;
+    tail[1] = scene.goal.center.y;
+    for (k, o) in scene.obstacles.iter().take(2).enumerate() {
+        tail[2 + 2 * k] = o.center().x;
+        tail[3 + 2 * k] = o.center().y;
+    }
+    (0..n)
+        .map(|_| {
+            let mut s = [0.0; STATE_LEN];
+            s[0] = lo.x + (hi.x - lo.x) * next();
+            s[1] = lo.y + (hi.y - lo.y) * next();
+            s[2..].copy_from_slice(&tail);
+            s
+        })
+        .collect()
+}
+
+enum Kernel<'a> {
+    F32(PaperF32<'a>),
+    I8(PaperFixed<'a, Int8>),
+    I16(PaperFixed<'a, Int16>),
+}
+
+/// A ready-to-serve model borrowing its weights from the model bytes.
+pub struct Engine<'a> {
+    view: ModelView<'a>,
+    kernel: Kernel<'a>,
+    output_scale: f32,
+    lo: [f32; STATE_LEN],
+    hi: [f32; STATE_LEN],
+}
+
+impl fmt::Debug for Engine<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Engine")
+            .field("model_id", &self.model_id())
+            .field("quant", &self.quant_name())
+            .finish()
+    }
+}
+
+impl<'a> Engine<'a> {
+    /// Validates the bytes and builds the kernel for the file's own quantisation.
+    pub fn new(bytes: &'a [u8]) -> Result<Self, LoadError> {
+        let view = ModelView::from_bytes(bytes).map_err(LoadError::Model)?;
+        let header = view.header();
+        let kernel = match header.quant {
+            Quantization::F32 => Kernel::F32(view.f32_mlp().map_err(LoadError::Model)?),
+            Quantization::Int16 => Kernel::I16(view.fixed_mlp().map_err(LoadError::Model)?),
+            Quantization::Int8 { .. } => Kernel::I8(view.fixed_mlp().map_err(LoadError::Model)?),
+            other => {
+                return Err(LoadError::QuantMismatch {
+                    file: other.name(),
+                    requested: QuantChoice::File,
+                })
+            }
+        };
+        let output_scale = match header.quant {
+            Quantization::F32 => 1.0,
+            _ => header.scales.output,
+        };
+        // Accept each coordinate within the map box widened by half its size on every side:
+        // room for a robot that stepped off the map, and far inside the Q16.16 range.
+        let (blo, bhi) = (header.scene.bounds.lo, header.scene.bounds.hi);
+        let mut lo = [0.0; STATE_LEN];
+        let mut hi = [0.0; STATE_LEN];
+        for i in 0..STATE_LEN {
+            let (a, b) = if i % 2 == 0 {
+                (blo.x, bhi.x)
+            } else {
+                (blo.y, bhi.y)
+            };
+            let margin = (b - a) * 0.5;
+            lo[i] = a - margin;
+            hi[i] = b + margin;
+        }
+        Ok(Self {
+            view,
+            kernel,
+            output_scale,
+            lo,
+            hi,
+        })
+    }
+
+    /// The model id (payload CRC-32).
+    pub fn model_id(&self) -> u32 {
+        self.view.model_id()
+    }
+
+    /// `f32`, `i8`, `i8a16` or `i16`.
+    pub fn quant_name(&self) -> &'static str {
+        self.view.header().quant.name()
+    }
+
+    /// The validated model view.
+    pub fn view(&self) -> &ModelView<'a> {
+        &self.view
+    }
+
+    /// Inclusive bounds `(lo, hi)` every state coordinate must lie in.
+    pub fn state_range(&self) -> ([f32; STATE_LEN], [f32; STATE_LEN]) {
+        (self.lo, self.hi)
+    }
+
+    /// Answers one request; never panics, whatever the request holds.
+    pub fn evaluate(&self, req: &ActionRequest) -> ActionResponse {
+        let id = self.model_id();
+        if req.flags & !KNOWN_FLAGS != 0 || req.reserved != 0 {
+            return ActionResponse::rejected(req.sequence, status::BAD_FLAGS, id);
+        }
+        let s = &req.state;
+        if s.iter().any(|v| !v.is_finite()) {
+            return ActionResponse::rejected(req.sequence, status::NON_FINITE_STATE, id);
+        }
+        if (0..STATE_LEN).any(|i| s[i] < self.lo[i] || s[i] > self.hi[i]) {
+            return ActionResponse::rejected(req.sequence, status::STATE_OUT_OF_RANGE, id);
+        }
+        let mut flags = 0;
+        let mut terminal = req.flags & FLAG_TERMINAL != 0;
+        if req.flags & FLAG_AUTO_TERMINAL != 0 {
+            match self.classify(s) {
+                Some(Region::Free) => {}
+                Some(Region::Goal) => {
+                    terminal = true;
+                    flags |= RESP_GOAL;
+                }
+                Some(Region::Collision) => {
+                    terminal = true;
+                    flags |= RESP_COLLISION;
+                }
+                None => return ActionResponse::rejected(req.sequence, status::UNSUPPORTED, id),
+            }
+        }
+        if terminal {
+            flags |= RESP_TERMINAL;
+        }
+        let (q, action, clamps) = match &self.kernel {
+            Kernel::F32(net) => {
+                let q = net.q_values(s);
+                (q, policy_action(&q, terminal), 0)
+            }
+            Kernel::I8(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
+            Kernel::I16(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
+        };
+        let action = action.min(NULL_ACTION);
+        ActionResponse {
+            sequence: req.sequence,
+            status: status::OK,
+            action: action as u32,
+            action_vector: ACTION_VECTORS[action],
+            q,
+            model_id: id,
+            flags,
+            clamps,
+        }
+    }
+
+    fn fixed(
+        &self,
+        out: policy_core::fixed::FixedOutput<9>,
+        terminal: bool,
+    ) -> ([f32; 9], usize, u32) {
+        let q = out.q.map(|v| v as f32 * self.output_scale);
+        (q, policy_action(&out.q, terminal), out.clamps)
+    }
+
+    /// Region of the robot position, with the training scene's shapes moved to the centres in
+    /// the state; `None` when the scene does not have exactly two obstacles.
+    pub fn classify(&self, s: &[f32; STATE_LEN]) -> Option<Region> {
+        let scene = &self.view.header().scene;
+        if scene.obstacles.len() != 2 {
+            return None;
+        }
+        let p = Point::new(s[0], s[1]);
+        if !scene.bounds.contains(&p) {
+            return Some(Region::Collision);
+        }
+        for (k, obstacle) in scene.obstacles.iter().enumerate() {
+            // p lies in the obstacle moved by `delta` iff `p - delta` lies in the original.
+            let delta = Point::new(s[4 + 2 * k], s[5 + 2 * k]) - obstacle.center();
+            if obstacle.contains(&(p - delta)) {
+                return Some(Region::Collision);
+            }
+        }
+        let goal = Disk {
+            center: Point::new(s[2], s[3]),
+            radius: scene.goal.radius,
+        };
+        Some(if goal.contains(&p) {
+            Region::Goal
+        } else {
+            Region::Free
+        })
+    }
+}
+
+/// Where the robot is, as the server classifies it for [`FLAG_AUTO_TERMINAL`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Region {
+    /// Not terminal.
+    Free,
+    /// Inside the goal disk.
+    Goal,
+    /// Inside an obstacle or off the map.
+    Collision,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const F32: &[u8] = include_bytes!("../../fixtures/placeholder-f32.wdrq");
+    const I8: &[u8] = include_bytes!("../../fixtures/placeholder-i8.wdrq");
+
+    fn engine(bytes: &[u8]) -> Engine<'_> {
+        match Engine::new(bytes) {
+            Ok(e) => e,
+            Err(e) => panic!("fixture rejected: {e}"),
+        }
+    }
+
+    #[test]
+    fn valid_request_matches_direct_inference() {
+        let e = engine(F32);
+        let state = [1.0, 2.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+        let r = e.evaluate(&ActionRequest::new(7, state));
+        let net = ModelView::from_bytes(F32).and_then(|v| v.f32_mlp::<8, 150, 150, 9>());
+        let q = net.map(|n| n.q_values(&state)).unwrap_or([f32::NAN; 9]);
+        assert_eq!((r.sequence, r.status, r.q), (7, status::OK, q));
+        assert_eq!(r.action as usize, policy_action(&q, false));
+        assert_eq!(r.action_vector, ACTION_VECTORS[r.action as usize]);
+    }
+
+    #[test]
+    fn bad_requests_get_status_codes() {
+        let e = engine(I8);
+        let ok = [0.0; 8];
+        let mut req = ActionRequest::new(1, ok);
+        req.flags = 1 << 7;
+        assert_eq!(e.evaluate(&req).status, status::BAD_FLAGS);
+        req.flags = 0;
+        req.reserved = 1;
+        assert_eq!(e.evaluate(&req).status, status::BAD_FLAGS);
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut s = ok;
+            s[3] = bad;
+            let r = e.evaluate(&ActionRequest::new(2, s));
+            assert_eq!((r.status, r.action), (status::NON_FINITE_STATE, 8));
+        }
+        let mut s = ok;
+        s[6] = 1e9;
+        assert_eq!(
+            e.evaluate(&ActionRequest::new(3, s)).status,
+            status::STATE_OUT_OF_RANGE
+        );
+        s[6] = -20.0; // the paper map [-10, 10] widened by 10 on each side: still accepted
+        assert_eq!(e.evaluate(&ActionRequest::new(3, s)).status, status::OK);
+    }
+
+    #[test]
+    fn terminal_flags_and_classification() {
+        let e = engine(F32);
+        let free = [0.0, 8.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+        let mut req = ActionRequest::new(1, free);
+        req.flags = FLAG_AUTO_TERMINAL;
+        let r = e.evaluate(&req);
+        assert_eq!((r.flags & RESP_TERMINAL, r.action < 8), (0, true));
+        req.flags = FLAG_TERMINAL;
+        assert_eq!(e.evaluate(&req).action, 8);
+        // Robot inside a goal that the state moved to (-8, -8).
+        let goal = [-8.0, -8.5, -8.0, -8.0, -3.5, 0.0, 3.5, 0.0];
+        assert_eq!(e.classify(&goal), Some(Region::Goal));
+        // Robot at (0, 7): free in the training scene, but obstacle 2 was moved onto it.
+        let hit = [0.0, 7.0, 6.0, 5.0, -3.5, 0.0, 0.5, 6.0];
+        assert_eq!(e.classify(&hit), Some(Region::Collision));
+        let mut req = ActionRequest::new(2, hit);
+        req.flags = FLAG_AUTO_TERMINAL;
+        let r = e.evaluate(&req);
+        assert_eq!((r.action, r.flags), (8, RESP_TERMINAL | RESP_COLLISION));
+        assert_eq!(
+            e.classify(&[10.5, 0.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0]),
+            Some(Region::Collision)
+        );
+    }
+
+    #[test]
+    fn quantisation_choices() {
+        assert!(matches!(
+            prepare(I8.to_vec(), QuantChoice::I16),
+            Err(LoadError::QuantMismatch { file: "i8", .. })
+        ));
+        assert!(prepare(I8.to_vec(), QuantChoice::I8).is_ok());
+        let q = prepare(F32.to_vec(), QuantChoice::I8);
+        let q = q.as_deref().map(Engine::new);
+        assert!(matches!(
+            q.as_ref().map(|e| e.as_ref().map(|e| e.quant_name())),
+            Ok(Ok("i8"))
+        ));
+        let mut damaged = F32.to_vec();
+        damaged[100] ^= 1;
+        assert!(matches!(
+            prepare(damaged, QuantChoice::File),
+            Err(LoadError::Model(_))
+        ));
+        assert_eq!("i16".parse(), Ok(QuantChoice::I16));
+        assert!("i4".parse::<QuantChoice>().is_err());
+    }
+}
