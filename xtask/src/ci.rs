@@ -44,11 +44,13 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "bench-check",
-            about: "cargo bench --workspace --exclude xtask --no-run (compile benchmarks only)",
+            about: "cargo bench --workspace --bench '*' --no-run (compile the benchmarks only)",
             run: |ctx| {
                 cargo(
                     &ctx.root,
-                    &["bench", "--workspace", "--exclude", "xtask", "--no-run"],
+                    // Only [[bench]] targets: `--benches` would also rebuild every library and
+                    // binary in release as a bench harness, minutes of CI for nothing.
+                    &["bench", "--workspace", "--bench", "*", "--no-run"],
                 )
             },
         },
