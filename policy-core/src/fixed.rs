@@ -426,23 +426,26 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         x: &[i16; IN],
         clamps: &mut u32,
     ) -> [i16; OUT] {
-        use crate::dot_x86::{dense_i16, dense_i8, requant_hidden_i8};
+        use crate::dot_x86::{dense_i16, dense_i8_hidden, requant_hidden_i16};
         let layer = &self.layers[k];
         let mut out = [0i16; OUT];
         if S::WEIGHT_BYTES == 1 {
-            let mut acc = [0i32; OUT];
             let mut scratch = [0u8; IN];
-            dense_i8(layer.weights, layer.bias, x, &mut scratch, &mut acc);
-            let n = requant_hidden_i8(&acc, layer.requant, self.act_max, &mut out);
+            let n = dense_i8_hidden(
+                layer.weights,
+                layer.bias,
+                layer.requant,
+                self.act_max,
+                x,
+                &mut scratch,
+                &mut out,
+            );
             *clamps = clamps.saturating_add(n);
         } else {
             let mut acc = [0i64; OUT];
             dense_i16(layer.weights, layer.bias, x, &mut acc);
-            let max = self.act_max as i64;
-            for (j, (o, &a)) in out.iter_mut().zip(&acc).enumerate() {
-                let (m, shift) = (read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
-                *o = requant_hidden_wide(a.max(0), m, shift, max, clamps) as i16;
-            }
+            let n = requant_hidden_i16(&acc, layer.requant, self.act_max, &mut out);
+            *clamps = clamps.saturating_add(n);
         }
         out
     }
@@ -512,10 +515,16 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
 /// shift below 64: for `p = v * m >= 0`, `(p + 2^(s-1)) >> s == ((p >> (s-1)) + 1) >> 1`.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[inline(always)]
-fn requant_hidden_wide(v: i64, m: i32, shift: u8, max: i64, clamps: &mut u32) -> i64 {
-    let p = v.max(0) as u128 * m.max(0) as u128;
-    let r = ((p >> (shift.wrapping_sub(1) & 63)) + 1) >> 1;
-    if r > max as u128 {
+pub(crate) fn requant_hidden_wide(v: i64, m: i32, shift: u8, max: i64, clamps: &mut u32) -> i64 {
+    let (v, m, k) = (v.max(0) as u64, m.max(0) as u64, shift.wrapping_sub(1) & 63);
+    // Below 2^32 the product fits in 63 bits, so the common case needs no 128-bit shift.
+    let r = if v >> 32 == 0 {
+        (((v * m) >> k) + 1) >> 1
+    } else {
+        let q = ((v as u128 * m as u128) >> k) + 1;
+        u64::try_from(q >> 1).unwrap_or(u64::MAX)
+    };
+    if r > max as u64 {
         *clamps = clamps.saturating_add(1);
         max
     } else {
@@ -561,10 +570,11 @@ mod tests {
             seed
         };
         for k in 0..200_000 {
-            let v = match k % 4 {
+            let v = match k % 5 {
                 0 => i64::MAX >> (next() % 64),
-                1 => (next() >> (next() % 64)) as i64 & i64::MAX,
-                2 => (next() % 70_000) as i64,
+                1 => (u32::MAX as i64) + (k as i64 % 3) - 1,
+                2 => (next() >> (next() % 64)) as i64 & i64::MAX,
+                3 => (next() % 70_000) as i64,
                 _ => 0,
             };
             let m = match k % 3 {
@@ -578,6 +588,87 @@ mod tests {
                 let got = requant_hidden_wide(v, m, shift, max, &mut c2);
                 assert_eq!((got, c2), (want, c1), "v {v} m {m} shift {shift} max {max}");
             }
+        }
+    }
+
+    /// Random networks whose records make hidden clamps and zeros common: the dispatched path
+    /// (AVX2 kernels on capable hosts) must equal the portable one in q, action and clamps.
+    #[cfg(feature = "std")]
+    #[test]
+    fn dispatched_equals_portable_with_frequent_clamps() {
+        use std::vec::Vec;
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        fn records(next: &mut impl FnMut() -> u64, n: usize, lo: u8, span: u64) -> Vec<u8> {
+            let mut r = Vec::new();
+            for _ in 0..n {
+                r.extend_from_slice(&(((next() >> 34) as i32).max(1)).to_le_bytes());
+                r.push(lo + (next() % span) as u8);
+            }
+            r
+        }
+        let mut input = Vec::new();
+        for _ in 0..8 {
+            input.extend_from_slice(&0i32.to_le_bytes());
+            input.extend_from_slice(&(1i32 << 30).to_le_bytes());
+            input.push(34); // ~ s / 16 in Q16.16 units
+        }
+        for (wbytes, bbytes, act_bits) in [(1usize, 4usize, 8u8), (1, 4, 16), (2, 8, 16)] {
+            let dims = [(8usize, 150usize), (150, 150), (150, 9)];
+            let blobs: Vec<(Vec<u8>, Vec<u8>, Vec<u8>)> = dims
+                .iter()
+                .enumerate()
+                .map(|(k, &(i, o))| {
+                    let w: Vec<u8> = (0..i * o * wbytes).map(|_| next() as u8).collect();
+                    let b: Vec<u8> = (0..o)
+                        .flat_map(|_| {
+                            let v = (next() % 2001) as i64 - 1000;
+                            v.to_le_bytes()[..bbytes].to_vec()
+                        })
+                        .collect();
+                    // Hidden shifts spread around the scale where outputs sit near act_max.
+                    let (lo, span) = match (k, wbytes, act_bits) {
+                        (2, _, _) => (36, 8),
+                        (_, 1, 8) => (30, 10),
+                        (_, 1, _) => (26, 10),
+                        _ => (34, 10),
+                    };
+                    (w, b, records(&mut next, o, lo, span))
+                })
+                .collect();
+            let layers = [0, 1, 2].map(|k| FixedLayer {
+                weights: &blobs[k].0,
+                bias: &blobs[k].1,
+                requant: &blobs[k].2,
+            });
+            let mut total_clamps = 0u32;
+            for _ in 0..300 {
+                let state: [i32; 8] = core::array::from_fn(|_| (next() >> 40) as i32 - (1 << 23));
+                let (fast, slow) = if wbytes == 1 {
+                    let net =
+                        FixedMlp::<Int8, 8, 150, 150, 9>::new(&input, layers, act_bits).unwrap();
+                    (net.q_values(&state), net.q_values_portable(&state))
+                } else {
+                    let net =
+                        FixedMlp::<Int16, 8, 150, 150, 9>::new(&input, layers, act_bits).unwrap();
+                    (net.q_values(&state), net.q_values_portable(&state))
+                };
+                assert_eq!(
+                    fast, slow,
+                    "{wbytes}-byte weights, {act_bits}-bit activations"
+                );
+                total_clamps += slow.clamps;
+            }
+            // The records really do make clamping common (so clamp counting is exercised).
+            assert!(
+                total_clamps > 3000,
+                "{wbytes}/{act_bits}: only {total_clamps} clamps"
+            );
         }
     }
 

@@ -266,11 +266,13 @@ fn dense<K: MulAdd, const IN: usize, const OUT: usize>(
     let mut active_val = [0.0f32; IN];
     let mut n = 0;
     for (i, &xi) in x.iter().enumerate() {
-        if xi != 0.0 {
-            active_idx[n] = i;
-            active_val[n] = xi;
-            n += 1;
+        // Branch-free: always write, advance only past non-zero inputs (n <= i < IN, so the
+        // slots exist). A data-dependent branch here mispredicts about half the time.
+        if let (Some(slot_i), Some(slot_v)) = (active_idx.get_mut(n), active_val.get_mut(n)) {
+            *slot_i = i;
+            *slot_v = xi;
         }
+        n += usize::from(xi != 0.0);
     }
     let (idx, val) = (&active_idx[..n], &active_val[..n]);
     let mut out = [0.0f32; OUT];
