@@ -290,3 +290,13 @@ impl XorShift {
         })
     }
 }
+
+/// Reports the stack one inference needs, what a semihosting print needs, and the whole run's
+/// high-water mark: the `stack_*` metrics `cargo xtask firmware` checks.
+pub fn report_stacks<R>(paint: &StackPaint, infer_once: impl FnOnce() -> R) {
+    let (_, stack) = stack_probe(infer_once);
+    metric("stack_inference", stack);
+    let ((), print_stack) = stack_probe(|| metric("probe", 0));
+    metric("stack_semihosting_print", print_stack);
+    metric("stack_high_water", paint.high_water());
+}

@@ -110,13 +110,9 @@ fn main() -> ! {
         core::hint::black_box(model.net.portable().q_values_portable(s));
     });
     report_spread("insns_portable", portable);
-    let (_, stack) = board::stack_probe(|| {
+    board::report_stacks(&paint, || {
         core::hint::black_box(model.net.q_values(core::hint::black_box(&states[0])))
     });
-    metric("stack_inference", stack);
-    let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
-    metric("stack_semihosting_print", print_stack);
-    metric("stack_high_water", paint.high_water());
     board::exit(if ok {
         status::OK
     } else {

@@ -54,16 +54,12 @@ fn main() -> ! {
         core::hint::black_box(model.net.q_values_portable(s));
     });
     report_spread("insns", spread);
-    let (_, stack) = board::stack_probe(|| {
+    board::report_stacks(&paint, || {
         core::hint::black_box(
             model
                 .net
                 .q_values_portable(core::hint::black_box(&golden::Q16[0])),
         )
     });
-    metric("stack_inference", stack);
-    let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
-    metric("stack_semihosting_print", print_stack);
-    metric("stack_high_water", paint.high_water());
     board::exit(status::OK)
 }

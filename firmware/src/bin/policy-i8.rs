@@ -154,13 +154,9 @@ fn main() -> ! {
             core::hint::black_box(model.net.portable().q_values_portable(s));
         });
         report_spread("insns_portable", portable);
-        let (_, stack) = board::stack_probe(|| {
+        board::report_stacks(&paint, || {
             core::hint::black_box(model.net.q_values(core::hint::black_box(&golden::Q16[0])))
         });
-        metric("stack_inference", stack);
-        let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
-        metric("stack_semihosting_print", print_stack);
-        metric("stack_high_water", paint.high_water());
         board::exit(if ok {
             status::OK
         } else {
@@ -179,17 +175,13 @@ fn main() -> ! {
             core::hint::black_box(model.net.q_values_portable(s));
         });
         report_spread("insns", spread);
-        let (_, stack) = board::stack_probe(|| {
+        board::report_stacks(&paint, || {
             core::hint::black_box(
                 model
                     .net
                     .q_values_portable(core::hint::black_box(&golden::Q16[0])),
             )
         });
-        metric("stack_inference", stack);
-        let ((), print_stack) = board::stack_probe(|| metric("probe", 0));
-        metric("stack_semihosting_print", print_stack);
-        metric("stack_high_water", paint.high_water());
         board::exit(status::OK)
     }
 }
