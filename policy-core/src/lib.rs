@@ -26,3 +26,4 @@ pub mod reward;
 pub mod scene;
 pub mod shapes;
 pub mod state;
+pub mod witness;

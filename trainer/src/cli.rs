@@ -50,6 +50,15 @@ pub enum LipschitzArg {
     LipsdpLayer,
 }
 
+/// The robust Bellman target of DRDQN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DrTargetArg {
+    /// The paper: nominal mean minus the flat penalty eps * L_h.
+    Lipschitz,
+    /// The Wasserstein dual over atoms and collision witnesses (state-dependent).
+    Dual,
+}
+
 /// Sample-set diameter rule for Lemma 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DiameterArg {
@@ -129,6 +138,18 @@ pub struct TrainArgs {
     /// Reward Lipschitz constant in `L_h`.
     #[arg(long, value_enum, default_value_t = RewardLipArg::Paper)]
     pub reward_lipschitz: RewardLipArg,
+    /// Robust target: the paper's Lipschitz penalty or the Wasserstein dual.
+    #[arg(long, value_enum, default_value_t = DrTargetArg::Lipschitz)]
+    pub dr_target: DrTargetArg,
+    /// Dual target: collision-witness depths in units of the reward's delta, comma-separated.
+    #[arg(long, value_name = "D,D,...", value_delimiter = ',', default_values_t = [0.0, 1.0, 2.0])]
+    pub dual_depths: Vec<f32>,
+    /// Dual target: side of an extra square grid of candidates around each next state.
+    #[arg(long, value_name = "G", default_value_t = 0)]
+    pub dual_grid: usize,
+    /// Dual target: spacing of that grid in metres.
+    #[arg(long, value_name = "M", default_value_t = 0.25)]
+    pub dual_grid_spacing: f32,
     /// Training noise samples.
     #[command(flatten)]
     pub noise: NoiseArgs,

@@ -14,7 +14,7 @@ use crate::export::{to_model, ExportMeta};
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::replay::SampleBatch;
-use crate::train::target::{dr_targets, DrContext};
+use crate::train::target::{dr_targets, DrContext, Robust};
 use crate::train::{Algo, NoiseAtoms, TrainConfig, Trainer};
 
 /// The measured figures.
@@ -91,7 +91,10 @@ fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
     let config = TrainConfig::paper(Algo::DrDqn);
     let ctx = DrContext {
         atoms: &atoms,
-        penalty: 0.3,
+        robust: Robust::Lipschitz {
+            penalty: 0.3,
+            l_h: 4.5,
+        },
         gamma: 0.9,
         dynamics: &config.dynamics,
         reward: &config.reward,

@@ -10,13 +10,17 @@ use policy_core::scene::Scene;
 use serde::Serialize;
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
-use crate::cli::{AlgoArg, DiameterArg, LipschitzArg, LossArg, RewardLipArg, TrainArgs};
+use crate::cli::{
+    AlgoArg, DiameterArg, DrTargetArg, LipschitzArg, LossArg, RewardLipArg, TrainArgs,
+};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
 use crate::lipschitz::LipschitzMethod;
 use crate::nn::loss::LossKind;
 use crate::train::checkpoint;
-use crate::train::{Algo, RadiusChoice, RewardLipschitz, TrainConfig, Trainer};
+use crate::train::{
+    Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig, Trainer,
+};
 
 /// Steps of the main job's DRDQN run (about ten minutes on two cores; see the README).
 pub const MAIN_JOB_DRDQN_STEPS: u64 = 60_000;
@@ -81,6 +85,15 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
     c.reward_lipschitz = match a.reward_lipschitz {
         RewardLipArg::Paper => RewardLipschitz::Paper,
         RewardLipArg::Valid => RewardLipschitz::Valid,
+    };
+    c.dr_target = match a.dr_target {
+        DrTargetArg::Lipschitz => DrTarget::Lipschitz,
+        DrTargetArg::Dual => DrTarget::Dual,
+    };
+    c.dual = DualConfig {
+        witness_depths: a.dual_depths.clone(),
+        grid: a.dual_grid,
+        grid_spacing: a.dual_grid_spacing,
     };
     c.dr_samples = a.dr_samples;
     c.noise_atoms = if a.full_samples || a.dr_samples.is_some() {

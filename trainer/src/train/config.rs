@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 use crate::lipschitz::LipschitzMethod;
 use crate::nn::loss::LossKind;
 
+/// Largest side of the dual target's extra candidate grid (its points cost network calls).
+pub const MAX_DUAL_GRID: usize = 15;
+
 /// The learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Algo {
@@ -48,6 +51,49 @@ pub enum RewardLipschitz {
     Paper,
     /// policy-core's bound that also holds at map corners (7.07 for the paper's constants).
     Valid,
+}
+
+/// How the robust Bellman target is formed from the nominal samples (DRDQN).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DrTarget {
+    /// The paper's approximation: nominal mean minus the flat penalty `eps * L_h`.
+    #[default]
+    Lipschitz,
+    /// The Wasserstein dual over a finite candidate set: state-dependent, no flat cost.
+    Dual,
+}
+
+impl DrTarget {
+    /// CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lipschitz => "lipschitz",
+            Self::Dual => "dual",
+        }
+    }
+}
+
+/// The candidate set `Z` of the dual target besides the nominal atoms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DualConfig {
+    /// Collision witnesses per atom, obstacle and border at these depths, in units of the
+    /// reward's tanh slope `delta` (0 = on the surface).
+    pub witness_depths: Vec<f32>,
+    /// Side of an optional square grid of extra candidates around each nominal next state
+    /// (0 = none); they cost one target-network evaluation each.
+    pub grid: usize,
+    /// Spacing of that grid in metres.
+    pub grid_spacing: f32,
+}
+
+impl Default for DualConfig {
+    fn default() -> Self {
+        Self {
+            witness_depths: vec![0.0, 1.0, 2.0],
+            grid: 0,
+            grid_spacing: 0.25,
+        }
+    }
 }
 
 /// Shared and algorithm-specific hyperparameters.
@@ -109,6 +155,12 @@ pub struct TrainConfig {
     pub noise_atoms: Option<usize>,
     /// Episode length (paper: 50).
     pub episode_steps: usize,
+    /// Lipschitz penalty (the paper) or Wasserstein dual (DRDQN).
+    #[serde(default)]
+    pub dr_target: DrTarget,
+    /// Candidate set of the dual target.
+    #[serde(default)]
+    pub dual: DualConfig,
 }
 
 impl TrainConfig {
@@ -144,6 +196,8 @@ impl TrainConfig {
             dr_samples: None,
             noise_atoms: None,
             episode_steps: 50,
+            dr_target: DrTarget::Lipschitz,
+            dual: DualConfig::default(),
         }
     }
 
@@ -194,6 +248,23 @@ impl TrainConfig {
         }
         if self.dr_samples == Some(0) || self.noise_atoms == Some(0) {
             return Err("dr_samples and noise_atoms must be at least 1".into());
+        }
+        if self
+            .dual
+            .witness_depths
+            .iter()
+            .any(|d| !(d.is_finite() && *d >= 0.0))
+        {
+            return Err("dual witness depths must be finite and >= 0".into());
+        }
+        if self.dual.grid > MAX_DUAL_GRID {
+            return Err(format!(
+                "dual grid side must be at most {MAX_DUAL_GRID}, got {}",
+                self.dual.grid
+            ));
+        }
+        if self.dual.grid > 0 {
+            positive("dual grid_spacing", self.dual.grid_spacing as f64)?;
         }
         self.reward.validate().map_err(|e| format!("reward: {e}"))?;
         self.dynamics

@@ -38,6 +38,15 @@ pub struct LipschitzState {
 }
 
 impl LipschitzState {
+    /// The radius of the ball around the atoms: `epsilon + transport`, or 0 at `epsilon = 0`.
+    pub fn radius(&self) -> f64 {
+        if self.epsilon > 0.0 {
+            self.epsilon + self.transport
+        } else {
+            0.0
+        }
+    }
+
     /// Estimates `K_a` of `target` w.r.t. raw positions and assembles the penalty.
     ///
     /// The network sees normalised inputs `x = (s - offset) * scale`, so its Lipschitz
@@ -102,13 +111,17 @@ impl LipschitzState {
             l_h,
             epsilon,
             transport,
-            // At eps = 0 the target is the plain sample average (the paper's eps = 0 row): no
-            // robustness is asked for, so compressing the samples adds no penalty either.
-            penalty: if epsilon > 0.0 {
-                (epsilon + transport) * l_h
-            } else {
-                0.0
-            },
-        })
+            penalty: 0.0,
+        }
+        .with_penalty())
+    }
+
+    /// Sets `penalty = radius * L_h`.
+    ///
+    /// At eps = 0 the target is the plain sample average (the paper's eps = 0 row): no
+    /// robustness is asked for, so compressing the samples adds no penalty either.
+    fn with_penalty(mut self) -> Self {
+        self.penalty = self.radius() * self.l_h;
+        self
     }
 }

@@ -43,6 +43,15 @@ pub struct DrRecord {
     pub nominal_mean: f64,
     /// Fraction of terminal next-state samples.
     pub terminal_fraction: f64,
+    /// Batch mean of nominal expectation minus target.
+    #[serde(default)]
+    pub robust_gap: f64,
+    /// Largest gap in the batch.
+    #[serde(default)]
+    pub robust_gap_max: f64,
+    /// Batch mean of the optimal dual multiplier (`L_h` for the Lipschitz target).
+    #[serde(default)]
+    pub mean_lambda: f64,
 }
 
 /// All curves of one run.
@@ -106,6 +115,9 @@ impl TrainLog {
                 step,
                 nominal_mean: stats.nominal_mean,
                 terminal_fraction: stats.terminal_fraction,
+                robust_gap: stats.robust_gap,
+                robust_gap_max: stats.robust_gap_max,
+                mean_lambda: stats.mean_lambda,
             });
         }
     }
@@ -153,9 +165,20 @@ impl TrainLog {
             }
             syncs.push('\n');
         }
-        let mut dr = String::from("step,nominal_mean,terminal_fraction\n");
+        let mut dr = String::from(
+            "step,nominal_mean,terminal_fraction,robust_gap,robust_gap_max,mean_lambda\n",
+        );
         for d in &self.dr {
-            let _ = writeln!(dr, "{},{},{}", d.step, d.nominal_mean, d.terminal_fraction);
+            let _ = writeln!(
+                dr,
+                "{},{},{},{},{},{}",
+                d.step,
+                d.nominal_mean,
+                d.terminal_fraction,
+                d.robust_gap,
+                d.robust_gap_max,
+                d.mean_lambda
+            );
         }
         vec![
             ("episodes.csv", episodes),

@@ -1,4 +1,4 @@
-//! The training loop: DQN and the Lipschitz-approximated DRDQN of Algorithm 1.
+//! The training loop: DQN and DRDQN (Algorithm 1, with the Lipschitz or the dual target).
 //!
 //! Every random choice derives from the run seed and a counter (the step or the episode
 //! index), so a run is reproducible from its seed and a checkpoint needs no RNG state: resuming
@@ -7,6 +7,7 @@
 pub mod atoms;
 pub mod checkpoint;
 pub mod config;
+pub mod dual;
 pub mod lipschitz_state;
 pub mod log;
 pub mod target;
@@ -27,10 +28,10 @@ use crate::noise::{NoiseSamples, NoiseSource};
 use crate::replay::{ReplayBuffer, ReplayConfig, ReplayMode, SampleBatch, Transition, WeightNorm};
 
 pub use atoms::NoiseAtoms;
-pub use config::{Algo, RadiusChoice, RewardLipschitz, TrainConfig};
+pub use config::{Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig};
 pub use lipschitz_state::LipschitzState;
 pub use log::TrainLog;
-use target::{dqn_targets, dr_targets, DrContext, STATE};
+use target::{dqn_targets, dr_targets, DrContext, Robust, STATE};
 
 const STEP_SALT: u64 = 0x5354_4550_0000_0001;
 const EPISODE_SALT: u64 = 0x4550_4953_0000_0002;
@@ -464,9 +465,20 @@ impl Trainer {
                     }
                     None => &self.atoms,
                 };
+                let lip = &self.state.lipschitz;
+                let robust = match cfg.dr_target {
+                    DrTarget::Lipschitz => Robust::Lipschitz {
+                        penalty: lip.penalty as f32,
+                        l_h: lip.l_h as f32,
+                    },
+                    DrTarget::Dual => Robust::Dual {
+                        radius: lip.radius() as f32,
+                        config: &cfg.dual,
+                    },
+                };
                 let ctx = DrContext {
                     atoms,
-                    penalty: self.state.lipschitz.penalty as f32,
+                    robust,
                     gamma: cfg.gamma,
                     dynamics: &cfg.dynamics,
                     reward: &cfg.reward,

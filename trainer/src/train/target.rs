@@ -1,4 +1,5 @@
-//! Bellman targets: the DQN target and the Lipschitz-approximated DR target of Algorithm 1.
+//! Bellman targets: the DQN target and the DR targets (Algorithm 1's Lipschitz approximation,
+//! and the Wasserstein dual of [`crate::train::dual`]).
 //!
 //! The DR target for a transition `(s, a)` is
 //! `y = sum_i p_i h(s'_i) - eps * L_h`, with `s'_i = (A x + B u_a + w_i, goal, obstacles)`,
@@ -20,6 +21,9 @@ use crate::nn::mlp::{Mlp, TileScratch};
 use crate::nn::NnError;
 use crate::replay::SampleBatch;
 use crate::train::atoms::NoiseAtoms;
+use crate::train::config::DualConfig;
+use crate::train::dual::{Candidate, DualSolution, DualSolver};
+use policy_core::witness::for_each_witness;
 
 /// Width of the network input (two obstacles).
 pub const STATE: usize = 8;
@@ -52,12 +56,31 @@ pub fn scene_from_state(generator: &SceneGenerator, s: &[f32]) -> Scene<2> {
     }
 }
 
+/// How the nominal expectation is made robust.
+#[derive(Debug, Clone, Copy)]
+pub enum Robust<'a> {
+    /// Subtract one scalar `eps * L_h` from every target (the paper's approximation).
+    Lipschitz {
+        /// `eps * L_h`.
+        penalty: f32,
+        /// `L_h`, logged as the multiplier this approximation implies.
+        l_h: f32,
+    },
+    /// The Wasserstein dual over the atoms, their collision witnesses and an optional grid.
+    Dual {
+        /// Radius of the ball around the atoms (the sample radius plus the atoms' transport).
+        radius: f32,
+        /// Candidate set beyond the atoms.
+        config: &'a DualConfig,
+    },
+}
+
 /// Everything the DR target needs besides the batch.
 pub struct DrContext<'a> {
     /// The nominal noise atoms (samples, subsample or k-means compression).
     pub atoms: &'a NoiseAtoms,
-    /// `eps * L_h`, one scalar for every transition (the paper's approximation).
-    pub penalty: f32,
+    /// Flat penalty or dual.
+    pub robust: Robust<'a>,
     /// Discount factor.
     pub gamma: f32,
     /// Robot dynamics.
@@ -77,12 +100,96 @@ pub struct DrStats {
     pub nominal_mean: f64,
     /// Fraction of next-state samples that were terminal.
     pub terminal_fraction: f64,
+    /// Mean of the robust gap, nominal expectation minus target (the flat penalty for the
+    /// Lipschitz target, state-dependent for the dual).
+    pub robust_gap: f64,
+    /// Largest robust gap in the batch.
+    pub robust_gap_max: f64,
+    /// Mean optimal multiplier `lambda*` (for the Lipschitz target: `L_h`).
+    pub mean_lambda: f64,
 }
 
+/// The dual target keeps a K x K atom distance matrix per batch.
+pub const MAX_DUAL_ATOMS: usize = 2048;
+
+/// Per-batch data shared by every transition: atom-to-atom transport costs and the grid.
+struct Shared {
+    /// `K x K` distances between atoms.
+    distances: Vec<f32>,
+    /// Row `i`: the atoms in ascending distance from atom `i`, so candidates arrive sorted.
+    order: Vec<u32>,
+    grid: Vec<[f32; 2]>,
+}
+
+impl Shared {
+    fn new(ctx: &DrContext<'_>) -> Result<Self, NnError> {
+        let Robust::Dual { config, .. } = ctx.robust else {
+            return Ok(Self {
+                distances: Vec::new(),
+                order: Vec::new(),
+                grid: Vec::new(),
+            });
+        };
+        let pts = &ctx.atoms.points;
+        if pts.len() > MAX_DUAL_ATOMS {
+            return Err(NnError::Invalid(format!(
+                "the dual DR target takes at most {MAX_DUAL_ATOMS} noise atoms, got {}; \
+                 compress with --noise-atoms K or subsample with --dr-samples K",
+                pts.len()
+            )));
+        }
+        // Next states share `A x + B u`, so atom-to-atom distances are noise differences.
+        let mut distances = Vec::with_capacity(pts.len() * pts.len());
+        for a in pts {
+            for b in pts {
+                distances.push((a[0] - b[0]).hypot(a[1] - b[1]));
+            }
+        }
+        let k = pts.len();
+        let mut order = Vec::with_capacity(k * k);
+        for row in distances.chunks_exact(k) {
+            let start = order.len();
+            order.extend(0..k as u32);
+            order[start..].sort_unstable_by(|&a, &b| row[a as usize].total_cmp(&row[b as usize]));
+        }
+        let g = config.grid;
+        let half = (g as f32 - 1.0) * 0.5;
+        let grid = (0..g * g)
+            .map(|k| {
+                let (i, j) = ((k / g) as f32, (k % g) as f32);
+                [
+                    (i - half) * config.grid_spacing,
+                    (j - half) * config.grid_spacing,
+                ]
+            })
+            .collect();
+        Ok(Self {
+            distances,
+            order,
+            grid,
+        })
+    }
+}
+
+#[derive(Default)]
 struct Scratch {
     x: Vec<f32>,
     maxq: Vec<f32>,
     tiles: TileScratch,
+    /// `h` of every evaluated point: atoms first, then grid points.
+    h: Vec<f64>,
+    candidates: Vec<Candidate>,
+    witnesses: Vec<Candidate>,
+    depths: Vec<f32>,
+    solver: DualSolver,
+}
+
+/// What one transition's target came to.
+struct TransitionTarget {
+    y: f32,
+    nominal: f64,
+    terminals: usize,
+    lambda: f64,
 }
 
 /// DR targets `y_j` for every transition of `batch` into `out`.
@@ -98,48 +205,48 @@ pub fn dr_targets(
             "target buffer length differs from batch".into(),
         ));
     }
-    let results: Vec<Result<(f32, f64, usize), NnError>> = (0..n)
+    let shared = Shared::new(ctx)?;
+    let results: Vec<Result<TransitionTarget, NnError>> = (0..n)
         .into_par_iter()
-        .map_init(
-            || Scratch {
-                x: Vec::with_capacity(TILE * STATE),
-                maxq: Vec::with_capacity(TILE),
-                tiles: TileScratch::new(),
-            },
-            |scratch, j| transition_target(target, batch, ctx, j, scratch),
-        )
+        .map_init(Scratch::default, |scratch, j| {
+            transition_target(target, batch, ctx, &shared, j, scratch)
+        })
         .collect();
     let mut stats = DrStats::default();
     let mut terminal = 0usize;
     for (o, r) in out.iter_mut().zip(results) {
-        let (y, nominal, term) = r?;
-        *o = y;
-        stats.nominal_mean += nominal;
-        terminal += term;
+        let t = r?;
+        *o = t.y;
+        let gap = t.nominal - t.y as f64;
+        stats.nominal_mean += t.nominal;
+        stats.robust_gap += gap;
+        stats.robust_gap_max = stats.robust_gap_max.max(gap);
+        stats.mean_lambda += t.lambda;
+        terminal += t.terminals;
     }
-    stats.nominal_mean /= n.max(1) as f64;
+    let count = n.max(1) as f64;
+    stats.nominal_mean /= count;
+    stats.robust_gap /= count;
+    stats.mean_lambda /= count;
     stats.terminal_fraction = terminal as f64 / (n * ctx.atoms.points.len()).max(1) as f64;
     Ok(stats)
 }
 
-fn transition_target(
+/// Evaluates `h` at `mean_next + offset` for every offset, appending to `scratch.h`.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_h(
     target: &Mlp,
-    batch: &SampleBatch,
     ctx: &DrContext<'_>,
-    j: usize,
+    scene: &Scene<2>,
+    state: &[f32],
+    mean_next: &Point,
+    offsets: &[[f32; 2]],
     scratch: &mut Scratch,
-) -> Result<(f32, f64, usize), NnError> {
-    let state = &batch.states[j * STATE..(j + 1) * STATE];
-    let pos = Point::new(batch.positions[2 * j], batch.positions[2 * j + 1]);
-    let u = action_vector(batch.actions[j] as usize).unwrap_or_else(|| Point::new(0.0, 0.0));
-    let mean_next = ctx.dynamics.a * pos + ctx.dynamics.b * u;
-    let scene = scene_from_state(ctx.generator, state);
+) -> Result<usize, NnError> {
     let mut rest = [0.0f32; STATE];
     rest.copy_from_slice(state);
-    let mut expectation = 0.0f64;
     let mut terminals = 0usize;
-    let atoms = ctx.atoms;
-    for (pts, ws) in atoms.points.chunks(TILE).zip(atoms.weights.chunks(TILE)) {
+    for pts in offsets.chunks(TILE) {
         let rows = pts.len();
         scratch.x.clear();
         for w in pts {
@@ -155,23 +262,163 @@ fn transition_target(
             &mut scratch.maxq,
             &mut scratch.tiles,
         )?;
-        for ((w, &p), &q) in pts.iter().zip(ws).zip(&scratch.maxq) {
+        for (w, &q) in pts.iter().zip(&scratch.maxq) {
             let z = Point::new(mean_next.x + w[0], mean_next.y + w[1]);
-            let r = smooth(&scene, ctx.reward, &z);
+            let r = smooth(scene, ctx.reward, &z);
             let h = if scene.is_terminal(&z) {
                 terminals += 1;
                 r
             } else {
                 r + ctx.gamma * q
             };
-            expectation += p as f64 * h as f64;
+            scratch.h.push(h as f64);
         }
     }
-    Ok((
-        (expectation - ctx.penalty as f64) as f32,
-        expectation,
+    Ok(terminals)
+}
+
+fn transition_target(
+    target: &Mlp,
+    batch: &SampleBatch,
+    ctx: &DrContext<'_>,
+    shared: &Shared,
+    j: usize,
+    scratch: &mut Scratch,
+) -> Result<TransitionTarget, NnError> {
+    let state = &batch.states[j * STATE..(j + 1) * STATE];
+    let pos = Point::new(batch.positions[2 * j], batch.positions[2 * j + 1]);
+    let u = action_vector(batch.actions[j] as usize).unwrap_or_else(|| Point::new(0.0, 0.0));
+    let mean_next = ctx.dynamics.a * pos + ctx.dynamics.b * u;
+    let scene = scene_from_state(ctx.generator, state);
+    let atoms = ctx.atoms;
+    scratch.h.clear();
+    let terminals = evaluate_h(
+        target,
+        ctx,
+        &scene,
+        state,
+        &mean_next,
+        &atoms.points,
+        scratch,
+    )?;
+    let nominal: f64 = atoms
+        .weights
+        .iter()
+        .zip(&scratch.h)
+        .map(|(&p, &h)| p as f64 * h)
+        .sum();
+    let (y, lambda) = match ctx.robust {
+        Robust::Lipschitz { penalty, l_h } => (nominal - penalty as f64, l_h as f64),
+        Robust::Dual { radius, config } => {
+            evaluate_h(
+                target,
+                ctx,
+                &scene,
+                state,
+                &mean_next,
+                &shared.grid,
+                scratch,
+            )?;
+            let sol = dual_target(ctx, shared, &scene, &mean_next, radius, config, scratch);
+            (sol.value, sol.lambda)
+        }
+    };
+    Ok(TransitionTarget {
+        y: y as f32,
+        nominal,
         terminals,
-    ))
+        lambda,
+    })
+}
+
+/// The dual value over atoms, grid points and collision witnesses of one transition.
+fn dual_target(
+    ctx: &DrContext<'_>,
+    shared: &Shared,
+    scene: &Scene<2>,
+    mean_next: &Point,
+    radius: f32,
+    config: &DualConfig,
+    scratch: &mut Scratch,
+) -> DualSolution {
+    let atoms = ctx.atoms;
+    let k = atoms.points.len();
+    let (atom_h, grid_h) = scratch.h.split_at(k);
+    scratch.depths.clear();
+    scratch
+        .depths
+        .extend(config.witness_depths.iter().map(|d| d * ctx.reward.delta));
+    scratch.solver.clear();
+    for (i, (w, &p)) in atoms.points.iter().zip(&atoms.weights).enumerate() {
+        let own = atom_h[i];
+        let s = Point::new(mean_next.x + w[0], mean_next.y + w[1]);
+        // Only points worth less than the atom's own can ever be the adversary's choice.
+        let row = &shared.distances[i * k..(i + 1) * k];
+        let sorted_atoms = &mut scratch.candidates;
+        sorted_atoms.clear();
+        sorted_atoms.extend(
+            shared.order[i * k..(i + 1) * k]
+                .iter()
+                .map(|&m| m as usize)
+                .filter(|&m| atom_h[m] < own)
+                .map(|m| Candidate {
+                    cost: row[m] as f64,
+                    value: atom_h[m],
+                }),
+        );
+        let extra = &mut scratch.witnesses;
+        extra.clear();
+        for (g, &h) in shared.grid.iter().zip(grid_h) {
+            if h < own {
+                let z = Point::new(mean_next.x + g[0], mean_next.y + g[1]);
+                extra.push(Candidate {
+                    cost: (z - s).norm() as f64,
+                    value: h,
+                });
+            }
+        }
+        for_each_witness(scene, &s, &scratch.depths, |z| {
+            // A witness is a collision, so h is its reward alone.
+            let h = smooth(scene, ctx.reward, &z) as f64;
+            if h < own {
+                extra.push(Candidate {
+                    cost: (z - s).norm() as f64,
+                    value: h,
+                });
+            }
+        });
+        extra.sort_unstable_by(|a, b| a.cost.total_cmp(&b.cost));
+        scratch
+            .solver
+            .add_atom(p as f64, own, merge_by_cost(sorted_atoms, extra));
+    }
+    scratch.solver.solve(radius as f64)
+}
+
+/// Two cost-sorted candidate lists as one sorted stream.
+fn merge_by_cost<'a>(
+    a: &'a [Candidate],
+    b: &'a [Candidate],
+) -> impl Iterator<Item = Candidate> + 'a {
+    let (mut i, mut j) = (0, 0);
+    core::iter::from_fn(move || {
+        let next = match (a.get(i), b.get(j)) {
+            (Some(x), Some(y)) if x.cost <= y.cost => {
+                i += 1;
+                *x
+            }
+            (Some(_), Some(y)) | (None, Some(y)) => {
+                j += 1;
+                *y
+            }
+            (Some(x), None) => {
+                i += 1;
+                *x
+            }
+            (None, None) => return None,
+        };
+        Some(next)
+    })
 }
 
 /// DQN targets `r + gamma * Q_target(s', a*)` (0 future value for terminal `s'`).
@@ -241,7 +488,10 @@ mod tests {
         }
         let ctx = DrContext {
             atoms: &atoms,
-            penalty: 0.25,
+            robust: Robust::Lipschitz {
+                penalty: 0.25,
+                l_h: 1.0,
+            },
             gamma: 0.9,
             dynamics: &dynamics,
             reward: &reward,
