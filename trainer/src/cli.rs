@@ -28,6 +28,57 @@ pub enum Command {
     Lipschitz(LipschitzArgs),
     /// Measure training, DR-target and evaluation throughput.
     Bench(BenchArgs),
+    /// The paper's study: train its models, evaluate them, write tables, figures, results.json.
+    Reproduce(ReproduceArgs),
+    /// Generate the results page (docs/RESULTS.md) from a study's results.json.
+    Report(ReportArgs),
+}
+
+/// Study size of `wdrq reproduce`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PresetArg {
+    /// Seconds; for the test suite (numbers meaningless).
+    Tiny,
+    /// Under 10 minutes on 2 cores.
+    Quick,
+    /// The main job's budget for every model, 1e5 evaluation episodes.
+    Medium,
+    /// The paper's step counts and full N = 1e4 samples (many hours).
+    Paper,
+}
+
+/// `wdrq reproduce`.
+#[derive(Debug, Clone, Args)]
+pub struct ReproduceArgs {
+    /// Study size.
+    #[arg(long, value_enum, default_value_t = PresetArg::Quick)]
+    pub preset: PresetArg,
+    /// Output directory (models, curves, figures, results.json, tables.md).
+    #[arg(long, default_value = "wdrq-study")]
+    pub out: PathBuf,
+    /// Extra evaluation noise: a CSV/JSON file of samples (repeatable).
+    #[arg(long, value_name = "FILE")]
+    pub eval_noise_file: Vec<PathBuf>,
+    /// Training seed of every model.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Skip the value-iteration oracle.
+    #[arg(long)]
+    pub no_oracle: bool,
+}
+
+/// `wdrq report`.
+#[derive(Debug, Clone, Args)]
+pub struct ReportArgs {
+    /// A study's results.json.
+    #[arg(long)]
+    pub results: PathBuf,
+    /// The page to write; figures are copied to `results-figures/` beside it.
+    #[arg(long, default_value = "docs/RESULTS.md")]
+    pub out: PathBuf,
 }
 
 /// Learner choice.

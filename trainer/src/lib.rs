@@ -11,5 +11,6 @@ pub mod lipschitz;
 pub mod nn;
 pub mod noise;
 pub mod replay;
+pub mod reproduce;
 pub mod scene_file;
 pub mod train;

@@ -4,6 +4,8 @@ pub mod bench;
 pub mod common;
 pub mod eval;
 pub mod model_tools;
+pub mod reproduce;
+mod reproduce_extras;
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -17,5 +19,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Inspect(a) => model_tools::inspect(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
+        Command::Reproduce(a) => reproduce::run(a),
+        Command::Report(a) => reproduce::report(a),
     }
 }

@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::model::Algorithm;
 use policy_core::radius::DiameterRule;
 use policy_core::scene::Scene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
 use crate::cli::{
@@ -18,6 +18,7 @@ use crate::export::{to_model, ExportMeta};
 use crate::lipschitz::LipschitzMethod;
 use crate::nn::loss::LossKind;
 use crate::train::checkpoint;
+use crate::train::TrainLog;
 use crate::train::{
     Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig, Trainer,
 };
@@ -29,13 +30,13 @@ pub const MAIN_JOB_DQN_STEPS: u64 = 300_000;
 /// Noise atoms the main job compresses the 1e4 samples into.
 pub const MAIN_JOB_ATOMS: usize = 64;
 
-/// What `wdrq train` reports at the end.
-#[derive(Debug, Serialize)]
+/// What `wdrq train` reports at the end (and writes next to the model as JSON).
+#[derive(Debug, Serialize, Deserialize)]
 pub struct TrainSummary {
     /// Model written.
     pub model: PathBuf,
     /// Learner.
-    pub algo: &'static str,
+    pub algo: String,
     /// Steps trained.
     pub steps: u64,
     /// Wall time of training in seconds.
@@ -52,6 +53,9 @@ pub struct TrainSummary {
     pub eval: Option<EvalReport>,
     /// The full configuration.
     pub config: TrainConfig,
+    /// The training curves (episode windows, losses, Lipschitz syncs, DR diagnostics).
+    #[serde(default)]
+    pub log: TrainLog,
 }
 
 /// Builds the configuration from flags on top of the paper's defaults.
@@ -258,7 +262,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     };
     let summary = TrainSummary {
         model: a.out.clone(),
-        algo: config.algo.name(),
+        algo: config.algo.name().into(),
         steps: state.step,
         train_seconds,
         epsilon: trainer.epsilon(),
@@ -267,6 +271,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         recent_train_goal_rate: state.log.recent_goal_rate(10),
         eval,
         config: config.clone(),
+        log: state.log.clone(),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
     write_atomic(&a.out.with_extension("json"), json.as_bytes())?;

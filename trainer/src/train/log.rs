@@ -28,10 +28,16 @@ pub struct EpisodeWindow {
 pub struct LossRecord {
     /// Step.
     pub step: u64,
-    /// Mean loss (NaN before learning starts).
+    /// Mean loss (NaN before learning starts; JSON writes it as null).
+    #[serde(deserialize_with = "null_as_nan")]
     pub loss: f64,
     /// Exploration rate.
     pub epsilon: f32,
+}
+
+/// Reads a JSON null (how serde_json writes NaN) back as NaN.
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// DR target diagnostics, sampled every [`WINDOW`] steps.

@@ -1,0 +1,323 @@
+//! `wdrq reproduce` and `wdrq report`: the paper's study in one command, and its results page.
+
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use clap::Parser;
+use policy_core::model::ModelView;
+
+use super::common::{in_pool, read_model, with_policy, CliResult};
+use super::train::{write_atomic, TrainSummary};
+use crate::cli::{Cli, Command, PresetArg, ReportArgs, ReproduceArgs};
+use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
+use crate::reproduce::render::{gaussian_label, results_md, tables_md};
+use crate::reproduce::{
+    EvalNoise, EvalRow, Machine, ModelResult, ModelSpec, Preset, PresetSpec, Results,
+};
+use crate::train::log::WINDOW;
+
+impl From<PresetArg> for Preset {
+    fn from(p: PresetArg) -> Self {
+        match p {
+            PresetArg::Tiny => Self::Tiny,
+            PresetArg::Quick => Self::Quick,
+            PresetArg::Medium => Self::Medium,
+            PresetArg::Paper => Self::Paper,
+        }
+    }
+}
+
+fn shell_words(words: &[String]) -> String {
+    words
+        .iter()
+        .map(|w| {
+            if w.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./:,=".contains(c))
+            {
+                w.clone()
+            } else {
+                format!("'{}'", w.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The `wdrq train` argument vector for one model of the study.
+fn train_argv(m: &ModelSpec, model_path: &Path, a: &ReproduceArgs) -> Vec<String> {
+    let mut argv = vec!["wdrq".to_string(), "train".to_string()];
+    argv.extend(m.train_flags.iter().cloned());
+    argv.extend(
+        [
+            "--seed",
+            &a.seed.to_string(),
+            "--out",
+            &model_path.display().to_string(),
+            "--eval-episodes",
+            "0",
+            "--checkpoint-minutes",
+            "1",
+            "--quiet",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
+    );
+    if let Some(t) = a.threads {
+        argv.extend(["--threads".to_string(), t.to_string()]);
+    }
+    argv
+}
+
+/// Trains one model unless a finished model and its summary are already there.
+fn train_model(
+    m: &ModelSpec,
+    dir: &Path,
+    a: &ReproduceArgs,
+) -> CliResult<(TrainSummary, String, PathBuf)> {
+    let model_path = dir.join("models").join(format!("{}.wdrq", m.id));
+    let summary_path = model_path.with_extension("json");
+    let argv = train_argv(m, &model_path, a);
+    let command = shell_words(&argv);
+    if !(model_path.exists() && summary_path.exists()) {
+        eprintln!("reproduce: training {} ({command})", m.id);
+        let mut resumable = argv.clone();
+        resumable.push("--resume".into());
+        let cli = Cli::try_parse_from(&resumable).map_err(|e| format!("{}: {e}", m.id))?;
+        let Command::Train(args) = &cli.command else {
+            return Err(format!("{}: not a train command", m.id));
+        };
+        super::train::run(args)?;
+    } else {
+        eprintln!("reproduce: {} already trained, reusing it", m.id);
+    }
+    let text = std::fs::read_to_string(&summary_path)
+        .map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    let summary: TrainSummary =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    Ok((summary, command, model_path))
+}
+
+fn noise_source(n: &EvalNoise) -> CliResult<NoiseSource> {
+    if n.is_file {
+        let s = NoiseSamples::load(Path::new(&n.spec)).map_err(|e| e.to_string())?;
+        return Ok(NoiseSource::Samples(s));
+    }
+    let dist: NoiseDist = n
+        .spec
+        .parse()
+        .map_err(|e| format!("noise {:?}: {e}", n.spec))?;
+    dist.validate().map_err(|e| e.to_string())?;
+    Ok(NoiseSource::Dist(dist))
+}
+
+/// Every evaluation column: the paper's Gaussian covariances, then the robustness settings.
+fn columns(spec: &PresetSpec) -> Vec<EvalNoise> {
+    let mut cols: Vec<EvalNoise> = spec
+        .paper_covs
+        .iter()
+        .map(|&c| EvalNoise {
+            label: gaussian_label(c),
+            spec: if c == 0.0 {
+                "zero".into()
+            } else {
+                format!("gaussian:{c}")
+            },
+            is_file: false,
+        })
+        .collect();
+    cols.extend(spec.robustness.iter().cloned());
+    cols
+}
+
+fn evaluate_model(
+    bytes: &[u8],
+    spec: &PresetSpec,
+    threads: Option<usize>,
+) -> CliResult<Vec<EvalRow>> {
+    let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
+    let header = view.header().clone();
+    let mut rows: Vec<EvalRow> = Vec::new();
+    for col in columns(spec) {
+        // Equal specs (Sigma 0.15 and "Gaussian 0.15") are the same episodes: run them once.
+        let report: EvalReport = match rows.iter().find(|r| r.spec == col.spec) {
+            Some(r) => r.report.clone(),
+            None => {
+                let noise = noise_source(&col)?;
+                with_policy(bytes, |policy| {
+                    in_pool(threads, || {
+                        evaluate(
+                            policy,
+                            spec.eval_episodes,
+                            &SceneGenerator::Authors,
+                            &noise,
+                            &header.reward,
+                            &header.dynamics,
+                            spec.eval_seed,
+                        )
+                    })
+                })??
+                .map_err(|e| e.to_string())?
+            }
+        };
+        rows.push(EvalRow {
+            noise: col.label.clone(),
+            spec: col.spec.clone(),
+            report,
+        });
+    }
+    Ok(rows)
+}
+
+/// Mean of `f` over the DR records of the last quarter of training.
+fn late_mean(s: &TrainSummary, f: impl Fn(&crate::train::log::DrRecord) -> f64) -> Option<f64> {
+    let from = s.steps * 3 / 4;
+    let late: Vec<f64> = s
+        .log
+        .dr
+        .iter()
+        .filter(|d| d.step >= from.min(s.steps.saturating_sub(WINDOW)))
+        .map(f)
+        .collect();
+    (!late.is_empty()).then(|| late.iter().sum::<f64>() / late.len() as f64)
+}
+
+fn model_result(
+    m: &ModelSpec,
+    s: &TrainSummary,
+    command: String,
+    model_file: String,
+    evals: Vec<EvalRow>,
+) -> ModelResult {
+    let dr = s.algo == "drdqn";
+    let c = &s.config;
+    ModelResult {
+        id: m.id.clone(),
+        label: m.label.clone(),
+        paper_row: m.paper_row.clone(),
+        train_command: command,
+        algo: s.algo.clone(),
+        dr_target: dr.then(|| c.dr_target.name().to_string()),
+        lipschitz_method: dr.then(|| c.lipschitz.to_string()),
+        radius_rule: dr.then(|| match c.radius {
+            crate::train::RadiusChoice::Given(e) => format!("given {e}"),
+            crate::train::RadiusChoice::Beta { beta, rule } => format!("beta {beta} ({rule:?})"),
+        }),
+        epsilon: s.epsilon as f64,
+        final_l_h: s.final_l_h,
+        final_penalty: s.final_penalty,
+        late_robust_gap: if dr {
+            late_mean(s, |d| d.robust_gap)
+        } else {
+            None
+        },
+        late_lambda: if dr {
+            late_mean(s, |d| d.mean_lambda)
+        } else {
+            None
+        },
+        steps: s.steps,
+        train_seconds: s.train_seconds,
+        model_file,
+        evals,
+    }
+}
+
+/// Runs `wdrq reproduce`.
+pub fn run(a: &ReproduceArgs) -> CliResult<()> {
+    let started = Instant::now();
+    let mut spec = PresetSpec::of(a.preset.into());
+    for f in &a.eval_noise_file {
+        NoiseSamples::load(f).map_err(|e| e.to_string())?;
+        spec.robustness.push(EvalNoise {
+            label: format!("file {}", f.display()),
+            spec: f.display().to_string(),
+            is_file: true,
+        });
+    }
+    let dir = &a.out;
+    for sub in ["models", "figures"] {
+        let d = dir.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let mut models = Vec::new();
+    let mut train_total = 0.0;
+    for m in &spec.models {
+        let (summary, command, path) = train_model(m, dir, a)?;
+        train_total += summary.train_seconds;
+        let bytes = read_model(&path)?;
+        eprintln!("reproduce: evaluating {}", m.id);
+        let evals = evaluate_model(&bytes, &spec, a.threads)?;
+        let rel = format!("models/{}.wdrq", m.id);
+        models.push(model_result(m, &summary, command, rel, evals));
+    }
+    let oracle = if a.no_oracle {
+        None
+    } else {
+        Some(super::reproduce_extras::oracle(
+            &spec, &models, dir, a.threads,
+        )?)
+    };
+    let figures = super::reproduce_extras::figures(&spec, &models, dir)?;
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let command = shell_words(&std::env::args().collect::<Vec<_>>());
+    let results = Results {
+        spec,
+        command,
+        finished_utc: crate::reproduce::results::utc_string(now),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        train_seconds_total: train_total,
+        machine: Machine::this(),
+        models,
+        oracle,
+        figures,
+    };
+    let json = serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?;
+    write_atomic(&dir.join("results.json"), json.as_bytes())?;
+    write_atomic(&dir.join("tables.md"), tables_md(&results).as_bytes())?;
+    println!(
+        "reproduce: wrote {} and {} in {:.0} s",
+        dir.join("results.json").display(),
+        dir.join("tables.md").display(),
+        results.wall_seconds
+    );
+    Ok(())
+}
+
+/// Runs `wdrq report`: `docs/RESULTS.md` (or `--out`) from a `results.json`, with its figures
+/// copied next to the page.
+pub fn report(a: &ReportArgs) -> CliResult<()> {
+    let text =
+        std::fs::read_to_string(&a.results).map_err(|e| format!("{}: {e}", a.results.display()))?;
+    let results: Results =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", a.results.display()))?;
+    let study_dir = a.results.parent().unwrap_or(Path::new("."));
+    let out_dir = a
+        .out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let fig_dir_name = "results-figures";
+    let fig_dir = out_dir.join(fig_dir_name);
+    std::fs::create_dir_all(&fig_dir).map_err(|e| format!("{}: {e}", fig_dir.display()))?;
+    let mut copied = results.clone();
+    copied.figures.clear();
+    for f in &results.figures {
+        let from = study_dir.join(f);
+        let name = Path::new(f).file_name().ok_or_else(|| {
+            format!(
+                "{}: figure path {f:?} has no file name",
+                a.results.display()
+            )
+        })?;
+        let to = fig_dir.join(name);
+        std::fs::copy(&from, &to).map_err(|e| format!("{}: {e}", from.display()))?;
+        copied.figures.push(name.to_string_lossy().into_owned());
+    }
+    let page = results_md(&copied, &format!("{fig_dir_name}/"));
+    write_atomic(&a.out, page.as_bytes())?;
+    println!("report: wrote {}", a.out.display());
+    Ok(())
+}

@@ -1,0 +1,13 @@
+//! The paper's study as one command: presets, the results file, and the Markdown made from it.
+//!
+//! `wdrq reproduce` (in [`crate::commands::reproduce`]) trains the models a [`PresetSpec`]
+//! lists, evaluates them on the same episodes, runs the value-iteration oracle and writes
+//! [`Results`] as `results.json`; [`render`] turns that file, and only that file, into
+//! `tables.md` and `docs/RESULTS.md`.
+
+pub mod preset;
+pub mod render;
+pub mod results;
+
+pub use preset::{EvalNoise, ModelSpec, Preset, PresetSpec};
+pub use results::{EvalRow, FlatCostRow, Machine, ModelResult, OracleResults, OracleRow, Results};
