@@ -28,6 +28,8 @@ pub enum Command {
     Lipschitz(LipschitzArgs),
     /// Measure training, DR-target and evaluation throughput.
     Bench(BenchArgs),
+    /// Value-iteration oracle with the true noise: flat-cost study, learned-vs-oracle gap.
+    Oracle(OracleArgs),
 }
 
 /// Learner choice.
@@ -300,4 +302,106 @@ pub struct BenchArgs {
     /// JSON output.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `wdrq oracle`.
+#[derive(Debug, Clone, Args)]
+pub struct OracleArgs {
+    /// What to compute.
+    #[command(subcommand)]
+    pub command: OracleCommand,
+}
+
+/// `wdrq oracle` subcommands.
+#[derive(Debug, Clone, Subcommand)]
+pub enum OracleCommand {
+    /// Reached / collided / wandered of the optimal greedy policy for each flat step cost.
+    FlatCost(OracleFlatCostArgs),
+    /// Learned policies versus the oracle over many scenes.
+    Compare(OracleCompareArgs),
+}
+
+/// Reward constants the oracle optimises when no model supplies them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RewardArg {
+    /// The paper's constants (scale 1, goal tanh at R_goal).
+    Paper,
+    /// The authors' code (scale 0.1, goal tanh at 0.95 R_goal).
+    Authors,
+}
+
+/// Settings every oracle subcommand shares.
+#[derive(Debug, Clone, Args)]
+pub struct OracleSolveArgs {
+    /// True noise: gaussian:S, laplace:S, uniform:S, mixture:S, drift:S:BX,BY or zero.
+    #[arg(long, default_value = "gaussian:0.15")]
+    pub noise: String,
+    /// Noise samples per expectation in the Bellman backup.
+    #[arg(long, default_value_t = 64)]
+    pub samples: usize,
+    /// Discount factor.
+    #[arg(long, default_value_t = 0.9)]
+    pub gamma: f32,
+    /// Stop value iteration when the sup-norm change falls below this.
+    #[arg(long, default_value_t = 1e-4)]
+    pub tolerance: f32,
+    /// Value-iteration sweep limit.
+    #[arg(long, default_value_t = 1000)]
+    pub max_iterations: usize,
+    /// Seed of episodes, scenes and the oracle's noise samples.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `wdrq oracle flat-cost`.
+#[derive(Debug, Clone, Args)]
+pub struct OracleFlatCostArgs {
+    /// Flat costs subtracted per step, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0335, 0.335, 2.0])]
+    pub costs: Vec<f32>,
+    /// TOML/JSON scene file (default: the paper's scene); its dynamics are used too.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
+    /// Grid spacing h.
+    #[arg(long, default_value_t = 0.1)]
+    pub grid: f32,
+    /// Evaluation episodes per flat cost.
+    #[arg(long, default_value_t = 10_000)]
+    pub episodes: usize,
+    /// Reward constants.
+    #[arg(long, value_enum, default_value_t = RewardArg::Paper)]
+    pub reward: RewardArg,
+    /// Shared oracle settings.
+    #[command(flatten)]
+    pub solve: OracleSolveArgs,
+}
+
+/// `wdrq oracle compare`.
+#[derive(Debug, Clone, Args)]
+pub struct OracleCompareArgs {
+    /// Model files to compare (repeat the flag); the first one's reward and dynamics are
+    /// the oracle's.
+    #[arg(long = "model", value_name = "FILE", required = true)]
+    pub models: Vec<PathBuf>,
+    /// Number of scenes.
+    #[arg(long, default_value_t = 1000)]
+    pub scenes: usize,
+    /// Episodes per scene and policy.
+    #[arg(long, default_value_t = 10)]
+    pub episodes_per_scene: usize,
+    /// Scene generator: authors, uniform, uniform:MIN_SEP, or a TOML/JSON scene file.
+    #[arg(long, default_value = "authors")]
+    pub generator: String,
+    /// Grid spacing h.
+    #[arg(long, default_value_t = 0.25)]
+    pub grid: f32,
+    /// Shared oracle settings.
+    #[command(flatten)]
+    pub solve: OracleSolveArgs,
 }
