@@ -7,6 +7,12 @@
 //! ([`OracleSolution::action_nearest`]) acts as if the robot stood up to `h / sqrt 2`
 //! away, which matters next to obstacles, where one step decides a collision. The grid
 //! argmax is kept as a cheap alternative (no reward evaluations per decision).
+//!
+//! Measured on the paper scene (Sigma = 0.15 I, 64 samples, 1e4 episodes, docs/ORACLE.md)
+//! the two agree within Monte Carlo error at h = 0.25 and 0.1 (reached 99.68 vs 99.70% at
+//! flat cost 0, 45.06 vs 44.75% at 0.335, h = 0.25), and the grid argmax is over 100x cheaper
+//! per decision. Lookahead stays the default: next to a solve its cost is negligible, and it
+//! has no snapping error on the coarse grids used for many scenes.
 
 use super::solve::OracleSolution;
 use crate::env::episode::STATE_LEN;
