@@ -4,6 +4,7 @@ pub mod bench;
 pub mod common;
 pub mod eval;
 pub mod model_tools;
+pub mod oracle;
 pub mod reproduce;
 mod reproduce_extras;
 pub mod train;
@@ -21,5 +22,6 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Report(a) => reproduce::report(a),
+        Command::Oracle(a) => oracle::run(a),
     }
 }
