@@ -1,18 +1,137 @@
 //! The study's oracle comparison and figures (built on `crate::oracle` and `crate::plot`).
 
 use std::path::Path;
+use std::time::Instant;
 
-use super::common::CliResult;
-use crate::reproduce::{ModelResult, OracleResults, PresetSpec};
+use policy_core::actions::policy_action;
+use policy_core::dynamics::Dynamics;
+use policy_core::model::ModelView;
+use policy_core::reward::RewardParams;
+use policy_core::scene::Scene;
+
+use super::common::{in_pool, read_model, CliResult};
+use crate::env::{EvalConfig, SceneGenerator};
+use crate::noise::{NoiseDist, NoiseSource};
+use crate::oracle::{compare, flat_cost_table, CompareConfig, OracleConfig, Policy};
+use crate::reproduce::{FlatCostRow, ModelResult, OracleResults, OracleRow, PresetSpec};
+
+/// The flat costs a step of the study: 0, the paper's eps times L_r = 5 at a tenth and in
+/// full, and the authors' code's effective scale.
+pub const FLAT_COSTS: [f32; 4] = [0.0, 0.0335, 0.335, 2.0];
+
+/// The noise the oracle plans with and every policy is compared under.
+const ORACLE_NOISE: &str = "gaussian:0.15";
 
 /// Runs the oracle comparison and the flat-cost study.
 pub fn oracle(
-    _spec: &PresetSpec,
-    _models: &[ModelResult],
-    _dir: &Path,
-    _threads: Option<usize>,
+    spec: &PresetSpec,
+    models: &[ModelResult],
+    dir: &Path,
+    threads: Option<usize>,
 ) -> CliResult<OracleResults> {
-    Err("the oracle is not built yet; pass --no-oracle".into())
+    let started = Instant::now();
+    let dist: NoiseDist = ORACLE_NOISE.parse().map_err(|e| format!("{e}"))?;
+    let noise = NoiseSource::Dist(dist);
+    let files: Vec<Vec<u8>> = models
+        .iter()
+        .map(|m| read_model(&dir.join(&m.model_file)))
+        .collect::<CliResult<_>>()?;
+    let views: Vec<ModelView<'_>> = files
+        .iter()
+        .map(|b| ModelView::from_bytes(b).map_err(|e| e.to_string()))
+        .collect::<CliResult<_>>()?;
+    let nets = views
+        .iter()
+        .map(|v| v.f32_mlp::<8, 150, 150, 9>().map_err(|e| e.to_string()))
+        .collect::<CliResult<Vec<_>>>()?;
+    let policies: Vec<Box<Policy<'_>>> = nets
+        .iter()
+        .map(|net| {
+            Box::new(move |s: &[f32; 8]| policy_action(&net.q_values(s), false)) as Box<Policy<'_>>
+        })
+        .collect();
+    let named: Vec<(&str, &Policy<'_>)> = models
+        .iter()
+        .zip(&policies)
+        .map(|(m, p)| (m.label.as_str(), p.as_ref()))
+        .collect();
+    let (reward, dynamics): (RewardParams, Dynamics) = views
+        .first()
+        .map(|v| (v.header().reward, v.header().dynamics))
+        .unwrap_or_default();
+    let mut config = CompareConfig::new(
+        spec.oracle_scenes,
+        spec.oracle_episodes_per_scene,
+        spec.eval_seed,
+    );
+    config.oracle.grid = spec.oracle_grid;
+    eprintln!(
+        "reproduce: oracle on {} scenes ({} m grid)",
+        spec.oracle_scenes, spec.oracle_grid
+    );
+    let report = in_pool(threads, || {
+        compare(
+            &named,
+            &SceneGenerator::Authors,
+            &noise,
+            &reward,
+            &dynamics,
+            &config,
+        )
+    })?
+    .map_err(|e| e.to_string())?;
+    let o = &report.oracle;
+    let mut rows = vec![OracleRow {
+        label: "oracle (value iteration, true noise)".into(),
+        reached: o.reached,
+        collided: o.collided,
+        wandered: o.wandered,
+        mean_return: o.reward_mean,
+        gap_pp: 0.0,
+    }];
+    rows.extend(report.policies.iter().map(|p| OracleRow {
+        label: p.name.clone(),
+        reached: p.outcome.reached,
+        collided: p.outcome.collided,
+        wandered: p.outcome.wandered,
+        mean_return: p.outcome.reward_mean,
+        gap_pp: 100.0 * p.gap,
+    }));
+    eprintln!("reproduce: flat-cost study ({} m grid)", spec.flat_cost_grid);
+    let flat = in_pool(threads, || {
+        flat_cost_table(
+            &FLAT_COSTS,
+            &Scene::<2>::paper_default(),
+            &noise,
+            &reward,
+            &dynamics,
+            &OracleConfig {
+                grid: spec.flat_cost_grid,
+                ..OracleConfig::default()
+            },
+            &EvalConfig::new(spec.flat_cost_episodes, spec.eval_seed),
+        )
+    })?
+    .map_err(|e| e.to_string())?;
+    Ok(OracleResults {
+        scenes: report.scenes,
+        episodes_per_scene: report.episodes_per_scene,
+        grid: spec.oracle_grid,
+        noise: ORACLE_NOISE.into(),
+        rows,
+        seconds: started.elapsed().as_secs_f64(),
+        flat_cost: flat
+            .iter()
+            .map(|r| FlatCostRow {
+                cost: r.flat_cost as f64,
+                reached: r.outcome.reached,
+                collided: r.outcome.collided,
+                wandered: r.outcome.wandered,
+            })
+            .collect(),
+        flat_cost_grid: spec.flat_cost_grid,
+        flat_cost_episodes: spec.flat_cost_episodes,
+    })
 }
 
 /// Makes the policy and training-curve figures; returns their paths relative to `dir`.

@@ -176,9 +176,9 @@ impl PresetSpec {
             is_file: false,
         };
         let (oracle_scenes, oracle_eps, oracle_grid, fc_grid, fc_eps) = match preset {
-            Preset::Tiny => (3, 10, 0.5, 0.5, 200),
-            Preset::Quick => (100, 10, 0.25, 0.1, 2_000),
-            Preset::Medium => (300, 20, 0.25, 0.1, 10_000),
+            Preset::Tiny => (2, 10, 0.5, 0.5, 200),
+            Preset::Quick => (40, 10, 0.25, 0.1, 2_000),
+            Preset::Medium => (200, 20, 0.25, 0.1, 10_000),
             Preset::Paper => (1_000, 20, 0.25, 0.1, 10_000),
         };
         Self {
