@@ -10,6 +10,7 @@ pub mod export;
 pub mod lipschitz;
 pub mod nn;
 pub mod noise;
+pub mod plot;
 pub mod replay;
 pub mod scene_file;
 pub mod train;

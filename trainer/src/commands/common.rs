@@ -4,7 +4,8 @@ use std::path::Path;
 
 use policy_core::actions::policy_action;
 use policy_core::dynamics::Dynamics;
-use policy_core::fixed::{to_q16, Int16, Int8};
+use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8};
+use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
 use policy_core::quantize::{quantize, QuantReport, Target};
 use policy_core::scene::Region;
@@ -161,6 +162,54 @@ pub fn with_policy<T>(
             }))
         }
         other => Err(format!("unsupported weight format {}", other.name())),
+    }
+}
+
+/// A loaded Q-network behind any of the file's inference paths, giving float Q-values.
+///
+/// Integer outputs are scaled by the file's output unit; the scale is positive, so the
+/// greedy action of the scaled values is the integer network's own.
+#[derive(Debug, Clone, Copy)]
+pub enum QNetwork<'a> {
+    /// Float network.
+    F32(F32Mlp<'a, 8, 150, 150, 9>),
+    /// int16 network and its output unit.
+    I16(FixedMlp<'a, Int16, 8, 150, 150, 9>, f32),
+    /// int8 network and its output unit.
+    I8(FixedMlp<'a, Int8, 8, 150, 150, 9>, f32),
+}
+
+impl<'a> QNetwork<'a> {
+    /// Borrows the network in `bytes` through the path the file's scheme selects.
+    pub fn load(bytes: &'a [u8]) -> CliResult<Self> {
+        let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
+        let scale = view.header().scales.output;
+        match view.header().quant {
+            Quantization::F32 => Ok(Self::F32(
+                view.f32_mlp::<8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?,
+            )),
+            Quantization::Int16 => Ok(Self::I16(
+                view.fixed_mlp::<Int16, 8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?,
+                scale,
+            )),
+            Quantization::Int8 { .. } => Ok(Self::I8(
+                view.fixed_mlp::<Int8, 8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?,
+                scale,
+            )),
+            other => Err(format!("unsupported weight format {}", other.name())),
+        }
+    }
+
+    /// Q-values of the raw state `s`.
+    pub fn q_values(&self, s: &[f32; 8]) -> [f32; 9] {
+        match self {
+            Self::F32(net) => net.q_values(s),
+            Self::I16(net, scale) => net.q_values(&s.map(to_q16)).q.map(|v| v as f32 * scale),
+            Self::I8(net, scale) => net.q_values(&s.map(to_q16)).q.map(|v| v as f32 * scale),
+        }
     }
 }
 
