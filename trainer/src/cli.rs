@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+use crate::plot::ImageSize;
+
 /// Train, evaluate, export and inspect risk-averse path-planning policies (DQN and DRDQN).
 #[derive(Debug, Parser)]
 #[command(name = "wdrq", version, about)]
@@ -28,6 +30,10 @@ pub enum Command {
     Lipschitz(LipschitzArgs),
     /// Measure training, DR-target and evaluation throughput.
     Bench(BenchArgs),
+    /// Policy figure: greedy actions, greedy value and noisy rollouts (PNG and SVG).
+    Plot(PlotArgs),
+    /// Training curves from the `<out>.curves/` CSV files of `wdrq train` (PNG and SVG).
+    PlotCurves(PlotCurvesArgs),
 }
 
 /// Learner choice.
@@ -300,4 +306,83 @@ pub struct BenchArgs {
     /// JSON output.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Parses `X,Y` into a position.
+pub fn parse_xy(s: &str) -> Result<(f32, f32), String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("{s:?}: expected X,Y, e.g. -8,-6"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{s:?}: {v:?} is not a finite number"))
+    };
+    Ok((parse(x)?, parse(y)?))
+}
+
+/// `wdrq plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// Model file (repeat for side-by-side columns, e.g. a DQN and a DRDQN model).
+    #[arg(long = "model", value_name = "FILE", required = true)]
+    pub models: Vec<PathBuf>,
+    /// Column title of each `--model`, in order (default: the file name).
+    #[arg(long = "label", value_name = "NAME")]
+    pub labels: Vec<String>,
+    /// Scene file (TOML or JSON); it also brings the dynamics. Default: the first model's
+    /// training scene and dynamics.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
+    /// Output PNG; the SVG is written next to it.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Start of the rollouts.
+    #[arg(long, value_name = "X,Y", default_value = "-8,8", value_parser = parse_xy,
+          allow_hyphen_values = true)]
+    pub start: (f32, f32),
+    /// Noisy rollouts per model.
+    #[arg(long, default_value_t = 20)]
+    pub rollouts: usize,
+    /// Rollout noise (default N(0, 0.15 I)).
+    #[command(flatten)]
+    pub noise: NoiseArgs,
+    /// Step limit per rollout.
+    #[arg(long, default_value_t = 50)]
+    pub max_steps: usize,
+    /// Image size in pixels (default: 520 wide per model, 1440 high).
+    #[arg(long, value_name = "WxH")]
+    pub size: Option<ImageSize>,
+    /// Seed of the rollout noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Arrows per side of the action field.
+    #[arg(long, default_value_t = 20)]
+    pub arrows: usize,
+    /// Cells per side of the value heatmap.
+    #[arg(long, default_value_t = 60)]
+    pub heat_cells: usize,
+    /// Figure title (default: a description of the rollout settings).
+    #[arg(long)]
+    pub title: Option<String>,
+}
+
+/// `wdrq plot-curves`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotCurvesArgs {
+    /// A run's `.curves` directory, or its model file with the directory beside it (repeat
+    /// to compare runs).
+    #[arg(long = "curves", value_name = "DIR", required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Legend label of each `--curves`, in order (default: the directory name).
+    #[arg(long = "label", value_name = "NAME")]
+    pub labels: Vec<String>,
+    /// Output PNG; the SVG is written next to it.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Image size in pixels.
+    #[arg(long, value_name = "WxH", default_value = "1200x1300")]
+    pub size: ImageSize,
 }

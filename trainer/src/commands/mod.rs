@@ -4,6 +4,7 @@ pub mod bench;
 pub mod common;
 pub mod eval;
 pub mod model_tools;
+pub mod plot;
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -17,5 +18,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Inspect(a) => model_tools::inspect(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::PlotCurves(a) => plot::run_curves(a),
     }
 }
