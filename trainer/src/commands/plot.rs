@@ -56,27 +56,29 @@ pub fn run(a: &PlotArgs) -> CliResult<()> {
         .zip(&a.models)
         .map(|(bytes, p)| QNetwork::load(bytes).map_err(|e| format!("{}: {e}", p.display())))
         .collect::<CliResult<_>>()?;
-    let first = ModelView::from_bytes(&files[0]).map_err(|e| e.to_string())?;
+    let (first_path, first_bytes) = a
+        .models
+        .first()
+        .zip(files.first())
+        .ok_or("wdrq plot needs at least one --model")?;
+    let first = ModelView::from_bytes(first_bytes).map_err(|e| e.to_string())?;
     let header = first.header();
     let (scene, dynamics) = match &a.scene {
         Some(path) => crate::scene_file::load_scene2(path).map_err(|e| e.to_string())?,
         None => (
             Scene::<2>::try_from(&header.scene)
-                .map_err(|e| format!("{}: training scene: {e}", a.models[0].display()))?,
+                .map_err(|e| format!("{}: training scene: {e}", first_path.display()))?,
             header.dynamics,
         ),
     };
-    let qs: Vec<Box<dyn Fn(&[f32; 8]) -> [f32; 9] + Sync + '_>> = nets
+    let qs: Vec<_> = nets
         .iter()
-        .map(|n| Box::new(move |s: &[f32; 8]| n.q_values(s)) as Box<_>)
+        .map(|n| move |s: &[f32; 8]| n.q_values(s))
         .collect();
     let models: Vec<PlotModel<'_>> = qs
         .iter()
         .zip(&names)
-        .map(|(q, label)| PlotModel {
-            label,
-            q: q.as_ref(),
-        })
+        .map(|(q, label)| PlotModel { label, q })
         .collect();
     let columns = u32::try_from(models.len()).unwrap_or(u32::MAX);
     let options = PolicyFigureOptions {

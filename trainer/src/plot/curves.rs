@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::train::TrainLog;
+use crate::train::{LipschitzState, TrainLog};
 
 use super::canvas::{render, Figure, FigureFiles, ImageSize};
 use super::style::{self, TypeSizes};
@@ -20,6 +20,12 @@ pub struct NamedLog<'a> {
     /// The run's curves.
     pub log: &'a TrainLog,
 }
+
+/// Reads one Lipschitz quantity from a sync record.
+type Getter = fn(&LipschitzState) -> f64;
+
+/// A stretch of a line with only finite points.
+type Segment = Vec<(f64, f64)>;
 
 /// One line: label, colour and points (non-finite values break the line).
 struct Series {
@@ -102,7 +108,7 @@ impl CurvesFigure {
             .filter(|(_, r)| !r.log.syncs.is_empty())
         {
             let syncs = &r.log.syncs;
-            let quantities: [(&str, fn(&crate::train::LipschitzState) -> f64); 3] = [
+            let quantities: [(&str, Getter); 3] = [
                 ("L_h", |s| s.l_h),
                 ("max K_a", |s| s.k_max),
                 ("L_r", |s| s.l_r),
@@ -194,8 +200,8 @@ impl Figure for CurvesFigure {
 }
 
 /// Splits a series at non-finite values (and non-positive ones on a log axis).
-fn segments(points: &[(f64, f64)], log_y: bool) -> Vec<Vec<(f64, f64)>> {
-    let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+fn segments(points: &[(f64, f64)], log_y: bool) -> Vec<Segment> {
+    let mut out: Vec<Segment> = vec![Vec::new()];
     for &(x, y) in points {
         let y = if log_y {
             if y > 0.0 {
@@ -237,7 +243,7 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     sizes: TypeSizes,
 ) -> Result<(), String> {
-    let lines: Vec<(&Series, Vec<Vec<(f64, f64)>>)> = panel
+    let lines: Vec<(&Series, Vec<Segment>)> = panel
         .series
         .iter()
         .map(|s| (s, segments(&s.points, panel.log_y)))
