@@ -11,6 +11,7 @@ pub mod lipschitz;
 pub mod nn;
 pub mod noise;
 pub mod oracle;
+pub mod plot;
 pub mod replay;
 pub mod reproduce;
 pub mod scene_file;

@@ -7,6 +7,7 @@ pub mod model_tools;
 pub mod oracle;
 pub mod reproduce;
 mod reproduce_extras;
+pub mod plot;
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -23,5 +24,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Reproduce(a) => reproduce::run(a),
         Command::Report(a) => reproduce::report(a),
         Command::Oracle(a) => oracle::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::PlotCurves(a) => plot::run_curves(a),
     }
 }
