@@ -23,7 +23,12 @@ fn run(cmd: &mut Command) -> (String, String) {
 /// Width and height from a PNG's IHDR chunk, after checking the signature.
 fn png_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).unwrap();
-    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
     assert_eq!(&bytes[12..16], b"IHDR");
     let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
     (be(&bytes[16..20]), be(&bytes[20..24]))
@@ -39,7 +44,11 @@ fn study_dir() -> PathBuf {
 fn tiny_study_is_complete_consistent_and_resumable() {
     let dir = study_dir();
     let noise_file = dir.with_extension("noise.csv");
-    std::fs::write(&noise_file, "w_x,w_y\n0.2,-0.1\n-0.3,0.25\n0.05,0.4\n-0.1,-0.35\n").unwrap();
+    std::fs::write(
+        &noise_file,
+        "w_x,w_y\n0.2,-0.1\n-0.3,0.25\n0.05,0.4\n-0.1,-0.35\n",
+    )
+    .unwrap();
     let mut cmd = wdrq();
     cmd.args(["reproduce", "--preset", "tiny", "--out"])
         .arg(&dir)
@@ -53,17 +62,28 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     assert_eq!(results.models.len(), spec.models.len());
     let mut columns: Vec<String> = spec.paper_covs.iter().map(|&c| gaussian_label(c)).collect();
     columns.extend(spec.robustness.iter().map(|n| n.label.clone()));
-    assert!(columns.iter().any(|c| c.starts_with("file ")), "{columns:?}");
+    assert!(
+        columns.iter().any(|c| c.starts_with("file ")),
+        "{columns:?}"
+    );
     for m in &results.models {
         assert!(m.steps > 0 && m.train_seconds > 0.0, "{}", m.id);
-        assert!(m.train_command.starts_with("wdrq train "), "{}", m.train_command);
+        assert!(
+            m.train_command.starts_with("wdrq train "),
+            "{}",
+            m.train_command
+        );
         for c in &columns {
             let e = m
                 .eval(c)
                 .unwrap_or_else(|| panic!("{}: no {c} column", m.id));
             assert_eq!(e.episodes, spec.eval_episodes);
             let sum = e.reached + e.collided + e.wandered;
-            assert!((sum - 1.0).abs() < 1e-9, "{} {c}: fractions sum to {sum}", m.id);
+            assert!(
+                (sum - 1.0).abs() < 1e-9,
+                "{} {c}: fractions sum to {sum}",
+                m.id
+            );
             assert_eq!(
                 e.reached_count + e.collided_count + e.wandered_count,
                 e.episodes
@@ -74,7 +94,11 @@ fn tiny_study_is_complete_consistent_and_resumable() {
             assert!(m.final_penalty.is_some() && m.late_robust_gap.is_some());
         }
     }
-    let dual = results.models.iter().find(|m| m.id == "drdqn-dual").unwrap();
+    let dual = results
+        .models
+        .iter()
+        .find(|m| m.id == "drdqn-dual")
+        .unwrap();
     assert_eq!(dual.dr_target.as_deref(), Some("dual"));
 
     let oracle = results.oracle.as_ref().expect("oracle results");
@@ -89,7 +113,10 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     for m in &results.models {
         assert!(tables.contains(&m.label), "tables.md lacks {}", m.label);
     }
-    for line in tables.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| Model")) {
+    for line in tables
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| Model"))
+    {
         assert!(!line.contains("| - |"), "empty cell in tables.md: {line}");
     }
     assert!(tables.contains("*paper: drdqn-0.067*"));
@@ -118,7 +145,9 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     let mut again = wdrq();
     again
         .args(["reproduce", "--preset", "tiny", "--no-oracle", "--out"])
-        .arg(&dir);
+        .arg(&dir)
+        .arg("--eval-noise-file")
+        .arg(&noise_file);
     let (_, stderr) = run(&mut again);
     assert_eq!(
         stderr.matches("already trained").count(),

@@ -5,9 +5,9 @@ pub mod common;
 pub mod eval;
 pub mod model_tools;
 pub mod oracle;
+pub mod plot;
 pub mod reproduce;
 mod reproduce_extras;
-pub mod plot;
 pub mod train;
 
 use crate::cli::{Cli, Command};

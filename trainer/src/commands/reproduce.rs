@@ -17,6 +17,11 @@ use crate::reproduce::{
 };
 use crate::train::log::WINDOW;
 
+/// Pixel size of the study's policy figure (three models side by side).
+pub const POLICY_FIGURE_SIZE: (u32, u32) = (1560, 1440);
+/// Pixel size of the study's training-curve figure.
+pub const CURVES_FIGURE_SIZE: (u32, u32) = (1200, 1300);
+
 impl From<PresetArg> for Preset {
     fn from(p: PresetArg) -> Self {
         match p {
@@ -194,6 +199,7 @@ fn model_result(
     ModelResult {
         id: m.id.clone(),
         label: m.label.clone(),
+        short: m.short.clone(),
         paper_row: m.paper_row.clone(),
         train_command: command,
         algo: s.algo.clone(),

@@ -9,11 +9,17 @@ use policy_core::model::ModelView;
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 
-use super::common::{in_pool, read_model, CliResult};
+use super::common::{in_pool, read_model, CliResult, QNetwork};
+use super::reproduce::{CURVES_FIGURE_SIZE, POLICY_FIGURE_SIZE};
 use crate::env::{EvalConfig, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::oracle::{compare, flat_cost_table, CompareConfig, OracleConfig, Policy};
+use crate::plot::{
+    policy_figure, read_curves_dir, training_curves, ImageSize, NamedLog, PlotModel,
+    PolicyFigureOptions,
+};
 use crate::reproduce::{FlatCostRow, ModelResult, OracleResults, OracleRow, PresetSpec};
+use crate::train::TrainLog;
 
 /// The flat costs a step of the study: 0, the paper's eps times L_r = 5 at a tenth and in
 /// full, and the authors' code's effective scale.
@@ -97,7 +103,10 @@ pub fn oracle(
         mean_return: p.outcome.reward_mean,
         gap_pp: 100.0 * p.gap,
     }));
-    eprintln!("reproduce: flat-cost study ({} m grid)", spec.flat_cost_grid);
+    eprintln!(
+        "reproduce: flat-cost study ({} m grid)",
+        spec.flat_cost_grid
+    );
     let flat = in_pool(threads, || {
         flat_cost_table(
             &FLAT_COSTS,
@@ -134,7 +143,87 @@ pub fn oracle(
     })
 }
 
+/// The models drawn side by side in the policy figure (the paper's Figure 1 and the dual).
+const FIGURE_MODELS: [&str; 3] = ["dqn", "drdqn-lipschitz-lipsdp", "drdqn-dual"];
+
 /// Makes the policy and training-curve figures; returns their paths relative to `dir`.
-pub fn figures(_spec: &PresetSpec, _models: &[ModelResult], _dir: &Path) -> CliResult<Vec<String>> {
-    Ok(Vec::new())
+pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResult<Vec<String>> {
+    let chosen: Vec<&ModelResult> = FIGURE_MODELS
+        .iter()
+        .filter_map(|id| models.iter().find(|m| m.id == *id))
+        .collect();
+    let files: Vec<Vec<u8>> = chosen
+        .iter()
+        .map(|m| read_model(&dir.join(&m.model_file)))
+        .collect::<CliResult<_>>()?;
+    let nets: Vec<QNetwork<'_>> = files
+        .iter()
+        .map(|b| QNetwork::load(b))
+        .collect::<CliResult<_>>()?;
+    let q_fns: Vec<Box<dyn Fn(&[f32; 8]) -> [f32; 9] + Sync + '_>> = nets
+        .iter()
+        .map(|n| Box::new(move |s: &[f32; 8]| n.q_values(s)) as Box<_>)
+        .collect();
+    let plot_models: Vec<PlotModel<'_>> = chosen
+        .iter()
+        .zip(&q_fns)
+        .map(|(m, q)| PlotModel {
+            label: m.short.as_str(),
+            q: q.as_ref(),
+        })
+        .collect();
+    let mut out = Vec::new();
+    let (w, h) = POLICY_FIGURE_SIZE;
+    let header = ModelView::from_bytes(&files[0]).map_err(|e| e.to_string())?;
+    let options = PolicyFigureOptions {
+        size: ImageSize::new(w, h),
+        rollouts: spec.figure_rollouts,
+        dynamics: header.header().dynamics,
+        reward: header.header().reward,
+        title: Some(format!(
+            "Paper scene: greedy actions, max_a Q, {} rollouts under N(0, 0.15 I)",
+            spec.figure_rollouts
+        )),
+        ..PolicyFigureOptions::default()
+    };
+    let policy_png = dir.join("figures/policy.png");
+    policy_figure(
+        &Scene::<2>::paper_default(),
+        &plot_models,
+        &options,
+        &policy_png,
+    )
+    .map_err(|e| e.to_string())?;
+    out.extend([
+        "figures/policy.png".to_string(),
+        "figures/policy.svg".into(),
+    ]);
+
+    let logs: Vec<TrainLog> = models
+        .iter()
+        .map(|m| {
+            let curves = dir.join(&m.model_file).with_extension("curves");
+            read_curves_dir(&curves).map_err(|e| e.to_string())
+        })
+        .collect::<CliResult<_>>()?;
+    let named: Vec<NamedLog<'_>> = models
+        .iter()
+        .zip(&logs)
+        .map(|(m, log)| NamedLog {
+            label: m.short.as_str(),
+            log,
+        })
+        .collect();
+    let (w, h) = CURVES_FIGURE_SIZE;
+    training_curves(
+        &named,
+        ImageSize::new(w, h),
+        &dir.join("figures/curves.png"),
+    )
+    .map_err(|e| e.to_string())?;
+    out.extend([
+        "figures/curves.png".to_string(),
+        "figures/curves.svg".into(),
+    ]);
+    Ok(out)
 }

@@ -35,6 +35,8 @@ pub struct ModelSpec {
     pub id: String,
     /// Row label in the tables.
     pub label: String,
+    /// Short label for figure panels and legends.
+    pub short: String,
     /// The paper row it corresponds to, if any (`dqn`, `drdqn-0`, `drdqn-0.067`).
     pub paper_row: Option<String>,
     /// Flags after `wdrq train` (without `--out`).
@@ -81,10 +83,11 @@ pub struct PresetSpec {
     pub figure_rollouts: usize,
 }
 
-fn model(id: &str, label: &str, paper_row: Option<&str>, flags: &[&str]) -> ModelSpec {
+fn model(id: &str, label: &str, short: &str, paper_row: Option<&str>, flags: &[&str]) -> ModelSpec {
     ModelSpec {
         id: id.into(),
         label: label.into(),
+        short: short.into(),
         paper_row: paper_row.map(Into::into),
         train_flags: flags.iter().map(|s| s.to_string()).collect(),
     }
@@ -115,12 +118,19 @@ impl PresetSpec {
             model(
                 "dqn",
                 "DQN",
+                "DQN",
                 Some("dqn"),
                 &["--algo", "dqn", "--steps", dqn_steps],
             ),
             ModelSpec {
                 train_flags: dr(&["--epsilon", "0"], samples),
-                ..model("drdqn-eps0", "DRDQN, eps 0", Some("drdqn-0"), &[])
+                ..model(
+                    "drdqn-eps0",
+                    "DRDQN, eps 0",
+                    "DRDQN eps 0",
+                    Some("drdqn-0"),
+                    &[],
+                )
             },
             ModelSpec {
                 train_flags: dr(
@@ -137,6 +147,7 @@ impl PresetSpec {
                 ..model(
                     "drdqn-lipschitz-lipsdp",
                     "DRDQN, eps 0.067, Lipschitz penalty (lipsdp-layer)",
+                    "DRDQN Lipschitz",
                     Some("drdqn-0.067"),
                     &[],
                 )
@@ -156,6 +167,7 @@ impl PresetSpec {
                 ..model(
                     "drdqn-lipschitz-naivepos",
                     "DRDQN, eps 0.067, Lipschitz penalty (naive-position)",
+                    "DRDQN Lipschitz naive",
                     None,
                     &[],
                 )
@@ -165,6 +177,7 @@ impl PresetSpec {
                 ..model(
                     "drdqn-dual",
                     "DRDQN, eps 0.067, Wasserstein dual",
+                    "DRDQN dual",
                     None,
                     &[],
                 )

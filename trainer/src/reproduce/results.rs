@@ -56,6 +56,9 @@ pub struct ModelResult {
     pub id: String,
     /// Row label.
     pub label: String,
+    /// Short label for figures.
+    #[serde(default)]
+    pub short: String,
     /// Matching paper row.
     pub paper_row: Option<String>,
     /// The exact command that trained it.
