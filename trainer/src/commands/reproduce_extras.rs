@@ -143,6 +143,9 @@ pub fn oracle(
     })
 }
 
+/// A model's Q-values as a closure, as the plot module takes them.
+type QFn<'a> = dyn Fn(&[f32; 8]) -> [f32; 9] + Sync + 'a;
+
 /// The models drawn side by side in the policy figure (the paper's Figure 1 and the dual).
 const FIGURE_MODELS: [&str; 3] = ["dqn", "drdqn-lipschitz-lipsdp", "drdqn-dual"];
 
@@ -160,7 +163,7 @@ pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResu
         .iter()
         .map(|b| QNetwork::load(b))
         .collect::<CliResult<_>>()?;
-    let q_fns: Vec<Box<dyn Fn(&[f32; 8]) -> [f32; 9] + Sync + '_>> = nets
+    let q_fns: Vec<Box<QFn<'_>>> = nets
         .iter()
         .map(|n| Box::new(move |s: &[f32; 8]| n.q_values(s)) as Box<_>)
         .collect();
