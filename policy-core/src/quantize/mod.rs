@@ -1,0 +1,436 @@
+//! Post-training quantisation of a float model into the integer formats of [`crate::fixed`].
+//!
+//! Host-side only (`alloc`): it uses floats to choose scales, then emits integer parameters.
+//! The integer inference is untouched by any of the choices below; they only pick better
+//! parameters for it. Layers are fitted in order, each on the inputs the *integer* net
+//! actually produces for the calibration states, so later layers compensate earlier errors.
+//! - Activations: one symmetric scale per tensor. 16-bit: `2 max|a| / 32767` (one bit of
+//!   headroom). 8-bit hidden layers: the clipping of the calibrated max (30%..100%) that
+//!   minimises the mean squared rounding-plus-clamping error (`activation_search`).
+//! - Weights: one symmetric scale per output channel, chosen among clippings of
+//!   `max_i |w_ij| / w_max` (`scale_search`); each weight rounded down or up so that the
+//!   channel's output error `Var(s q.u - w.v)` over the calibration states is smallest
+//!   (greedy coordinate descent, AdaRound-style, `optimise_rounding`).
+//! - Biases: the float bias plus the mean output error of the channel (`bias_correction`),
+//!   rounded to the accumulator unit `s_in * s_w[j]`, clamped so the int8 accumulator
+//!   provably fits `i32`.
+//! - Multipliers: the real factor `s_in * s_w[j] / s_out` as `m * 2^-shift` with
+//!   `m` in `[2^30, 2^31)`.
+//! - Q-values: one common output scale `max|q| / 2^20`, leaving 2^11 of headroom in `i32` for
+//!   states outside the calibration set.
+//!
+//! Negative normalisation scales are folded into the sign of the first layer's weights, because
+//! integer multipliers are positive.
+
+mod fit;
+
+use alloc::vec;
+use alloc::vec::Vec;
+
+use crate::fixed::{requantize_i128, to_q16, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES};
+use crate::model::{ModelError, ModelView, OwnedModel, QuantScales, Quantization};
+use fit::{activation_scale, fit_row, refine_outputs, FitMode, IntLayer, LayerStats};
+
+/// Bits of resolution given to the largest calibrated |Q| on the integer output scale.
+pub const OUTPUT_BITS: u32 = 20;
+
+/// What quantisation did, for the export report.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct QuantReport {
+    /// Weights clipped to the int range by the weight scale search (0 without it).
+    pub weight_clamps: usize,
+    /// Biases clamped to keep the accumulator bound.
+    pub bias_clamps: usize,
+    /// Calibration states used.
+    pub calibration_states: usize,
+    /// Largest |input| after normalisation seen in calibration.
+    pub input_max: f32,
+    /// Largest first hidden activation seen.
+    pub hidden1_max: f32,
+    /// Largest second hidden activation seen.
+    pub hidden2_max: f32,
+    /// Largest |Q| seen.
+    pub output_max: f32,
+}
+
+/// The target integer format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// int8 weights with int8 (8) or int16 (16) activations.
+    Int8 {
+        /// Activation width in bits.
+        activation_bits: u8,
+    },
+    /// int16 weights and activations.
+    Int16,
+}
+
+struct FloatLayer {
+    w: Vec<f32>, // input-major
+    b: Vec<f32>,
+    n_in: usize,
+    n_out: usize,
+}
+
+fn decode_words(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+/// `m * 2^-shift` closest to `real`, with `m` in `[2^30, 2^31)`; `None` if `shift` leaves 1..=62.
+pub fn multiplier(real: f64) -> Option<(i32, u8)> {
+    if !(real.is_finite() && real > 0.0) {
+        return None;
+    }
+    let mut shift: i32 = 0;
+    let mut v = real;
+    while v < (1u64 << 30) as f64 {
+        v *= 2.0;
+        shift += 1;
+        if shift > 62 {
+            return None;
+        }
+    }
+    while v >= (1u64 << 31) as f64 {
+        v /= 2.0;
+        shift -= 1;
+    }
+    let mut m = libm::round(v) as i64;
+    if m == 1i64 << 31 {
+        m >>= 1;
+        shift -= 1;
+    }
+    if !(1..=62).contains(&shift) {
+        return None;
+    }
+    Some((m as i32, shift as u8))
+}
+
+/// Which parameter-fitting steps [`quantize_with`] runs (all on by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QuantOptions {
+    /// Search each output channel's weight scale among clippings of its max |w|.
+    pub scale_search: bool,
+    /// Choose each weight's rounding direction to minimise the channel's output error.
+    pub optimise_rounding: bool,
+    /// Fold each channel's mean output error over the calibration states into its bias.
+    pub bias_correction: bool,
+    /// Clip 8-bit hidden activation ranges where that lowers their mean squared error.
+    pub activation_search: bool,
+}
+
+impl Default for QuantOptions {
+    fn default() -> Self {
+        Self::FULL
+    }
+}
+
+impl QuantOptions {
+    /// Every fitting step.
+    pub const FULL: Self = Self {
+        scale_search: true,
+        optimise_rounding: true,
+        bias_correction: true,
+        activation_search: true,
+    };
+    /// Plain max-abs scales and nearest rounding (the original quantiser, for comparison).
+    pub const NAIVE: Self = Self {
+        scale_search: false,
+        optimise_rounding: false,
+        bias_correction: false,
+        activation_search: false,
+    };
+}
+
+fn requant_record(real: f64) -> Result<(i32, u8), ModelError> {
+    multiplier(real).ok_or(ModelError::Encode { needed: 0 })
+}
+
+fn push_record(out: &mut Vec<u8>, (m, shift): (i32, u8)) {
+    out.extend_from_slice(&m.to_le_bytes());
+    out.push(shift);
+}
+
+/// Float activations of every calibration state, `states x n` row-major per tensor.
+struct FloatActs {
+    /// Inputs after normalisation, hidden 1, hidden 2, Q-values.
+    acts: [Vec<f64>; 4],
+}
+
+fn float_acts(layers: &[FloatLayer], x0: Vec<f64>, states: usize) -> FloatActs {
+    let mut acts: [Vec<f64>; 4] = [x0, Vec::new(), Vec::new(), Vec::new()];
+    for (k, l) in layers.iter().enumerate() {
+        let mut out = Vec::with_capacity(states * l.n_out);
+        for row in acts[k].chunks_exact(l.n_in) {
+            let mut z: Vec<f64> = l.b.iter().map(|&b| f64::from(b)).collect();
+            for (i, &xi) in row.iter().enumerate() {
+                for (o, &w) in z.iter_mut().zip(&l.w[i * l.n_out..(i + 1) * l.n_out]) {
+                    *o += xi * f64::from(w);
+                }
+            }
+            if k < 2 {
+                z.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+            out.extend_from_slice(&z);
+        }
+        acts[k + 1] = out;
+    }
+    FloatActs { acts }
+}
+
+/// Quantises an `f32` model, calibrating on `states` (raw, un-normalised), with every
+/// fitting step of [`QuantOptions`].
+pub fn quantize(
+    model: &ModelView<'_>,
+    target: Target,
+    states: &[&[f32]],
+) -> Result<(OwnedModel, QuantReport), ModelError> {
+    quantize_with(model, target, states, QuantOptions::FULL)
+}
+
+/// [`quantize`] with a choice of fitting steps.
+pub fn quantize_with(
+    model: &ModelView<'_>,
+    target: Target,
+    states: &[&[f32]],
+    options: QuantOptions,
+) -> Result<(OwnedModel, QuantReport), ModelError> {
+    let header = model.header();
+    if header.quant != Quantization::F32 {
+        return Err(ModelError::WrongQuantization {
+            expected: "f32",
+            found: header.quant.name(),
+        });
+    }
+    let dims = header.arch.layer_dims();
+    let body = model.body();
+    let mut layers: Vec<FloatLayer> = body
+        .layers
+        .iter()
+        .zip(dims)
+        .map(|(l, (n_in, n_out))| FloatLayer {
+            w: decode_words(l.weights),
+            b: decode_words(l.bias),
+            n_in,
+            n_out,
+        })
+        .collect();
+    let inputs = dims[0].0;
+    // Integer multipliers are positive, so a negative input scale moves into the weight signs.
+    let mut scale_abs = Vec::with_capacity(inputs);
+    for (i, &s) in header.norm_scale.iter().enumerate() {
+        scale_abs.push(s.abs());
+        if s < 0.0 {
+            let n_out = layers[0].n_out;
+            layers[0].w[i * n_out..(i + 1) * n_out]
+                .iter_mut()
+                .for_each(|w| *w = -*w);
+        }
+    }
+    if states.is_empty() {
+        return Err(ModelError::ShapeMismatch {
+            field: "calibration states",
+            expected: 1,
+            found: 0,
+        });
+    }
+    let mut x0 = Vec::with_capacity(states.len() * inputs);
+    for s in states {
+        if s.len() != inputs {
+            return Err(ModelError::ShapeMismatch {
+                field: "calibration state",
+                expected: inputs,
+                found: s.len(),
+            });
+        }
+        for ((v, o), sc) in s.iter().zip(&header.norm_offset).zip(&scale_abs) {
+            x0.push(f64::from((v - o) * sc));
+        }
+    }
+    let float = float_acts(&layers, x0, states.len());
+    let amax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs())) as f32;
+    let report_max = [0, 1, 2, 3].map(|k| amax(&float.acts[k]));
+    let mut report = QuantReport {
+        calibration_states: states.len(),
+        input_max: report_max[0],
+        hidden1_max: report_max[1],
+        hidden2_max: report_max[2],
+        output_max: report_max[3],
+        ..QuantReport::default()
+    };
+
+    let (act_max, w_max, w_bytes, quant) = match target {
+        Target::Int8 { activation_bits } => {
+            let a = if activation_bits == 16 {
+                32767.0
+            } else {
+                127.0
+            };
+            (a, 127.0, 1usize, Quantization::Int8 { activation_bits })
+        }
+        Target::Int16 => (32767.0, 32767.0, 2usize, Quantization::Int16),
+    };
+    // 16-bit activations can spare one bit of range as headroom for states beyond the
+    // calibration set; 8-bit ones cannot, and saturate instead (counted at inference).
+    let wide = act_max > 127.0;
+    let headroom = if wide { 2.0 } else { 1.0 };
+    let positive = |v: f32| if v > 0.0 { v as f64 * headroom } else { 1.0 };
+    let hidden_scale = |k: usize| {
+        if wide {
+            positive(report_max[k]) / act_max
+        } else {
+            let m = f64::from(report_max[k]);
+            activation_scale(&float.acts[k], m, act_max, options.activation_search)
+        }
+    };
+    let act_scales = [
+        positive(report.input_max) / act_max,
+        hidden_scale(1),
+        hidden_scale(2),
+        positive(report.output_max) / (1u64 << OUTPUT_BITS) as f64,
+    ];
+
+    let mut input_quant = Vec::with_capacity(inputs * INPUT_RECORD_BYTES);
+    let mut input_records = Vec::with_capacity(inputs);
+    for (o, sc) in header.norm_offset.iter().zip(&scale_abs) {
+        let offset = to_q16(*o);
+        let rec = requant_record(*sc as f64 / (65536.0 * act_scales[0]))?;
+        input_quant.extend_from_slice(&offset.to_le_bytes());
+        push_record(&mut input_quant, rec);
+        input_records.push((offset, rec));
+    }
+    // The integer net's own inputs, exactly as `FixedMlp::quantise_input` computes them.
+    let max = act_max as i64;
+    let mut x_int: Vec<i64> = Vec::with_capacity(states.len() * inputs);
+    for s in states {
+        for (&v, &(offset, (m, sh))) in s.iter().zip(&input_records) {
+            let r = requantize_i128(i64::from(to_q16(v)) - i64::from(offset), m, sh);
+            x_int.push(r.clamp(-max, max));
+        }
+    }
+
+    let mode = FitMode {
+        scale_search: options.scale_search,
+        optimise_rounding: options.optimise_rounding,
+        bias_correction: options.bias_correction,
+    };
+    let mut out_layers: [[Vec<u8>; 3]; 3] = Default::default();
+    for (k, layer) in layers.iter().enumerate() {
+        let (s_in, s_out) = (act_scales[k], act_scales[k + 1]);
+        let (n_in, n_out) = (layer.n_in, layer.n_out);
+        let u: Vec<f64> = x_int.iter().map(|&a| a as f64 * s_in).collect();
+        let stats = LayerStats::new(&u, &float.acts[k], n_in);
+        let mut weights = Vec::with_capacity(n_in * n_out * w_bytes);
+        let mut bias = Vec::new();
+        let mut requant = Vec::with_capacity(n_out * REQUANT_RECORD_BYTES);
+        let mut q_all = vec![0i32; n_in * n_out];
+        let mut b_all = vec![0i64; n_out];
+        let mut r_all = Vec::with_capacity(n_out);
+        let bias_limit = if w_bytes == 1 {
+            i32::MAX as f64 - n_in as f64 * w_max * act_max
+        } else {
+            i64::MAX as f64 / 4.0
+        };
+        let float_rows: Vec<Vec<f64>> = (0..n_out)
+            .map(|j| {
+                (0..n_in)
+                    .map(|i| f64::from(layer.w[i * n_out + j]))
+                    .collect()
+            })
+            .collect();
+        let float_bias: Vec<f64> = layer.b.iter().map(|&b| f64::from(b)).collect();
+        let mut fits: Vec<_> = float_rows
+            .iter()
+            .zip(&float_bias)
+            .map(|(row, &b)| fit_row(row, b, &stats, w_max, mode))
+            .collect();
+        if k == 2 && options.optimise_rounding {
+            refine_outputs(
+                &mut fits,
+                &float_rows,
+                &float_bias,
+                &stats,
+                w_max,
+                mode.bias_correction,
+            );
+        }
+        for (j, (fit, row)) in fits.iter().zip(&float_rows).enumerate() {
+            report.weight_clamps += row
+                .iter()
+                .filter(|w| (*w / fit.scale).abs() > w_max + 0.5)
+                .count();
+            for (i, &q) in fit.q.iter().enumerate() {
+                q_all[j * n_in + i] = q;
+                if w_bytes == 1 {
+                    weights.push(q as i8 as u8);
+                } else {
+                    weights.extend_from_slice(&(q as i16).to_le_bytes());
+                }
+            }
+            let bq = libm::round(fit.bias / (s_in * fit.scale));
+            if bq.abs() > bias_limit {
+                report.bias_clamps += 1;
+            }
+            let bq = bq.clamp(-bias_limit, bias_limit);
+            b_all[j] = bq as i64;
+            if w_bytes == 1 {
+                bias.extend_from_slice(&(bq as i32).to_le_bytes());
+            } else {
+                bias.extend_from_slice(&(bq as i64).to_le_bytes());
+            }
+            let rec = requant_record(s_in * fit.scale / s_out)?;
+            push_record(&mut requant, rec);
+            r_all.push(rec);
+        }
+        if k < 2 {
+            let int = IntLayer {
+                n_in,
+                n_out,
+                q: &q_all,
+                bias: &b_all,
+                requant: &r_all,
+            };
+            x_int = int.run(&x_int, true, max);
+        }
+        out_layers[k] = [weights, bias, requant];
+    }
+
+    let mut new_header = header.clone();
+    new_header.quant = quant;
+    new_header.norm_scale.iter_mut().for_each(|s| *s = s.abs());
+    new_header.scales = QuantScales {
+        input: act_scales[0] as f32,
+        hidden1: act_scales[1] as f32,
+        hidden2: act_scales[2] as f32,
+        output: act_scales[3] as f32,
+    };
+    Ok((
+        OwnedModel {
+            header: new_header,
+            input_quant,
+            layers: out_layers,
+        },
+        report,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multiplier_represents_real_factors() {
+        for real in [1e-9, 3.7e-4, 0.5, 0.999_999, 1.0, 1.5, 123.456] {
+            let (m, shift) = multiplier(real).unwrap();
+            assert!((1 << 30..=i32::MAX).contains(&m));
+            let back = m as f64 / (1u64 << shift) as f64;
+            assert!((back / real - 1.0).abs() < 1e-9, "{real} -> {back}");
+        }
+        assert!(multiplier(0.0).is_none());
+        assert!(multiplier(-1.0).is_none());
+        assert!(multiplier(f64::NAN).is_none());
+        assert!(multiplier(1e30).is_none());
+    }
+}
