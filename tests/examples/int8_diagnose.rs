@@ -19,6 +19,9 @@ use trainer::env::{episode_rng, SceneGenerator, EVAL_LAMBDA};
 
 const SEED: u64 = 0x5744_5251_f0f0;
 
+/// One ablation: name, weights per layer, activation (scale, max) per tensor.
+type Config = (String, [Vec<f64>; 3], [Option<(f64, f64)>; 3]);
+
 fn draw_state(k: usize) -> [f32; 8] {
     let mut rng = episode_rng(SEED, k as u64);
     let (scene, start) = SceneGenerator::Authors
@@ -100,8 +103,8 @@ impl Net {
         let mut a: Vec<f64> = (0..8)
             .map(|i| (f64::from(s[i]) - self.off[i]) * self.sc[i])
             .collect();
-        for k in 0..3 {
-            out[k] = a.clone();
+        for (k, slot) in out.iter_mut().enumerate() {
+            *slot = a.clone();
             let (n_in, n_out) = self.dims[k];
             let mut z = self.b[k].clone();
             for (j, zj) in z.iter_mut().enumerate().take(n_out) {
@@ -332,7 +335,7 @@ fn main() {
     let q8 = |k: usize| fake_weights(&net.w[k], net.dims[k].0, 127.0);
     let act8 = |k: usize| Some((amax[k] / 127.0, 127.0));
     let none = [None, None, None];
-    let mut configs: Vec<(String, [Vec<f64>; 3], [Option<(f64, f64)>; 3])> = vec![
+    let mut configs: Vec<Config> = vec![
         ("float (sanity)".into(), float_w.clone(), none),
         ("all weights i8".into(), [q8(0), q8(1), q8(2)], none),
         (
