@@ -377,6 +377,13 @@ pub struct BenchArgs {
     /// Scale the workloads (1.0 = the README's figures).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
+    /// Measure the dual DR target instead: step cost against the Lipschitz target, and the
+    /// value as the candidate set grows.
+    #[arg(long)]
+    pub dual: bool,
+    /// Float model whose network the candidate-set study uses (default: untrained).
+    #[arg(long, value_name = "FILE", requires = "dual")]
+    pub dual_model: Option<PathBuf>,
     /// JSON output.
     #[arg(long)]
     pub json: bool,

@@ -155,8 +155,43 @@ fn eval_seconds(scale: f64) -> CliResult<(f64, usize, f64)> {
     ))
 }
 
+/// Runs `wdrq bench --dual`.
+fn run_dual(a: &BenchArgs) -> CliResult<()> {
+    let cost = super::bench_dual::step_cost(a.scale)?;
+    let growth = super::bench_dual::candidate_growth(a.dual_model.as_deref())?;
+    if a.json {
+        let v = serde_json::json!({ "step_cost": cost, "candidate_sets": growth });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    println!(
+        "DRDQN learning step at K = {} atoms: Lipschitz {:.2} ms, dual {:.2} ms, ratio {:.2} (target <= 3)",
+        cost.atoms, cost.lipschitz_ms, cost.dual_ms, cost.ratio
+    );
+    println!(
+        "dual target of 256 transitions, eps 0.067 + transport, {}:",
+        a.dual_model
+            .as_ref()
+            .map_or("untrained network".to_string(), |p| p.display().to_string())
+    );
+    println!("  candidate set | mean gap | mean drop vs previous | max drop | ms/batch");
+    for r in &growth {
+        println!(
+            "  {} | {:.5} | {:.5} | {:.5} | {:.1}",
+            r.set, r.mean_gap, r.mean_drop_vs_previous, r.max_drop_vs_previous, r.ms_per_batch
+        );
+    }
+    Ok(())
+}
+
 /// Runs `wdrq bench`.
 pub fn run(a: &BenchArgs) -> CliResult<()> {
+    if a.dual {
+        return run_dual(a);
+    }
     let dqn = in_pool(Some(1), || dqn_steps_per_second(a.scale))??;
     let (dr, dr_ms) = dr_target_throughput(a.scale)?;
     let (eval, episodes, policy_steps) = eval_seconds(a.scale)?;

@@ -1,6 +1,7 @@
 //! The `wdrq` subcommands.
 
 pub mod bench;
+mod bench_dual;
 pub mod common;
 pub mod eval;
 pub mod model_tools;
