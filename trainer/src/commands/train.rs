@@ -294,10 +294,16 @@ fn print_summary(s: &TrainSummary) {
         s.model.display()
     );
     if let (Some(p), Some(l)) = (s.final_penalty, s.final_l_h) {
-        println!(
-            "  epsilon {:.4}, L_h {:.3}, penalty eps*L_h {:.4} per step",
-            s.epsilon, l, p
-        );
+        match (s.config.dr_target, s.log.dr.last()) {
+            (DrTarget::Dual, Some(d)) => println!(
+                "  dual target: epsilon {:.4}, robust gap {:.4} a step (batch max {:.4}),                  lambda* {:.3}; the Lipschitz penalty would be {p:.4} (L_h {l:.3})",
+                s.epsilon, d.robust_gap, d.robust_gap_max, d.mean_lambda
+            ),
+            _ => println!(
+                "  epsilon {:.4}, L_h {:.3}, penalty eps*L_h {:.4} per step",
+                s.epsilon, l, p
+            ),
+        }
     }
     println!(
         "  training goal rate (last windows): {:.3}",

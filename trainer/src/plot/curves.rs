@@ -121,10 +121,19 @@ impl CurvesFigure {
                 ));
             }
             penalty.push(series(
-                r.label.to_string(),
-                style::series(i),
+                format!("{} eps*L_h", r.label),
+                style::series(2 * i),
                 syncs.iter().map(|s| (s.step as f64, s.penalty)),
             ));
+            // The realised gap: equal to the penalty for the Lipschitz target, state-dependent
+            // (and usually far smaller) for the dual.
+            if !r.log.dr.is_empty() {
+                penalty.push(series(
+                    format!("{} robust gap", r.label),
+                    style::series(2 * i + 1),
+                    r.log.dr.iter().map(|d| (d.step as f64, d.robust_gap)),
+                ));
+            }
         }
         // A log axis only helps when the loss spans orders of magnitude.
         let loss_log = {
@@ -171,7 +180,12 @@ impl CurvesFigure {
                 },
                 Panel {
                     empty_note: "no Lipschitz syncs (DQN runs)",
-                    ..panel("DR penalty eps * L_h", "penalty per step", penalty, false)
+                    ..panel(
+                        "DR penalty eps * L_h and robust gap",
+                        "per step",
+                        penalty,
+                        false,
+                    )
                 },
             ],
         }
