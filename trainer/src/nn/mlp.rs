@@ -1,7 +1,7 @@
 //! Dense ReLU MLP with a plain or dueling Q head: training forward/backward and fast
 //! tiled inference for very large batches.
 
-use super::{check_len, gemm, Grads, NnError};
+use super::{check_len, gemm, NnError};
 use crate::lipschitz::LayerWeights;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -50,12 +50,12 @@ pub struct Mlp {
 /// Activations kept by [`Mlp::forward`] for [`Mlp::backward`]; reused across calls.
 #[derive(Clone, Debug, Default)]
 pub struct Workspace {
-    rows: usize,
-    arch: Vec<usize>,
-    acts: Vec<Vec<f32>>,
-    q: Vec<f32>,
-    delta: Vec<f32>,
-    delta_prev: Vec<f32>,
+    pub(super) rows: usize,
+    pub(super) arch: Vec<usize>,
+    pub(super) acts: Vec<Vec<f32>>,
+    pub(super) q: Vec<f32>,
+    pub(super) delta: Vec<f32>,
+    pub(super) delta_prev: Vec<f32>,
 }
 
 impl Workspace {
@@ -104,7 +104,7 @@ thread_local! {
 }
 
 /// `out[r x l.outputs] = act(input[r x l.inputs] W^T + b)`.
-fn layer_apply(l: &Layer, input: &[f32], r: usize, out: &mut [f32], relu: bool) {
+pub(super) fn layer_apply(l: &Layer, input: &[f32], r: usize, out: &mut [f32], relu: bool) {
     let (ni, no) = (l.inputs, l.outputs);
     if r == 1 {
         // Single-row inference (acting): sgemm would re-pack all of W for one row, costing
@@ -216,7 +216,7 @@ impl Mlp {
 
     /// The O(layers) structural part of [`Mlp::validate`], run by every pass so that a
     /// hand-edited or corrupt net yields an error instead of an out-of-bounds panic.
-    fn check_shapes(&self) -> Result<(), NnError> {
+    pub(super) fn check_shapes(&self) -> Result<(), NnError> {
         let arch = |m: String| Err(NnError::Architecture(m));
         if self.layers.is_empty() {
             return arch("no layers".into());
@@ -256,15 +256,15 @@ impl Mlp {
         self.layers.iter().map(|l| l.w.len() + l.b.len()).sum()
     }
 
-    fn out_width(&self) -> usize {
+    pub(super) fn out_width(&self) -> usize {
         self.layers.last().map_or(0, |l| l.outputs)
     }
 
-    fn max_width(&self) -> usize {
+    pub(super) fn max_width(&self) -> usize {
         self.layers.iter().map(|l| l.outputs).max().unwrap_or(0)
     }
 
-    fn arch_key(&self) -> impl Iterator<Item = usize> + '_ {
+    pub(super) fn arch_key(&self) -> impl Iterator<Item = usize> + '_ {
         std::iter::once(self.inputs()).chain(self.layers.iter().map(|l| l.outputs))
     }
 
@@ -320,114 +320,6 @@ impl Mlp {
             }
         }
         Ok(&ws.q)
-    }
-
-    /// Backward pass for the last [`Mlp::forward`]: adds dL/dθ to `grads`.
-    ///
-    /// `dq` is dL/dQ, `rows x actions`. `grads` is accumulated into (zero it first).
-    pub fn backward(
-        &self,
-        ws: &mut Workspace,
-        dq: &[f32],
-        grads: &mut Grads,
-    ) -> Result<(), NnError> {
-        self.backward_full(ws, dq, Some(grads), None)
-    }
-
-    /// Backward pass with optional parameter gradients and optional input gradient.
-    ///
-    /// If `dx` is given it receives dL/dx (`rows x inputs`, overwritten).
-    pub fn backward_full(
-        &self,
-        ws: &mut Workspace,
-        dq: &[f32],
-        mut grads: Option<&mut Grads>,
-        mut dx: Option<&mut [f32]>,
-    ) -> Result<(), NnError> {
-        self.check_shapes()?;
-        if !ws.arch.iter().copied().eq(self.arch_key()) {
-            return Err(NnError::Invalid(
-                "workspace was filled by another net".into(),
-            ));
-        }
-        let rows = ws.rows;
-        let a = self.actions();
-        check_len("dL/dQ", rows * a, dq.len())?;
-        if let Some(g) = grads.as_deref() {
-            if !g.matches(self) {
-                return Err(NnError::Invalid("grads shaped for another net".into()));
-            }
-        }
-        if let Some(d) = dx.as_deref() {
-            check_len("dL/dx", rows * self.inputs(), d.len())?;
-        }
-        let cap = rows * self.max_width().max(self.inputs());
-        ws.delta.resize(cap, 0.0);
-        ws.delta_prev.resize(cap, 0.0);
-        let out = self.out_width();
-        match self.head {
-            Head::Plain => ws.delta[..rows * a].copy_from_slice(dq),
-            Head::Dueling => {
-                // dQ_k/dV = 1, dQ_k/dA_j = [k == j] - 1/n.
-                for (d, g) in ws.delta.chunks_exact_mut(out).zip(dq.chunks_exact(a)) {
-                    let s: f32 = g.iter().sum();
-                    d[0] = s;
-                    let mean = s / a as f32;
-                    for (dj, &gj) in d[1..].iter_mut().zip(g) {
-                        *dj = gj - mean;
-                    }
-                }
-            }
-        }
-        for (li, l) in self.layers.iter().enumerate().rev() {
-            let (ni, no) = (l.inputs, l.outputs);
-            let input = &ws.acts[li];
-            let delta = &ws.delta[..rows * no];
-            if let Some(g) = grads.as_deref_mut() {
-                let g = &mut g.layers[li];
-                // dW (no x ni) += delta^T (no x rows) * input (rows x ni).
-                gemm(
-                    (no, rows, ni),
-                    1.0,
-                    (delta, 1, no),
-                    (input, ni, 1),
-                    1.0,
-                    (&mut g.w, ni, 1),
-                );
-                for row in delta.chunks_exact(no) {
-                    for (gb, &d) in g.b.iter_mut().zip(row) {
-                        *gb += d;
-                    }
-                }
-            }
-            if li == 0 && dx.is_none() {
-                break;
-            }
-            // dH (rows x ni) = delta (rows x no) * W (no x ni).
-            let prev = &mut ws.delta_prev[..rows * ni];
-            gemm(
-                (rows, no, ni),
-                1.0,
-                (delta, no, 1),
-                (&l.w, ni, 1),
-                0.0,
-                (prev, ni, 1),
-            );
-            if li == 0 {
-                if let Some(d) = dx.as_deref_mut() {
-                    d.copy_from_slice(prev);
-                }
-                break;
-            }
-            // ReLU'(z) = [h > 0], with h the stored post-activation (0 at the kink).
-            for (p, &h) in prev.iter_mut().zip(input.iter()) {
-                if h <= 0.0 {
-                    *p = 0.0;
-                }
-            }
-            std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
-        }
-        Ok(())
     }
 
     /// Runs one tile (`r <= TILE_ROWS` rows) and returns the raw last-layer output.

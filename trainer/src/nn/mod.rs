@@ -5,6 +5,7 @@
 //! hand-written matrix-multiply loops exist anywhere in the trainer.
 
 pub mod adam;
+mod backward;
 pub mod loss;
 pub mod mlp;
 

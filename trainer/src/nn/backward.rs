@@ -1,0 +1,115 @@
+//! The backward pass of [`Mlp`]: parameter gradients and, for gradient checks and Lipschitz
+//! probes, the gradient with respect to the input.
+
+use super::mlp::{Head, Mlp, Workspace};
+use super::{check_len, gemm, Grads, NnError};
+
+impl Mlp {
+    /// Backward pass for the last [`Mlp::forward`]: adds dL/dθ to `grads`.
+    ///
+    /// `dq` is dL/dQ, `rows x actions`. `grads` is accumulated into (zero it first).
+    pub fn backward(
+        &self,
+        ws: &mut Workspace,
+        dq: &[f32],
+        grads: &mut Grads,
+    ) -> Result<(), NnError> {
+        self.backward_full(ws, dq, Some(grads), None)
+    }
+
+    /// Backward pass with optional parameter gradients and optional input gradient.
+    ///
+    /// If `dx` is given it receives dL/dx (`rows x inputs`, overwritten).
+    pub fn backward_full(
+        &self,
+        ws: &mut Workspace,
+        dq: &[f32],
+        mut grads: Option<&mut Grads>,
+        mut dx: Option<&mut [f32]>,
+    ) -> Result<(), NnError> {
+        self.check_shapes()?;
+        if !ws.arch.iter().copied().eq(self.arch_key()) {
+            return Err(NnError::Invalid(
+                "workspace was filled by another net".into(),
+            ));
+        }
+        let rows = ws.rows;
+        let a = self.actions();
+        check_len("dL/dQ", rows * a, dq.len())?;
+        if let Some(g) = grads.as_deref() {
+            if !g.matches(self) {
+                return Err(NnError::Invalid("grads shaped for another net".into()));
+            }
+        }
+        if let Some(d) = dx.as_deref() {
+            check_len("dL/dx", rows * self.inputs(), d.len())?;
+        }
+        let cap = rows * self.max_width().max(self.inputs());
+        ws.delta.resize(cap, 0.0);
+        ws.delta_prev.resize(cap, 0.0);
+        let out = self.out_width();
+        match self.head {
+            Head::Plain => ws.delta[..rows * a].copy_from_slice(dq),
+            Head::Dueling => {
+                // dQ_k/dV = 1, dQ_k/dA_j = [k == j] - 1/n.
+                for (d, g) in ws.delta.chunks_exact_mut(out).zip(dq.chunks_exact(a)) {
+                    let s: f32 = g.iter().sum();
+                    d[0] = s;
+                    let mean = s / a as f32;
+                    for (dj, &gj) in d[1..].iter_mut().zip(g) {
+                        *dj = gj - mean;
+                    }
+                }
+            }
+        }
+        for (li, l) in self.layers.iter().enumerate().rev() {
+            let (ni, no) = (l.inputs, l.outputs);
+            let input = &ws.acts[li];
+            let delta = &ws.delta[..rows * no];
+            if let Some(g) = grads.as_deref_mut() {
+                let g = &mut g.layers[li];
+                // dW (no x ni) += delta^T (no x rows) * input (rows x ni).
+                gemm(
+                    (no, rows, ni),
+                    1.0,
+                    (delta, 1, no),
+                    (input, ni, 1),
+                    1.0,
+                    (&mut g.w, ni, 1),
+                );
+                for row in delta.chunks_exact(no) {
+                    for (gb, &d) in g.b.iter_mut().zip(row) {
+                        *gb += d;
+                    }
+                }
+            }
+            if li == 0 && dx.is_none() {
+                break;
+            }
+            // dH (rows x ni) = delta (rows x no) * W (no x ni).
+            let prev = &mut ws.delta_prev[..rows * ni];
+            gemm(
+                (rows, no, ni),
+                1.0,
+                (delta, no, 1),
+                (&l.w, ni, 1),
+                0.0,
+                (prev, ni, 1),
+            );
+            if li == 0 {
+                if let Some(d) = dx.as_deref_mut() {
+                    d.copy_from_slice(prev);
+                }
+                break;
+            }
+            // ReLU'(z) = [h > 0], with h the stored post-activation (0 at the kink).
+            for (p, &h) in prev.iter_mut().zip(input.iter()) {
+                if h <= 0.0 {
+                    *p = 0.0;
+                }
+            }
+            std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
+        }
+        Ok(())
+    }
+}
