@@ -97,23 +97,31 @@ fn nominal(f: &Fixture, b: &SampleBatch) -> Vec<f32> {
     .0
 }
 
+/// Radius 0 short-cuts to the nominal mean (the solver's own eps = 0 case is tested in
+/// `train::dual`); a radius of 1e-6 runs the whole candidate set and lands within
+/// `radius * lambda*` of it. lambda* is the steepest worthwhile drop of `h`, which is large
+/// where an atom sits a hair outside an obstacle, hence the loose per-transition bound.
 #[test]
 fn at_radius_zero_the_dual_target_is_the_nominal_mean() {
     let f = fixture();
     let b = batch(&f, &starts());
     let config = DualConfig::default();
-    let (dual, stats) = targets(
-        &f,
-        &b,
-        Robust::Dual {
-            radius: 0.0,
-            config: &config,
-        },
-    );
-    for (d, n) in dual.iter().zip(nominal(&f, &b)) {
-        assert!((d - n).abs() <= 1e-6 * n.abs().max(1.0), "{d} vs {n}");
+    let nominal = nominal(&f, &b);
+    for radius in [0.0, 1e-6] {
+        let (dual, stats) = targets(
+            &f,
+            &b,
+            Robust::Dual {
+                radius,
+                config: &config,
+            },
+        );
+        for (d, n) in dual.iter().zip(&nominal) {
+            assert!(*d <= n + 1e-6, "{d} above the nominal {n}");
+            assert!(n - d <= 1e-2, "{d} vs {n} at radius {radius}");
+        }
+        assert!(stats.robust_gap.abs() < 1e-3, "{stats:?}");
     }
-    assert!(stats.robust_gap.abs() < 1e-6);
 }
 
 #[test]

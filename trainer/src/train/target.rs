@@ -309,6 +309,9 @@ fn transition_target(
         .sum();
     let (y, lambda) = match ctx.robust {
         Robust::Lipschitz { penalty, l_h } => (nominal - penalty as f64, l_h as f64),
+        // A ball of radius 0 holds only the nominal law; the solver would return the nominal
+        // mean too (tested in `dual`), so the candidate set is not built.
+        Robust::Dual { radius, .. } if radius <= 0.0 => (nominal, 0.0),
         Robust::Dual { radius, config } => {
             evaluate_h(
                 target,
