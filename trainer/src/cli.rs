@@ -197,8 +197,9 @@ pub struct TrainArgs {
     /// Reward Lipschitz constant in `L_h`.
     #[arg(long, value_enum, default_value_t = RewardLipArg::Paper)]
     pub reward_lipschitz: RewardLipArg,
-    /// Robust target: the paper's Lipschitz penalty or the Wasserstein dual.
-    #[arg(long, value_enum, default_value_t = DrTargetArg::Lipschitz)]
+    /// Robust target: the Wasserstein dual (default: safer at a higher goal rate in
+    /// docs/RESULTS.md) or the paper's Lipschitz penalty.
+    #[arg(long, value_enum, default_value_t = DrTargetArg::Dual)]
     pub dr_target: DrTargetArg,
     /// Dual target: collision-witness depths in units of the reward's delta, comma-separated.
     #[arg(long, value_name = "D,D,...", value_delimiter = ',', default_values_t = [0.0, 1.0, 2.0])]

@@ -268,7 +268,12 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
     let now = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let command = shell_words(&std::env::args().collect::<Vec<_>>());
+    // The program as `wdrq`, not this machine's path to it.
+    let mut argv: Vec<String> = std::env::args().collect();
+    if let Some(first) = argv.first_mut() {
+        *first = "wdrq".into();
+    }
+    let command = shell_words(&argv);
     let results = Results {
         spec,
         command,
@@ -292,8 +297,8 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
     Ok(())
 }
 
-/// Runs `wdrq report`: `docs/RESULTS.md` (or `--out`) from a `results.json`, with its figures
-/// copied next to the page.
+/// Runs `wdrq report`: `docs/RESULTS.md` (or `--out`) from a `results.json`, with its PNG
+/// figures and a copy of the results copied to `results-figures/` beside the page.
 pub fn report(a: &ReportArgs) -> CliResult<()> {
     let text =
         std::fs::read_to_string(&a.results).map_err(|e| format!("{}: {e}", a.results.display()))?;
@@ -308,9 +313,11 @@ pub fn report(a: &ReportArgs) -> CliResult<()> {
     let fig_dir_name = "results-figures";
     let fig_dir = out_dir.join(fig_dir_name);
     std::fs::create_dir_all(&fig_dir).map_err(|e| format!("{}: {e}", fig_dir.display()))?;
+    // The page embeds the PNGs; they and a copy of results.json go beside it, so the page can
+    // be regenerated from what is committed (`--results <dir>/results-figures/results.json`).
     let mut copied = results.clone();
     copied.figures.clear();
-    for f in &results.figures {
+    for f in results.figures.iter().filter(|f| f.ends_with(".png")) {
         let from = study_dir.join(f);
         let name = Path::new(f).file_name().ok_or_else(|| {
             format!(
@@ -319,9 +326,17 @@ pub fn report(a: &ReportArgs) -> CliResult<()> {
             )
         })?;
         let to = fig_dir.join(name);
-        std::fs::copy(&from, &to).map_err(|e| format!("{}: {e}", from.display()))?;
+        let same = match (from.canonicalize(), to.canonicalize()) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        };
+        if !same {
+            std::fs::copy(&from, &to).map_err(|e| format!("{}: {e}", from.display()))?;
+        }
         copied.figures.push(name.to_string_lossy().into_owned());
     }
+    let json = serde_json::to_string_pretty(&copied).map_err(|e| e.to_string())?;
+    write_atomic(&fig_dir.join("results.json"), json.as_bytes())?;
     let page = results_md(&copied, &format!("{fig_dir_name}/"));
     write_atomic(&a.out, page.as_bytes())?;
     println!("report: wrote {}", a.out.display());

@@ -296,7 +296,8 @@ fn print_summary(s: &TrainSummary) {
     if let (Some(p), Some(l)) = (s.final_penalty, s.final_l_h) {
         match (s.config.dr_target, s.log.dr.last()) {
             (DrTarget::Dual, Some(d)) => println!(
-                "  dual target: epsilon {:.4}, robust gap {:.4} a step (batch max {:.4}),                  lambda* {:.3}; the Lipschitz penalty would be {p:.4} (L_h {l:.3})",
+                "  dual target: epsilon {:.4}, robust gap {:.4} a step (batch max {:.4}), lambda* {:.3}; \
+                 the Lipschitz penalty would be {p:.4} (L_h {l:.3})",
                 s.epsilon, d.robust_gap, d.robust_gap_max, d.mean_lambda
             ),
             _ => println!(

@@ -178,8 +178,9 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 /// How each DRDQN row was made and the robust cost it led to.
 fn drdqn_table(r: &Results, out: &mut String) {
     out.push_str(
-        "| Model | target | Lipschitz method | radius rule | eps | final L_h | final eps*L_h | \
-         late robust gap | late lambda* | steps | train s |\n",
+        "| Model | target | Lipschitz method | radius rule | eps | final L_h | final eps*L_h \
+         (subtracted by the Lipschitz target only) | late robust gap | late lambda* (dual) | \
+         steps | train s |\n",
     );
     out.push_str(&"|---".repeat(11));
     out.push_str("|\n");
@@ -195,7 +196,11 @@ fn drdqn_table(r: &Results, out: &mut String) {
             opt(m.final_l_h, 3),
             opt(m.final_penalty, 4),
             opt(m.late_robust_gap, 4),
-            opt(m.late_lambda, 3),
+            if m.dr_target.as_deref() == Some("dual") {
+                opt(m.late_lambda, 3)
+            } else {
+                "n/a".into()
+            },
             m.steps,
             m.train_seconds
         );
@@ -238,7 +243,7 @@ fn oracle_tables(r: &Results, out: &mut String) {
         let _ = writeln!(
             out,
             "| {} | {} | {} | {} |",
-            f.cost,
+            f.cost as f32,
             pct(f.reached),
             pct(f.collided),
             pct(f.wandered)
@@ -313,19 +318,24 @@ fn discussion(r: &Results, out: &mut String) {
         }
     }
     if let Some(o) = &r.oracle {
-        if let (Some(first), Some(last)) = (o.flat_cost.first(), o.flat_cost.last()) {
+        if !o.flat_cost.is_empty() {
+            let costs: Vec<String> = o
+                .flat_cost
+                .iter()
+                .map(|f| format!("{}", f.cost as f32))
+                .collect();
+            let reached: Vec<String> = o.flat_cost.iter().map(|f| pct(f.reached)).collect();
             let _ = writeln!(
                 out,
                 "- **Why the Lipschitz rows fall short**: the penalty eps*L_h is one constant per \
                  target period, the same for every state and action, so it acts as a flat cost a \
                  step. The oracle shows what a flat cost does to the *optimal* policy on the \
-                 paper scene: at {} a step it reaches {} of episodes, at {} only {} — crashing \
-                 early beats a long, costly route. A valid Lipschitz bound makes L_h large, and \
-                 the policy learns to collide.",
-                first.cost,
-                pct(first.reached),
-                last.cost,
-                pct(last.reached)
+                 paper scene: at {} a step it reaches the goal in {} of episodes — crashing \
+                 early beats a long, costly route. eps * L_r alone is 0.335 with the paper's \
+                 constants before the network's term, and L_h grows during training (the final values are in \
+                 the table of DRDQN rows), so the policy learns to collide.",
+                costs.join(", "),
+                reached.join(", ")
             );
         }
     }
@@ -346,6 +356,37 @@ fn discussion(r: &Results, out: &mut String) {
             pct(e15.collided),
             e30.map_or_else(|| "-".into(), |e| pct(e.collided)),
             pct(e0.collided)
+        );
+    }
+    if let (Some(dual), Some(zero)) = (model(r, "drdqn-dual"), model(r, "drdqn-eps0")) {
+        let mut checks = Vec::new();
+        for col in [s30.as_str(), "Laplace 0.15", "drift 0.15, bias (0.1, -0.1)"] {
+            if let (Some(d), Some(z)) = (dual.eval(col), zero.eval(col)) {
+                checks.push(format!(
+                    "{col}: {} vs {} ({})",
+                    pct(d.collided),
+                    pct(z.collided),
+                    if d.collided <= z.collided {
+                        "met"
+                    } else {
+                        "not met"
+                    }
+                ));
+            }
+        }
+        let reach = dual.eval(&s15).map(|e| e.reached).unwrap_or(f64::NAN);
+        let _ = writeln!(
+            out,
+            "- **Issue 7's goals for the dual target**: collide no more than eps 0 under heavier or \
+             shifted noise — {}; reach the goal in at least 96% of episodes at Sigma 0.15 — {} \
+             ({}). At this training budget every DRDQN row is far from converged (eps 0 itself \
+             reaches {} and wanders in {}); whether 96% is reachable needs the paper's step \
+             count, which this run did not have.",
+            checks.join("; "),
+            pct(reach),
+            if reach >= 0.96 { "met" } else { "not met" },
+            zero.eval(&s15).map_or_else(|| "-".into(), |e| pct(e.reached)),
+            zero.eval(&s15).map_or_else(|| "-".into(), |e| pct(e.wandered)),
         );
     }
     if let Some(o) = &r.oracle {
