@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::common::{eval_noise_cov, in_pool, with_policy, CliResult};
 use crate::cli::BenchArgs;
-use crate::env::{episode_rng, evaluate, SceneGenerator};
+use crate::env::{episode_rng, evaluate, SceneGenerator, SimRng};
 use crate::export::{to_model, ExportMeta};
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
@@ -63,19 +63,16 @@ fn dqn_steps_per_second(scale: f64) -> CliResult<f64> {
     Ok(steps as f64 / started.elapsed().as_secs_f64())
 }
 
-fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
-    let net = Mlp::default_arch(Head::Plain, 3);
-    let mut rng = episode_rng(5, 0);
-    let samples = NoiseDist::Gaussian { cov: 0.15 }
-        .generate(10_000, 2)
-        .map_err(|e| e.to_string())?;
-    let atoms = NoiseAtoms::uniform(&samples.samples);
-    let generator = SceneGenerator::Authors;
+/// `n` transitions from generated scenes' start positions with random movement actions: the
+/// DR-target benchmarks' workload.
+pub(super) fn random_batch(
+    generator: &SceneGenerator,
+    rng: &mut SimRng,
+    n: usize,
+) -> CliResult<SampleBatch> {
     let mut batch = SampleBatch::default();
-    for i in 0..32 {
-        let (scene, start) = generator
-            .sample(&mut rng, 20.0)
-            .map_err(|e| e.to_string())?;
+    for i in 0..n {
+        let (scene, start) = generator.sample(rng, 20.0).map_err(|e| e.to_string())?;
         let s: [f32; 8] = assemble(&start, &scene);
         batch.indices.push(i);
         batch.states.extend_from_slice(&s);
@@ -86,6 +83,18 @@ fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
         batch.positions.extend_from_slice(&[start.x, start.y]);
         batch.weights.push(1.0);
     }
+    Ok(batch)
+}
+
+fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
+    let net = Mlp::default_arch(Head::Plain, 3);
+    let mut rng = episode_rng(5, 0);
+    let samples = NoiseDist::Gaussian { cov: 0.15 }
+        .generate(10_000, 2)
+        .map_err(|e| e.to_string())?;
+    let atoms = NoiseAtoms::uniform(&samples.samples);
+    let generator = SceneGenerator::Authors;
+    let batch = random_batch(&generator, &mut rng, 32)?;
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
     let config = TrainConfig::paper(Algo::DrDqn);

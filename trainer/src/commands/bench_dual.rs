@@ -5,8 +5,7 @@ use std::time::Instant;
 
 use policy_core::model::ModelView;
 use policy_core::scene::Scene;
-use policy_core::state::{assemble, InputNorm};
-use rand::RngExt;
+use policy_core::state::InputNorm;
 use serde::Serialize;
 
 use super::common::{read_model, CliResult};
@@ -14,7 +13,6 @@ use crate::env::{episode_rng, SceneGenerator};
 use crate::export::from_model;
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
-use crate::replay::SampleBatch;
 use crate::train::target::{dr_targets, DrContext, Robust};
 use crate::train::{Algo, DrTarget, DualConfig, NoiseAtoms, TrainConfig, Trainer};
 
@@ -125,21 +123,7 @@ pub fn candidate_growth(model: Option<&std::path::Path>) -> CliResult<Vec<Candid
     let mut rng = episode_rng(9, 0);
     let atoms = NoiseAtoms::kmeans(&samples.samples, 64, &mut rng);
     let generator = SceneGenerator::Authors;
-    let mut batch = SampleBatch::default();
-    for i in 0..256 {
-        let (scene, start) = generator
-            .sample(&mut rng, 20.0)
-            .map_err(|e| e.to_string())?;
-        let s: [f32; 8] = assemble(&start, &scene);
-        batch.indices.push(i);
-        batch.states.extend_from_slice(&s);
-        batch.next_states.extend_from_slice(&s);
-        batch.actions.push(rng.random_range(0..8));
-        batch.rewards.push(0.0);
-        batch.terminals.push(false);
-        batch.positions.extend_from_slice(&[start.x, start.y]);
-        batch.weights.push(1.0);
-    }
+    let batch = super::bench::random_batch(&generator, &mut rng, 256)?;
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
     let config = TrainConfig::paper(Algo::DrDqn);
