@@ -1,32 +1,8 @@
 //! The `wdrq` binary end to end: bad input gets a clear error, and the commands compose.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn wdrq() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_wdrq"))
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("wdrq-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../fixtures")
-        .join(name)
-}
-
-fn run(cmd: &mut Command) -> (bool, String, String) {
-    let out = cmd.output().unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::{fixture, run, temp_dir, wdrq};
 
 #[test]
 fn malformed_noise_file_names_file_line_and_field() {

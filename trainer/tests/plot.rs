@@ -2,8 +2,11 @@
 //! requested size, well-formed SVGs, rollouts that follow the simulator's rules, and errors
 //! that name the file at fault.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use common::{fixture, run, temp_dir, wdrq};
+
+use std::path::Path;
 
 use policy_core::scene::{Point, Region, Scene};
 use trainer::commands::common::QNetwork;
@@ -15,19 +18,6 @@ use trainer::plot::{
     PolicyFigureOptions, RolloutSpec,
 };
 use trainer::train::{LipschitzState, TrainLog};
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../fixtures")
-        .join(name)
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("wdrq-plot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn model_bytes(name: &str) -> Vec<u8> {
     std::fs::read(fixture(name)).unwrap()
@@ -390,19 +380,6 @@ fn bad_figure_requests_are_errors_not_panics() {
     )
     .unwrap();
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn wdrq() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_wdrq"))
-}
-
-fn run(cmd: &mut Command) -> (bool, String, String) {
-    let out = cmd.output().unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

@@ -2,21 +2,20 @@
 //! to one, figures are real PNGs of the stated size, a rerun reuses the trained models, and
 //! `wdrq report` builds the results page from results.json alone.
 
+mod common;
+
+use common::{run, wdrq};
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use trainer::reproduce::render::gaussian_label;
 use trainer::reproduce::Results;
 
-fn wdrq() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_wdrq"))
-}
-
-fn run(cmd: &mut Command) -> (String, String) {
-    let out = cmd.output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "stdout:\n{stdout}\nstderr:\n{stderr}");
+/// Runs `cmd`, which must succeed: (stdout, stderr).
+fn run_ok(cmd: &mut Command) -> (String, String) {
+    let (ok, stdout, stderr) = run(cmd);
+    assert!(ok, "stdout:\n{stdout}\nstderr:\n{stderr}");
     (stdout, stderr)
 }
 
@@ -54,7 +53,7 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         .arg(&dir)
         .arg("--eval-noise-file")
         .arg(&noise_file);
-    run(&mut cmd);
+    run_ok(&mut cmd);
 
     let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
     let results: Results = serde_json::from_str(&text).unwrap();
@@ -148,7 +147,7 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         .arg(&dir)
         .arg("--eval-noise-file")
         .arg(&noise_file);
-    let (_, stderr) = run(&mut again);
+    let (_, stderr) = run_ok(&mut again);
     assert_eq!(
         stderr.matches("already trained").count(),
         results.models.len(),
@@ -161,11 +160,13 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     // The results page comes from results.json alone.
     std::fs::write(dir.join("results.json"), &text).unwrap();
     let page = dir.join("docs/RESULTS.md");
-    run(wdrq()
-        .args(["report", "--results"])
-        .arg(dir.join("results.json"))
-        .arg("--out")
-        .arg(&page));
+    run_ok(
+        wdrq()
+            .args(["report", "--results"])
+            .arg(dir.join("results.json"))
+            .arg("--out")
+            .arg(&page),
+    );
     let md = std::fs::read_to_string(&page).unwrap();
     assert!(md.contains("Do not edit by hand"));
     assert!(md.contains(&results.machine.cpu_model));

@@ -83,13 +83,19 @@ pub struct PresetSpec {
     pub figure_rollouts: usize,
 }
 
-fn model(id: &str, label: &str, short: &str, paper_row: Option<&str>, flags: &[&str]) -> ModelSpec {
+fn model(
+    id: &str,
+    label: &str,
+    short: &str,
+    paper_row: Option<&str>,
+    flags: Vec<String>,
+) -> ModelSpec {
     ModelSpec {
         id: id.into(),
         label: label.into(),
         short: short.into(),
         paper_row: paper_row.map(Into::into),
-        train_flags: flags.iter().map(|s| s.to_string()).collect(),
+        train_flags: flags,
     }
 }
 
@@ -114,74 +120,58 @@ impl PresetSpec {
             v.extend_from_slice(extra);
             v.iter().map(|s| s.to_string()).collect()
         };
+        let lipschitz = |method: &str| {
+            dr(
+                &[
+                    "--epsilon",
+                    "0.067",
+                    "--dr-target",
+                    "lipschitz",
+                    "--lipschitz",
+                    method,
+                ],
+                samples,
+            )
+        };
         let models = vec![
             model(
                 "dqn",
                 "DQN",
                 "DQN",
                 Some("dqn"),
-                &["--algo", "dqn", "--steps", dqn_steps],
+                ["--algo", "dqn", "--steps", dqn_steps]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
             ),
-            ModelSpec {
-                train_flags: dr(&["--epsilon", "0"], samples),
-                ..model(
-                    "drdqn-eps0",
-                    "DRDQN, eps 0",
-                    "DRDQN eps 0",
-                    Some("drdqn-0"),
-                    &[],
-                )
-            },
-            ModelSpec {
-                train_flags: dr(
-                    &[
-                        "--epsilon",
-                        "0.067",
-                        "--dr-target",
-                        "lipschitz",
-                        "--lipschitz",
-                        "lipsdp-layer",
-                    ],
-                    samples,
-                ),
-                ..model(
-                    "drdqn-lipschitz-lipsdp",
-                    "DRDQN, eps 0.067, Lipschitz penalty (lipsdp-layer)",
-                    "DRDQN Lipschitz",
-                    Some("drdqn-0.067"),
-                    &[],
-                )
-            },
-            ModelSpec {
-                train_flags: dr(
-                    &[
-                        "--epsilon",
-                        "0.067",
-                        "--dr-target",
-                        "lipschitz",
-                        "--lipschitz",
-                        "naive-position",
-                    ],
-                    samples,
-                ),
-                ..model(
-                    "drdqn-lipschitz-naivepos",
-                    "DRDQN, eps 0.067, Lipschitz penalty (naive-position)",
-                    "DRDQN Lipschitz naive",
-                    None,
-                    &[],
-                )
-            },
-            ModelSpec {
-                train_flags: dr(&["--epsilon", "0.067", "--dr-target", "dual"], dual_samples),
-                ..model(
-                    "drdqn-dual",
-                    "DRDQN, eps 0.067, Wasserstein dual",
-                    "DRDQN dual",
-                    None,
-                    &[],
-                )
-            },
+            model(
+                "drdqn-eps0",
+                "DRDQN, eps 0",
+                "DRDQN eps 0",
+                Some("drdqn-0"),
+                dr(&["--epsilon", "0"], samples),
+            ),
+            model(
+                "drdqn-lipschitz-lipsdp",
+                "DRDQN, eps 0.067, Lipschitz penalty (lipsdp-layer)",
+                "DRDQN Lipschitz",
+                Some("drdqn-0.067"),
+                lipschitz("lipsdp-layer"),
+            ),
+            model(
+                "drdqn-lipschitz-naivepos",
+                "DRDQN, eps 0.067, Lipschitz penalty (naive-position)",
+                "DRDQN Lipschitz naive",
+                None,
+                lipschitz("naive-position"),
+            ),
+            model(
+                "drdqn-dual",
+                "DRDQN, eps 0.067, Wasserstein dual",
+                "DRDQN dual",
+                None,
+                dr(&["--epsilon", "0.067", "--dr-target", "dual"], dual_samples),
+            ),
         ];
         let noise = |label: &str, spec: &str| EvalNoise {
             label: label.into(),
