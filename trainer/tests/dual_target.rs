@@ -9,7 +9,7 @@ use trainer::env::{episode_rng, SceneGenerator};
 use trainer::nn::mlp::{Head, Mlp};
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::replay::SampleBatch;
-use trainer::train::target::{dr_targets, DrContext, DrStats, Robust};
+use trainer::train::target::{dr_targets, DrContext, DrStats, DualTables, Robust};
 use trainer::train::{Algo, DrTarget, DualConfig, NoiseAtoms, TrainConfig, Trainer};
 
 struct Fixture {
@@ -114,6 +114,7 @@ fn at_radius_zero_the_dual_target_is_the_nominal_mean() {
             Robust::Dual {
                 radius,
                 config: &config,
+                tables: None,
             },
         );
         for (d, n) in dual.iter().zip(&nominal) {
@@ -138,6 +139,7 @@ fn the_dual_target_falls_with_the_radius_and_never_exceeds_the_nominal_mean() {
             Robust::Dual {
                 radius,
                 config: &config,
+                tables: None,
             },
         );
         for ((d, p), n) in dual.iter().zip(&previous).zip(&nominal) {
@@ -179,6 +181,7 @@ fn growing_the_candidate_set_never_raises_the_target() {
             Robust::Dual {
                 radius: 0.1,
                 config,
+                tables: None,
             },
         );
         if let Some(p) = &previous {
@@ -206,6 +209,7 @@ fn the_dual_gap_rises_near_obstacles() {
         Robust::Dual {
             radius: 0.067,
             config: &config,
+            tables: None,
         },
     );
     let gap_open = nominal[0] - dual[0];
@@ -262,6 +266,7 @@ fn too_many_atoms_for_the_dual_is_a_clear_error() {
         robust: Robust::Dual {
             radius: 0.067,
             config: &config,
+            tables: None,
         },
         gamma: 0.9,
         dynamics: &f.dynamics,
@@ -272,4 +277,25 @@ fn too_many_atoms_for_the_dual_is_a_clear_error() {
     let mut out = vec![0.0; 1];
     let err = dr_targets(&f.net, &b, &ctx, &mut out).unwrap_err();
     assert!(err.to_string().contains("--noise-atoms"), "{err}");
+}
+
+/// Tables kept across batches give exactly the targets of tables built for the batch.
+#[test]
+fn kept_tables_give_the_same_targets_as_per_batch_tables() {
+    let f = fixture();
+    let b = batch(&f, &starts());
+    let config = DualConfig {
+        grid: 3,
+        ..DualConfig::default()
+    };
+    let tables = DualTables::new(&f.atoms, &config).unwrap();
+    let robust = |tables| Robust::Dual {
+        radius: 0.1,
+        config: &config,
+        tables,
+    };
+    let (built, _) = targets(&f, &b, robust(None));
+    let (kept, _) = targets(&f, &b, robust(Some(&tables)));
+    assert_eq!(built, kept);
+    assert!(built.iter().zip(nominal(&f, &b)).any(|(d, n)| *d < n));
 }

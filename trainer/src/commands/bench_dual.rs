@@ -136,6 +136,7 @@ pub fn candidate_growth(model: Option<&std::path::Path>) -> CliResult<Vec<Candid
             robust: Robust::Dual {
                 radius,
                 config: &set,
+                tables: None,
             },
             gamma: config.gamma,
             dynamics: &config.dynamics,

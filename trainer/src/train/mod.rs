@@ -31,7 +31,7 @@ pub use atoms::NoiseAtoms;
 pub use config::{Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig};
 pub use lipschitz_state::LipschitzState;
 pub use log::TrainLog;
-use target::{dqn_targets, dr_targets, DrContext, Robust, STATE};
+use target::{dqn_targets, dr_targets, DrContext, DualTables, Robust, STATE};
 
 const STEP_SALT: u64 = 0x5354_4550_0000_0001;
 const EPISODE_SALT: u64 = 0x4550_4953_0000_0002;
@@ -144,6 +144,7 @@ struct Work {
     dq: Vec<f32>,
     td: Vec<f32>,
     sub_atoms: Option<NoiseAtoms>,
+    dual_tables: Option<DualTables>,
     loss_sum: f64,
     loss_count: u64,
 }
@@ -474,6 +475,16 @@ impl Trainer {
                     DrTarget::Dual => Robust::Dual {
                         radius: lip.radius() as f32,
                         config: &cfg.dual,
+                        // Fixed atoms: the dual's tables are built once per run.
+                        tables: match cfg.dr_samples {
+                            None => {
+                                if w.dual_tables.is_none() {
+                                    w.dual_tables = Some(DualTables::new(&self.atoms, &cfg.dual)?);
+                                }
+                                w.dual_tables.as_ref()
+                            }
+                            Some(_) => None,
+                        },
                     },
                 };
                 let ctx = DrContext {

@@ -72,6 +72,9 @@ pub enum Robust<'a> {
         radius: f32,
         /// Candidate set beyond the atoms.
         config: &'a DualConfig,
+        /// [`DualTables`] of these atoms and `config`, if the caller keeps them across
+        /// batches (fixed atoms); otherwise they are built for every batch.
+        tables: Option<&'a DualTables>,
     },
 }
 
@@ -112,25 +115,23 @@ pub struct DrStats {
 /// The dual target keeps a K x K atom distance matrix per batch.
 pub const MAX_DUAL_ATOMS: usize = 2048;
 
-/// Per-batch data shared by every transition: atom-to-atom transport costs and the grid.
-struct Shared {
+/// What every transition of the dual target shares: atom-to-atom transport costs, each atom's
+/// neighbours by distance, and the grid offsets. They depend only on the atoms and the
+/// [`DualConfig`], so a trainer with fixed atoms builds them once.
+#[derive(Debug, Clone, Default)]
+pub struct DualTables {
     /// `K x K` distances between atoms.
     distances: Vec<f32>,
     /// Row `i`: the atoms in ascending distance from atom `i`, so candidates arrive sorted.
     order: Vec<u32>,
     grid: Vec<[f32; 2]>,
+    atoms: usize,
 }
 
-impl Shared {
-    fn new(ctx: &DrContext<'_>) -> Result<Self, NnError> {
-        let Robust::Dual { config, .. } = ctx.robust else {
-            return Ok(Self {
-                distances: Vec::new(),
-                order: Vec::new(),
-                grid: Vec::new(),
-            });
-        };
-        let pts = &ctx.atoms.points;
+impl DualTables {
+    /// The tables of `atoms` under `config`; refuses more than [`MAX_DUAL_ATOMS`] atoms.
+    pub fn new(atoms: &NoiseAtoms, config: &DualConfig) -> Result<Self, NnError> {
+        let pts = &atoms.points;
         if pts.len() > MAX_DUAL_ATOMS {
             return Err(NnError::Invalid(format!(
                 "the dual DR target takes at most {MAX_DUAL_ATOMS} noise atoms, got {}; \
@@ -167,6 +168,7 @@ impl Shared {
             distances,
             order,
             grid,
+            atoms: k,
         })
     }
 }
@@ -205,11 +207,24 @@ pub fn dr_targets(
             "target buffer length differs from batch".into(),
         ));
     }
-    let shared = Shared::new(ctx)?;
+    let built;
+    let shared = match ctx.robust {
+        Robust::Dual {
+            tables: Some(t), ..
+        } if t.atoms == ctx.atoms.points.len() => t,
+        Robust::Dual { config, .. } => {
+            built = DualTables::new(ctx.atoms, config)?;
+            &built
+        }
+        Robust::Lipschitz { .. } => {
+            built = DualTables::default();
+            &built
+        }
+    };
     let results: Vec<Result<TransitionTarget, NnError>> = (0..n)
         .into_par_iter()
         .map_init(Scratch::default, |scratch, j| {
-            transition_target(target, batch, ctx, &shared, j, scratch)
+            transition_target(target, batch, ctx, shared, j, scratch)
         })
         .collect();
     let mut stats = DrStats::default();
@@ -281,7 +296,7 @@ fn transition_target(
     target: &Mlp,
     batch: &SampleBatch,
     ctx: &DrContext<'_>,
-    shared: &Shared,
+    shared: &DualTables,
     j: usize,
     scratch: &mut Scratch,
 ) -> Result<TransitionTarget, NnError> {
@@ -312,7 +327,7 @@ fn transition_target(
         // A ball of radius 0 holds only the nominal law; the solver would return the nominal
         // mean too (tested in `dual`), so the candidate set is not built.
         Robust::Dual { radius, .. } if radius <= 0.0 => (nominal, 0.0),
-        Robust::Dual { radius, config } => {
+        Robust::Dual { radius, config, .. } => {
             evaluate_h(
                 target,
                 ctx,
@@ -337,7 +352,7 @@ fn transition_target(
 /// The dual value over atoms, grid points and collision witnesses of one transition.
 fn dual_target(
     ctx: &DrContext<'_>,
-    shared: &Shared,
+    shared: &DualTables,
     scene: &Scene<2>,
     mean_next: &Point,
     radius: f32,
