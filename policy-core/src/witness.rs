@@ -72,10 +72,11 @@ fn piece_witness(piece: &QRect, p: &Point, depth: f32) -> Point {
     inside
 }
 
-/// A point at least `depth` inside `obstacle` near `p`, or `p` itself if it is already that deep.
+/// A point `depth` inside `obstacle` near `p` (or `p` itself if already that deep); a depth
+/// beyond the shape's radius or half-extent clamps to its centre, which is less deep.
 ///
 /// For a circle it is the nearest such point; for a stitched obstacle it is near the piece
-/// whose surface is closest. A `depth` larger than the shape clamps to its centre.
+/// whose surface is closest.
 pub fn obstacle_witness(obstacle: &Obstacle, p: &Point, depth: f32) -> Point {
     let depth = if depth.is_finite() {
         depth.max(0.0)

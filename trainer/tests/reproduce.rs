@@ -157,6 +157,24 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
     assert_eq!(again.models[0].evals, results.models[0].evals);
 
+    // Models left by another seed are refused, not passed off as this run's.
+    let (ok, _, stderr) = run(wdrq()
+        .args([
+            "reproduce",
+            "--preset",
+            "tiny",
+            "--no-oracle",
+            "--seed",
+            "1",
+            "--out",
+        ])
+        .arg(&dir));
+    assert!(!ok);
+    assert!(
+        stderr.contains("dqn.json") && stderr.contains("other settings"),
+        "{stderr}"
+    );
+
     // The results page comes from results.json alone.
     std::fs::write(dir.join("results.json"), &text).unwrap();
     let page = dir.join("docs/RESULTS.md");

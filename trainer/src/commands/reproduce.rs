@@ -84,22 +84,35 @@ fn train_model(
     let summary_path = model_path.with_extension("json");
     let argv = train_argv(m, &model_path, a);
     let command = shell_words(&argv);
-    if !(model_path.exists() && summary_path.exists()) {
-        eprintln!("reproduce: training {} ({command})", m.id);
-        let mut resumable = argv.clone();
-        resumable.push("--resume".into());
-        let cli = Cli::try_parse_from(&resumable).map_err(|e| format!("{}: {e}", m.id))?;
-        let Command::Train(args) = &cli.command else {
-            return Err(format!("{}: not a train command", m.id));
-        };
-        super::train::run(args)?;
-    } else {
+    let mut resumable = argv.clone();
+    resumable.push("--resume".into());
+    let cli = Cli::try_parse_from(&resumable).map_err(|e| format!("{}: {e}", m.id))?;
+    let Command::Train(args) = &cli.command else {
+        return Err(format!("{}: not a train command", m.id));
+    };
+    let reuse = model_path.exists() && summary_path.exists();
+    if reuse {
         eprintln!("reproduce: {} already trained, reusing it", m.id);
+    } else {
+        eprintln!("reproduce: training {} ({command})", m.id);
+        super::train::run(args)?;
     }
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
     let summary: TrainSummary =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    // A model left by another preset or seed in the same directory must not pass as this one.
+    let mut expected = super::train::config_from_args(args);
+    if let (_, Some(d)) = super::common::scene_generator(&args.scenes)? {
+        expected.dynamics = d;
+    }
+    if summary.config != expected {
+        return Err(format!(
+            "{}: was trained with other settings than `{command}` (another preset or seed?); \
+             use another --out or delete the model and its .json",
+            summary_path.display()
+        ));
+    }
     Ok((summary, command, model_path))
 }
 

@@ -177,7 +177,10 @@ pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResu
         .collect();
     let mut out = Vec::new();
     let (w, h) = POLICY_FIGURE_SIZE;
-    let header = ModelView::from_bytes(&files[0]).map_err(|e| e.to_string())?;
+    let first = files
+        .first()
+        .ok_or("the policy figure needs the dqn, drdqn-lipschitz-lipsdp or drdqn-dual model")?;
+    let header = ModelView::from_bytes(first).map_err(|e| e.to_string())?;
     let options = PolicyFigureOptions {
         size: ImageSize::new(w, h),
         rollouts: spec.figure_rollouts,

@@ -149,7 +149,9 @@ impl PresetSpec {
                 "DRDQN, eps 0",
                 "DRDQN eps 0",
                 Some("drdqn-0"),
-                dr(&["--epsilon", "0"], samples),
+                // At eps 0 both targets are the sample average; the Lipschitz path skips the
+                // dual's candidate set.
+                dr(&["--epsilon", "0", "--dr-target", "lipschitz"], samples),
             ),
             model(
                 "drdqn-lipschitz-lipsdp",

@@ -318,25 +318,29 @@ fn discussion(r: &Results, out: &mut String) {
         }
     }
     if let Some(o) = &r.oracle {
-        if !o.flat_cost.is_empty() {
+        if let (Some(first), Some(last)) = (o.flat_cost.first(), o.flat_cost.last()) {
             let costs: Vec<String> = o
                 .flat_cost
                 .iter()
                 .map(|f| format!("{}", f.cost as f32))
                 .collect();
             let reached: Vec<String> = o.flat_cost.iter().map(|f| pct(f.reached)).collect();
-            let _ = writeln!(
+            let _ = write!(
                 out,
-                "- **Why the Lipschitz rows fall short**: the penalty eps*L_h is one constant per \
-                 target period, the same for every state and action, so it acts as a flat cost a \
-                 step. The oracle shows what a flat cost does to the *optimal* policy on the \
-                 paper scene: at {} a step it reaches the goal in {} of episodes — crashing \
-                 early beats a long, costly route. eps * L_r alone is 0.335 with the paper's \
-                 constants before the network's term, and L_h grows during training (the final values are in \
-                 the table of DRDQN rows), so the policy learns to collide.",
+                "- **Flat cost a step, the Lipschitz target's shape**: the penalty eps*L_h is one \
+                 constant per target period, the same for every state and action. The oracle \
+                 shows what a flat cost does to the *optimal* policy on the paper scene: at {} a \
+                 step it reaches the goal in {} of episodes.",
                 costs.join(", "),
                 reached.join(", ")
             );
+            if last.cost > first.cost && last.collided > first.collided + 0.1 {
+                out.push_str(
+                    " Past a point, crashing early beats a long, costly route. With the paper's \
+                     constants eps * L_r = 0.067 * 5 = 0.335 before the network's term is added.",
+                );
+            }
+            out.push('\n');
         }
     }
     if let (Some(m), Some(e15), Some(e0)) = (
@@ -374,20 +378,28 @@ fn discussion(r: &Results, out: &mut String) {
                 ));
             }
         }
-        let reach = dual.eval(&s15).map(|e| e.reached).unwrap_or(f64::NAN);
-        let _ = writeln!(
-            out,
-            "- **Issue 7's goals for the dual target**: collide no more than eps 0 under heavier or \
-             shifted noise — {}; reach the goal in at least 96% of episodes at Sigma 0.15 — {} \
-             ({}). At this training budget every DRDQN row is far from converged (eps 0 itself \
-             reaches {} and wanders in {}); whether 96% is reachable needs the paper's step \
-             count, which this run did not have.",
-            checks.join("; "),
-            pct(reach),
-            if reach >= 0.96 { "met" } else { "not met" },
-            zero.eval(&s15).map_or_else(|| "-".into(), |e| pct(e.reached)),
-            zero.eval(&s15).map_or_else(|| "-".into(), |e| pct(e.wandered)),
-        );
+        if let (Some(d15), Some(z15)) = (dual.eval(&s15), zero.eval(&s15)) {
+            let met = d15.reached >= 0.96;
+            let _ = write!(
+                out,
+                "- **Issue 7's goals for the dual target**: collide no more than eps 0 under \
+                 heavier or shifted noise — {}; reach the goal in at least 96% of episodes at \
+                 Sigma 0.15 — {} ({}).",
+                checks.join("; "),
+                pct(d15.reached),
+                if met { "met" } else { "not met" },
+            );
+            if !met && r.spec.preset != super::preset::Preset::Paper {
+                let _ = write!(
+                    out,
+                    " This preset trains far fewer steps than the paper (eps 0 itself reaches \
+                     {} and wanders in {}).",
+                    pct(z15.reached),
+                    pct(z15.wandered)
+                );
+            }
+            out.push('\n');
+        }
     }
     if let Some(o) = &r.oracle {
         if let Some(best) = o
@@ -415,7 +427,8 @@ pub fn results_md(r: &Results, figure_prefix: &str) -> String {
     let _ = writeln!(
         out,
         "- Command: `{}`\n- Preset: `{}` ({} evaluation episodes per cell)\n- Finished: {}\n\
-         - Wall time of the finishing invocation: {:.0} s; training time of all models: {:.0} s\n\
+         - Wall time of the finishing invocation: {:.0} s; training time of the models (the \
+         invocations that finished them): {:.0} s\n\
          - Machine: {} logical cores, {}, {}\n",
         r.command,
         r.spec.preset.name(),
@@ -437,14 +450,10 @@ pub fn results_md(r: &Results, figure_prefix: &str) -> String {
     out.push_str("## Discussion (numbers from this run)\n\n");
     discussion(r, &mut out);
     out.push('\n');
-    // The tables, one heading level down.
+    // The tables without tables.md's own title.
     for line in tables_md(r).lines().skip(1) {
-        if let Some(rest) = line.strip_prefix("## ") {
-            let _ = writeln!(out, "## {rest}");
-        } else {
-            out.push_str(line);
-            out.push('\n');
-        }
+        out.push_str(line);
+        out.push('\n');
     }
     if !r.figures.is_empty() {
         out.push_str("\n## Figures\n\n");

@@ -77,9 +77,10 @@ pub struct ModelResult {
     pub final_l_h: Option<f64>,
     /// `eps * L_h` at the last sync: the Lipschitz target's flat cost a step (DRDQN).
     pub final_penalty: Option<f64>,
-    /// Mean robust gap (nominal minus target) over the last quarter of training (DRDQN).
+    /// Mean robust gap (nominal minus target) over the last quarter of training, or the last
+    /// window if that is longer (DRDQN).
     pub late_robust_gap: Option<f64>,
-    /// Mean dual multiplier over the last quarter of training (DRDQN).
+    /// Mean dual multiplier over the same late windows (DRDQN).
     pub late_lambda: Option<f64>,
     /// Steps trained.
     pub steps: u64,
@@ -165,7 +166,8 @@ pub struct Results {
     pub finished_utc: String,
     /// Wall time of the invocation that finished the study, seconds.
     pub wall_seconds: f64,
-    /// Sum of every model's training time (also across resumed invocations), seconds.
+    /// Sum of the models' training times, seconds; a model resumed from a checkpoint counts
+    /// only the invocation that finished it.
     pub train_seconds_total: f64,
     /// The machine.
     pub machine: Machine,

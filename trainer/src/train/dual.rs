@@ -18,8 +18,9 @@
 //! hull of the points `(c_i(z), h(z))`. So the outer function is concave piecewise linear, its
 //! slope is `-eps + sum_i p_i c_i(z_i*(lambda))`, and the maximiser is the first breakpoint
 //! where that slope turns non-positive: found exactly by sorting breakpoints, with no
-//! bracket guess and no line-search tolerance. The bracket the issue describes (start at L_h,
-//! widen until every inner minimum is the atom itself) is the largest breakpoint here.
+//! bracket guess and no line-search tolerance. The usual upper bracket (a multiplier large
+//! enough that every inner minimum is the atom itself, often guessed from `L_h` and widened)
+//! is simply the largest breakpoint here.
 
 /// A point the adversary may move an atom's mass to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -154,9 +155,17 @@ impl DualSolver {
         -lambda * eps + self.inner(lambda)
     }
 
-    /// Solves the problem built so far for radius `eps >= 0`.
+    /// Solves the problem built so far for radius `eps` (negative counts as 0, `+inf` moves
+    /// all mass to the worst candidates, NaN gives a NaN value).
     pub fn solve(&mut self, eps: f64) -> DualSolution {
-        let eps = if eps.is_finite() { eps.max(0.0) } else { 0.0 };
+        if eps.is_nan() {
+            return DualSolution {
+                value: f64::NAN,
+                lambda: f64::NAN,
+                nominal: self.nominal,
+            };
+        }
+        let eps = eps.max(0.0);
         if self.atoms.is_empty() {
             return DualSolution {
                 value: 0.0,
@@ -164,8 +173,15 @@ impl DualSolver {
                 nominal: 0.0,
             };
         }
-        self.breaks
-            .sort_unstable_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(core::cmp::Ordering::Equal));
+        if eps == f64::INFINITY {
+            // An unbounded budget moves every atom's mass to its worst candidate.
+            return DualSolution {
+                value: self.inner(0.0),
+                lambda: 0.0,
+                nominal: self.nominal,
+            };
+        }
+        self.breaks.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut slope = self.slope_at_zero - eps;
         let mut lambda = 0.0;
         if slope > 0.0 {
@@ -339,6 +355,26 @@ mod tests {
             let v_hi = solver.solve(hi).value;
             prop_assert!(v_hi <= v_lo + 1e-12, "eps {} -> {}, eps {} -> {}", lo, v_lo, hi, v_hi);
         }
+    }
+
+    #[test]
+    fn an_unbounded_radius_moves_all_mass_to_the_worst_candidate_and_nan_is_nan() {
+        let mut solver = DualSolver::new();
+        let cands = [
+            Candidate {
+                cost: 0.5,
+                value: -1.0,
+            },
+            Candidate {
+                cost: 3.0,
+                value: -4.0,
+            },
+        ];
+        solver.add_atom(0.5, 1.0, cands);
+        solver.add_atom(0.5, 0.0, cands);
+        assert_eq!(solver.solve(f64::INFINITY).value, -4.0);
+        assert!(solver.solve(f64::NAN).value.is_nan());
+        assert_eq!(solver.solve(-1.0).value, solver.solve(0.0).value);
     }
 
     #[test]

@@ -73,7 +73,8 @@ pub enum Robust<'a> {
         /// Candidate set beyond the atoms.
         config: &'a DualConfig,
         /// [`DualTables`] of these atoms and `config`, if the caller keeps them across
-        /// batches (fixed atoms); otherwise they are built for every batch.
+        /// batches (fixed atoms); otherwise they are built for every batch. They must be
+        /// built from the same atoms: only their count is checked (so indexing stays safe).
         tables: Option<&'a DualTables>,
     },
 }
@@ -212,11 +213,12 @@ pub fn dr_targets(
         Robust::Dual {
             tables: Some(t), ..
         } if t.atoms == ctx.atoms.points.len() => t,
-        Robust::Dual { config, .. } => {
+        Robust::Dual { radius, config, .. } if radius > 0.0 => {
             built = DualTables::new(ctx.atoms, config)?;
             &built
         }
-        Robust::Lipschitz { .. } => {
+        // The Lipschitz target and the radius-0 dual never look at the tables.
+        Robust::Dual { .. } | Robust::Lipschitz { .. } => {
             built = DualTables::default();
             &built
         }
