@@ -299,3 +299,20 @@ fn kept_tables_give_the_same_targets_as_per_batch_tables() {
     assert_eq!(built, kept);
     assert!(built.iter().zip(nominal(&f, &b)).any(|(d, n)| *d < n));
 }
+
+/// At radius 0 the dual needs no atom tables, so more samples than it could tabulate still train.
+#[test]
+fn radius_zero_dual_trains_on_more_samples_than_the_tables_take() {
+    let mut c = TrainConfig::paper(Algo::DrDqn);
+    c.steps = 220;
+    c.warmup = 200;
+    c.hidden = [16, 16];
+    c.noise_atoms = None;
+    c.dr_target = DrTarget::Dual;
+    c.radius = trainer::train::RadiusChoice::Given(0.0);
+    let dist = NoiseDist::Gaussian { cov: 0.15 };
+    let samples = dist.generate(3000, 2).unwrap();
+    let mut t = Trainer::new(c, SceneGenerator::Authors, samples, NoiseSource::Dist(dist)).unwrap();
+    t.run(|_, _| Ok(())).unwrap();
+    assert_eq!(t.state().step, 220);
+}

@@ -475,15 +475,16 @@ impl Trainer {
                     DrTarget::Dual => Robust::Dual {
                         radius: lip.radius() as f32,
                         config: &cfg.dual,
-                        // Fixed atoms: the dual's tables are built once per run.
+                        // Fixed atoms: the dual's tables are built once per run (and not at
+                        // all at radius 0, where the target is the nominal mean).
                         tables: match cfg.dr_samples {
-                            None => {
+                            None if lip.radius() > 0.0 => {
                                 if w.dual_tables.is_none() {
                                     w.dual_tables = Some(DualTables::new(&self.atoms, &cfg.dual)?);
                                 }
                                 w.dual_tables.as_ref()
                             }
-                            Some(_) => None,
+                            _ => None,
                         },
                     },
                 };
