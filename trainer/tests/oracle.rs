@@ -1,10 +1,12 @@
 //! The value-iteration oracle: convergence, terminal handling, policy quality, the
 //! flat-cost effect, compare() bookkeeping and input validation. Coarse grids keep it fast.
 
+mod common;
+
+use common::{run, wdrq};
 use policy_core::dynamics::Dynamics;
 use policy_core::reward::RewardParams;
 use policy_core::scene::{Disk, Obstacle, Point, Region, Scene};
-use std::process::Command;
 use trainer::env::{evaluate_with, EvalConfig, RandomPolicy, SceneGenerator};
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::oracle::{
@@ -310,21 +312,9 @@ fn bad_inputs_are_errors_not_panics() {
     ));
 }
 
-fn wdrq(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_wdrq"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
 #[test]
 fn cli_flat_cost_and_compare() {
-    let (ok, out, err) = wdrq(&[
+    let (ok, out, err) = run(wdrq().args([
         "oracle",
         "flat-cost",
         "--grid",
@@ -336,13 +326,13 @@ fn cli_flat_cost_and_compare() {
         "--costs",
         "0,2",
         "--json",
-    ]);
+    ]));
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
     assert_eq!(rows[1]["flat_cost"].as_f64(), Some(2.0));
-    let (ok, out, err) = wdrq(&[
+    let (ok, out, err) = run(wdrq().args([
         "oracle",
         "flat-cost",
         "--grid",
@@ -353,18 +343,18 @@ fn cli_flat_cost_and_compare() {
         "20",
         "--costs",
         "0",
-    ]);
+    ]));
     assert!(ok, "{err}");
     assert!(out.contains("| flat cost | reached % |"), "{out}");
-    let (ok, _, err) = wdrq(&["oracle", "flat-cost", "--grid", "0"]);
+    let (ok, _, err) = run(wdrq().args(["oracle", "flat-cost", "--grid", "0"]));
     assert!(
         !ok && err.contains("grid") && err.contains("must be > 0"),
         "{err}"
     );
-    let (ok, _, err) = wdrq(&["oracle", "flat-cost", "--noise", "gaussian:x"]);
+    let (ok, _, err) = run(wdrq().args(["oracle", "flat-cost", "--noise", "gaussian:x"]));
     assert!(!ok && err.contains("--noise"), "{err}");
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../fixtures/dqn-f32.wdrq");
-    let (ok, out, err) = wdrq(&[
+    let (ok, out, err) = run(wdrq().args([
         "oracle",
         "compare",
         "--model",
@@ -378,11 +368,11 @@ fn cli_flat_cost_and_compare() {
         "--samples",
         "8",
         "--json",
-    ]);
+    ]));
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["report"]["oracle"]["episodes"].as_u64(), Some(10));
     assert_eq!(v["report"]["policies"].as_array().map(Vec::len), Some(1));
-    let (ok, _, err) = wdrq(&["oracle", "compare", "--model", "/nonexistent.wdrq"]);
+    let (ok, _, err) = run(wdrq().args(["oracle", "compare", "--model", "/nonexistent.wdrq"]));
     assert!(!ok && err.contains("/nonexistent.wdrq"), "{err}");
 }
