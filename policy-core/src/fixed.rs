@@ -9,7 +9,11 @@
 //!   dual multiply-accumulate wants.
 //! - Activations are int8 (`|a| <= 127`) or int16 (`|a| <= 32767`), held in `i16` lanes.
 //! - Accumulators are `i32` for int8 weights (validated to be overflow-free for the model's sizes
-//!   and biases) and `i64` for int16 weights.
+//!   and biases) and `i64` for int16 weights. Biases are in accumulator units: for int8 layers an
+//!   `i16` mantissa per channel and one exponent per layer (`b = mantissa << exponent`, the
+//!   exponent last in the blob, at most [`MAX_BIAS_EXPONENT`]); `i64` for int16 layers.
+//! - Requantisation: one positive `i32` multiplier per output channel and one shift per layer
+//!   (see [`requant_bytes`]).
 //! - Hidden outputs: `a_j = clamp(R(max(acc_j, 0); m_j, shift_j), 0, act_max)`; the Q-values:
 //!   `q_j = clamp(R(acc_j; m_j, shift_j), i32::MIN, i32::MAX)` on one common scale for all
 //!   actions, so the integer argmax is meaningful.
@@ -24,8 +28,34 @@ use core::marker::PhantomData;
 
 /// Bytes of one input-quantisation record: offset `i32`, multiplier `i32`, shift `u8`.
 pub const INPUT_RECORD_BYTES: usize = 9;
-/// Bytes of one requantisation record: multiplier `i32`, shift `u8`.
-pub const REQUANT_RECORD_BYTES: usize = 5;
+/// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
+pub const MAX_BIAS_EXPONENT: u8 = 15;
+
+/// Bytes of one channel's requantisation multiplier (a positive `i16`) in a layer's requant blob.
+pub const REQUANT_MULTIPLIER_BYTES: usize = 2;
+
+/// Bytes of a layer's requant blob: one multiplier (`1..=32767`, stored as `i16`) per output
+/// channel, then the layer's shift (format version 2; version 1 had an `i32` multiplier and a
+/// shift per channel).
+///
+/// 15 bits lose nothing that matters: the quantiser picks each channel's weight scale so that its
+/// factor is exactly `m * 2^-shift` (`quantize::layer_shift`), so the multiplier's resolution
+/// only restricts the weight scales to a fine grid, not the arithmetic. (15 rather than 16 bits
+/// let a Cortex-M4 requantise with one `SMULWB`, a signed 32 x 16 multiply.)
+pub const fn requant_bytes(outputs: usize) -> usize {
+    REQUANT_MULTIPLIER_BYTES * outputs + 1
+}
+
+/// Channel `channel`'s multiplier and the layer's shift, from a requant blob that
+/// [`FixedMlp::new`] (or [`crate::model::ModelView`]) validated; out-of-range channels panic.
+#[inline(always)]
+pub fn requant_record(requant: &[u8], channel: usize) -> (i32, u8) {
+    let at = REQUANT_MULTIPLIER_BYTES * channel;
+    (
+        i32::from(i16::from_le_bytes([requant[at], requant[at + 1]])),
+        requant[requant.len() - 1],
+    )
+}
 
 /// Converts a float to Q16.16 with round-to-nearest and saturation (host-side helper).
 pub fn to_q16(value: f32) -> i32 {
@@ -60,19 +90,21 @@ pub fn requantize_i128(value: i64, multiplier: i32, shift: u8) -> i64 {
 pub trait FixedScheme: Copy + core::fmt::Debug {
     /// Bytes per weight.
     const WEIGHT_BYTES: usize;
-    /// Bytes per bias (`i32` or `i64`, little-endian).
-    const BIAS_BYTES: usize;
+    /// Bytes of a layer's bias blob for `outputs` channels.
+    fn bias_bytes(outputs: usize) -> usize;
+    /// Largest bias magnitude in accumulator units.
+    const BIAS_MAX: i64;
     /// Largest weight magnitude (symmetric quantisation).
     const WEIGHT_MAX: i64;
     /// Dot product of one output-major weight row with the activations.
     fn dot(row: &[u8], x: &[i16]) -> i64;
-    /// Decodes one bias.
-    fn bias(bytes: &[u8]) -> i64;
+    /// Channel `channel`'s bias in accumulator units, from a validated bias blob.
+    fn bias(blob: &[u8], channel: usize) -> i64;
     /// Applies the rounding rule with a product wide enough for this scheme.
     fn requantize(acc: i64, multiplier: i32, shift: u8) -> i64;
 }
 
-/// int8 weights, `i32` accumulators.
+/// int8 weights, `i16` bias mantissas with a per-layer exponent, `i32` accumulators.
 #[derive(Debug, Clone, Copy)]
 pub struct Int8;
 
@@ -82,7 +114,12 @@ pub struct Int16;
 
 impl FixedScheme for Int8 {
     const WEIGHT_BYTES: usize = 1;
-    const BIAS_BYTES: usize = 4;
+    const BIAS_MAX: i64 = (i16::MAX as i64) << MAX_BIAS_EXPONENT;
+
+    /// `i16` mantissas, then one exponent byte for the layer: `bias = mantissa << exponent`.
+    fn bias_bytes(outputs: usize) -> usize {
+        2 * outputs + 1
+    }
     const WEIGHT_MAX: i64 = 127;
 
     #[inline(always)]
@@ -96,10 +133,9 @@ impl FixedScheme for Int8 {
     }
 
     #[inline(always)]
-    fn bias(bytes: &[u8]) -> i64 {
-        let mut b = [0u8; 4];
-        b.copy_from_slice(&bytes[..4]);
-        i32::from_le_bytes(b) as i64
+    fn bias(blob: &[u8], channel: usize) -> i64 {
+        let mantissa = i16::from_le_bytes([blob[2 * channel], blob[2 * channel + 1]]) as i64;
+        mantissa << (blob[blob.len() - 1] & 31)
     }
 
     #[inline(always)]
@@ -110,7 +146,12 @@ impl FixedScheme for Int8 {
 
 impl FixedScheme for Int16 {
     const WEIGHT_BYTES: usize = 2;
-    const BIAS_BYTES: usize = 8;
+    const BIAS_MAX: i64 = i64::MAX;
+
+    /// One `i64` per channel.
+    fn bias_bytes(outputs: usize) -> usize {
+        8 * outputs
+    }
     const WEIGHT_MAX: i64 = 32767;
 
     #[inline(always)]
@@ -122,9 +163,9 @@ impl FixedScheme for Int16 {
     }
 
     #[inline(always)]
-    fn bias(bytes: &[u8]) -> i64 {
+    fn bias(blob: &[u8], channel: usize) -> i64 {
         let mut b = [0u8; 8];
-        b.copy_from_slice(&bytes[..8]);
+        b.copy_from_slice(&blob[8 * channel..8 * channel + 8]);
         i64::from_le_bytes(b)
     }
 
@@ -141,7 +182,7 @@ pub struct FixedLayer<'a> {
     pub weights: &'a [u8],
     /// `outputs` biases in accumulator units.
     pub bias: &'a [u8],
-    /// `outputs` requantisation records.
+    /// `outputs` multipliers and the layer's shift (see [`requant_bytes`]).
     pub requant: &'a [u8],
 }
 
@@ -164,7 +205,7 @@ pub enum FixedError {
     Shift {
         /// Layer index, or `usize::MAX` for the input records.
         layer: usize,
-        /// Channel within the layer.
+        /// Input channel for the input records; 0 for a layer (its one shift).
         channel: usize,
         /// The shift found.
         shift: u8,
@@ -175,6 +216,13 @@ pub enum FixedError {
         layer: usize,
         /// Channel within the layer.
         channel: usize,
+    },
+    /// An int8 layer's bias exponent above [`MAX_BIAS_EXPONENT`].
+    BiasExponent {
+        /// Layer index.
+        layer: usize,
+        /// The exponent found.
+        exponent: u8,
     },
     /// The activation width is neither 8 nor 16 bits, or 8 bits with int16 weights.
     ActivationBits(u8),
@@ -224,6 +272,11 @@ impl core::fmt::Display for FixedError {
                     name(layer)
                 )
             }
+            Self::BiasExponent { layer, exponent } => write!(
+                f,
+                "{}: bias exponent {exponent} above {MAX_BIAS_EXPONENT}",
+                name(layer)
+            ),
             Self::ActivationBits(bits) => {
                 write!(
                     f,
@@ -293,20 +346,40 @@ fn check_len(
     }
 }
 
-fn check_records(layer: usize, records: &[u8], record_bytes: usize) -> Result<(), FixedError> {
-    for (channel, rec) in records.chunks_exact(record_bytes).enumerate() {
-        let m = read_i32(rec, record_bytes - 5);
-        let shift = rec[record_bytes - 1];
-        if !(1..=62).contains(&shift) {
-            return Err(FixedError::Shift {
-                layer,
-                channel,
-                shift,
-            });
-        }
-        if m <= 0 {
-            return Err(FixedError::Multiplier { layer, channel });
-        }
+fn check_shift(layer: usize, channel: usize, shift: u8) -> Result<(), FixedError> {
+    if (1..=62).contains(&shift) {
+        Ok(())
+    } else {
+        Err(FixedError::Shift {
+            layer,
+            channel,
+            shift,
+        })
+    }
+}
+
+fn check_multiplier(layer: usize, channel: usize, m: i32) -> Result<(), FixedError> {
+    if m > 0 {
+        Ok(())
+    } else {
+        Err(FixedError::Multiplier { layer, channel })
+    }
+}
+
+/// Input records: offset, multiplier and shift per input.
+fn check_input_records(records: &[u8]) -> Result<(), FixedError> {
+    for (channel, rec) in records.chunks_exact(INPUT_RECORD_BYTES).enumerate() {
+        check_shift(usize::MAX, channel, rec[INPUT_RECORD_BYTES - 1])?;
+        check_multiplier(usize::MAX, channel, read_i32(rec, 4))?;
+    }
+    Ok(())
+}
+
+/// A layer's requant blob of known length: positive multipliers and a shift in `1..=62`.
+fn check_requant(layer: usize, requant: &[u8], outputs: usize) -> Result<(), FixedError> {
+    check_shift(layer, 0, requant[requant.len() - 1])?;
+    for channel in 0..outputs {
+        check_multiplier(layer, channel, requant_record(requant, channel).0)?;
     }
     Ok(())
 }
@@ -326,18 +399,22 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
             _ => return Err(FixedError::ActivationBits(act_bits)),
         };
         check_len(usize::MAX, "records", input, I * INPUT_RECORD_BYTES)?;
-        check_records(usize::MAX, input, INPUT_RECORD_BYTES)?;
+        check_input_records(input)?;
         let dims = [(I, H1), (H1, H2), (H2, O)];
         for (k, (layer, (n_in, n_out))) in layers.iter().zip(dims).enumerate() {
             check_len(k, "weights", layer.weights, n_in * n_out * S::WEIGHT_BYTES)?;
-            check_len(k, "bias", layer.bias, n_out * S::BIAS_BYTES)?;
-            check_len(k, "requant", layer.requant, n_out * REQUANT_RECORD_BYTES)?;
-            check_records(k, layer.requant, REQUANT_RECORD_BYTES)?;
-            if S::BIAS_BYTES == 4 {
+            check_len(k, "bias", layer.bias, S::bias_bytes(n_out))?;
+            check_len(k, "requant", layer.requant, requant_bytes(n_out))?;
+            check_requant(k, layer.requant, n_out)?;
+            if S::WEIGHT_BYTES == 1 {
                 // Prove the i32 accumulator cannot overflow: |bias| + IN * max|w| * max|a|.
                 let worst_dot = n_in as i64 * S::WEIGHT_MAX * act_max as i64;
-                for (channel, b) in layer.bias.chunks_exact(S::BIAS_BYTES).enumerate() {
-                    if S::bias(b).abs() + worst_dot > i32::MAX as i64 {
+                let exponent = layer.bias[layer.bias.len() - 1];
+                if exponent > MAX_BIAS_EXPONENT {
+                    return Err(FixedError::BiasExponent { layer: k, exponent });
+                }
+                for channel in 0..n_out {
+                    if S::bias(layer.bias, channel).abs() + worst_dot > i32::MAX as i64 {
                         return Err(FixedError::AccumulatorOverflow { layer: k, channel });
                     }
                 }
@@ -407,7 +484,8 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         }
         let mut q = [0i32; O];
         for (j, (qj, &a)) in q.iter_mut().zip(&acc).enumerate() {
-            let v = S::requantize(a, read_i32(layer.requant, j * 5), layer.requant[j * 5 + 4]);
+            let (m, shift) = requant_record(layer.requant, j);
+            let v = S::requantize(a, m, shift);
             *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
         }
         FixedOutput {
@@ -460,11 +538,8 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let layer = &self.layers[2];
         for (j, qj) in q.iter_mut().enumerate() {
             let acc = self.accumulate::<H2>(layer, j, &h2);
-            let v = S::requantize(
-                acc,
-                read_i32(layer.requant, j * 5),
-                layer.requant[j * 5 + 4],
-            );
+            let (m, shift) = requant_record(layer.requant, j);
+            let v = S::requantize(acc, m, shift);
             *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
         }
         FixedOutput {
@@ -478,9 +553,9 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
     fn accumulate<const IN: usize>(&self, layer: &FixedLayer<'_>, j: usize, x: &[i16; IN]) -> i64 {
         let row_bytes = IN * S::WEIGHT_BYTES;
         let row = &layer.weights[j * row_bytes..(j + 1) * row_bytes];
-        let bias = S::bias(&layer.bias[j * S::BIAS_BYTES..(j + 1) * S::BIAS_BYTES]);
+        let bias = S::bias(layer.bias, j);
         // For int8 the sum stays in i32 (proven in `new`), so wrapping here is exact.
-        if S::BIAS_BYTES == 4 {
+        if S::WEIGHT_BYTES == 1 {
             (bias as i32).wrapping_add(S::dot(row, x) as i32) as i64
         } else {
             bias.wrapping_add(S::dot(row, x))
@@ -499,11 +574,8 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let max = self.act_max as i64;
         for (j, o) in out.iter_mut().enumerate() {
             let acc = self.accumulate::<IN>(layer, j, x).max(0);
-            let v = S::requantize(
-                acc,
-                read_i32(layer.requant, j * 5),
-                layer.requant[j * 5 + 4],
-            );
+            let (m, shift) = requant_record(layer.requant, j);
+            let v = S::requantize(acc, m, shift);
             *o = clamp_count(v, 0, max, clamps) as i16;
         }
         out

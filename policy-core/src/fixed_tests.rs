@@ -61,9 +61,9 @@ fn dispatched_equals_portable_with_frequent_clamps() {
     fn records(next: &mut impl FnMut() -> u64, n: usize, lo: u8, span: u64) -> Vec<u8> {
         let mut r = Vec::new();
         for _ in 0..n {
-            r.extend_from_slice(&(((next() >> 34) as i32).max(1)).to_le_bytes());
-            r.push(lo + (next() % span) as u8);
+            r.extend_from_slice(&(((next() >> 49) as u16).max(1)).to_le_bytes());
         }
+        r.push(lo + (next() % span) as u8);
         r
     }
     let mut input = Vec::new();
@@ -72,25 +72,29 @@ fn dispatched_equals_portable_with_frequent_clamps() {
         input.extend_from_slice(&(1i32 << 30).to_le_bytes());
         input.push(34); // ~ s / 16 in Q16.16 units
     }
-    for (wbytes, bbytes, act_bits) in [(1usize, 4usize, 8u8), (1, 4, 16), (2, 8, 16)] {
+    for (wbytes, bbytes, act_bits) in [(1usize, 2usize, 8u8), (1, 2, 16), (2, 8, 16)] {
         let dims = [(8usize, 150usize), (150, 150), (150, 9)];
         let blobs: Vec<(Vec<u8>, Vec<u8>, Vec<u8>)> = dims
             .iter()
             .enumerate()
             .map(|(k, &(i, o))| {
                 let w: Vec<u8> = (0..i * o * wbytes).map(|_| next() as u8).collect();
-                let b: Vec<u8> = (0..o)
+                let mut b: Vec<u8> = (0..o)
                     .flat_map(|_| {
                         let v = (next() % 2001) as i64 - 1000;
                         v.to_le_bytes()[..bbytes].to_vec()
                     })
                     .collect();
+                if wbytes == 1 {
+                    b.push((next() % 3) as u8); // the int8 bias exponent
+                }
                 // Hidden shifts spread around the scale where outputs sit near act_max.
+                // (Multipliers are below 2^15, so shifts sit 15 below an i32 multiplier's.)
                 let (lo, span) = match (k, wbytes, act_bits) {
-                    (2, _, _) => (36, 8),
-                    (_, 1, 8) => (30, 10),
-                    (_, 1, _) => (26, 10),
-                    _ => (34, 10),
+                    (2, _, _) => (21, 8),
+                    (_, 1, 8) => (15, 10),
+                    (_, 1, _) => (11, 10),
+                    _ => (19, 10),
                 };
                 (w, b, records(&mut next, o, lo, span))
             })
@@ -138,15 +142,15 @@ fn validation_rejects_bad_shift_multiplier_and_overflow() {
     // 1 -> 1 -> 1 -> 1 network.
     let input = [0, 0, 0, 0, 1, 0, 0, 0, 16];
     let w = [1u8];
-    let b = [0u8; 4];
-    let good = [1, 0, 0, 0, 1];
+    let b = [0u8; 3];
+    let good = [1, 0, 1];
     let layer = FixedLayer {
         weights: &w,
         bias: &b,
         requant: &good,
     };
     assert!(FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 8).is_ok());
-    let bad_shift = [1, 0, 0, 0, 0];
+    let bad_shift = [1, 0, 0];
     let l2 = FixedLayer {
         requant: &bad_shift,
         ..layer
@@ -155,7 +159,7 @@ fn validation_rejects_bad_shift_multiplier_and_overflow() {
         FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, l2, layer], 8),
         Err(FixedError::Shift { layer: 1, .. })
     ));
-    let bad_m = [0, 0, 0, 0x80, 3];
+    let bad_m = [0, 0, 3];
     let l3 = FixedLayer {
         requant: &bad_m,
         ..layer
@@ -164,14 +168,44 @@ fn validation_rejects_bad_shift_multiplier_and_overflow() {
         FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, layer, l3], 8),
         Err(FixedError::Multiplier { layer: 2, .. })
     ));
-    let big_bias = i32::MAX.to_le_bytes();
+    // The extreme i16 bias is fine for a small layer...
+    let [lo, hi] = i16::MIN.to_le_bytes();
+    let big_bias = [lo, hi, 0];
     let l4 = FixedLayer {
         bias: &big_bias,
         ..layer
     };
+    assert!(FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [l4, layer, layer], 8).is_ok());
+    // ...but 600 inputs of 16-bit activations times int8 weights can leave i32:
+    // 600 * 127 * 32767 > 2^31 - 1.
+    let (w600, b600) = ([1u8; 600], [0u8; 1201]);
+    let mut r600 = [0u8; 1201];
+    for k in 0..600 {
+        r600[2 * k] = 1;
+    }
+    r600[1200] = 1;
+    let wide_out = FixedLayer {
+        weights: &w600,
+        bias: &b600,
+        requant: &r600,
+    };
+    let wide_in = FixedLayer {
+        weights: &w600,
+        ..layer
+    };
     assert!(matches!(
-        FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [l4, layer, layer], 8),
-        Err(FixedError::AccumulatorOverflow { layer: 0, .. })
+        FixedMlp::<Int8, 1, 600, 1, 1>::new(&input, [wide_out, wide_in, layer], 16),
+        Err(FixedError::AccumulatorOverflow { layer: 1, .. })
+    ));
+    assert!(FixedMlp::<Int8, 1, 600, 1, 1>::new(&input, [wide_out, wide_in, layer], 8).is_ok());
+    let bad_exponent = [1, 0, 16];
+    let l5 = FixedLayer {
+        bias: &bad_exponent,
+        ..layer
+    };
+    assert!(matches!(
+        FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, l5, layer], 8),
+        Err(FixedError::BiasExponent { layer: 1, exponent: 16 })
     ));
     assert!(matches!(
         FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 12),
@@ -188,8 +222,8 @@ fn tiny_network_computes_by_hand() {
     // input: x = (s - 0) * 1/2^16 (Q16.16 -> integer units): m = 1, shift = 16.
     let input = [0, 0, 0, 0, 1, 0, 0, 0, 16];
     let w = [2u8]; // weight 2
-    let b = 1i32.to_le_bytes();
-    let unit = [1, 0, 0, 0, 1]; // R(v; 1, 1) = round(v / 2)
+    let b = [1, 0, 0]; // bias 1 (mantissa 1, exponent 0)
+    let unit = [1, 0, 1]; // multiplier 1, shift 1: R(v; 1, 1) = round(v / 2)
     let layer = FixedLayer {
         weights: &w,
         bias: &b,

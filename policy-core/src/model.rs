@@ -4,7 +4,7 @@
 //! ```text
 //! offset  size  field
 //! 0       4     magic "WDRQ"
-//! 4       2     format version, u16 little-endian (currently 1)
+//! 4       2     format version, u16 little-endian (currently 2; version 1 float files are read)
 //! 6       4     payload length P, u32 little-endian
 //! 10      P     payload: postcard encoding of the model body
 //! 10+P    4     CRC-32 (ISO-HDLC, as zlib) of the payload, u32 little-endian
@@ -21,7 +21,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::fixed::{
-    FixedError, FixedLayer, FixedMlp, FixedScheme, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES,
+    requant_bytes, FixedError, FixedLayer, FixedMlp, FixedScheme, Int16, Int8, INPUT_RECORD_BYTES,
 };
 use crate::mlp::{F32Layer, F32Mlp, ShapeError};
 
@@ -31,8 +31,13 @@ pub use crate::header::{
 
 /// First four bytes of every model file.
 pub const MAGIC: [u8; 4] = *b"WDRQ";
-/// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+/// The format version this crate writes.
+///
+/// Version 2 changed only integer models (one requant shift per layer, `i16` int8 biases); a
+/// version 1 file is still read when it holds an `f32` model, whose layout is unchanged.
+pub const FORMAT_VERSION: u16 = 2;
+/// The oldest version read, for `f32` models only.
+pub const OLDEST_FLOAT_VERSION: u16 = 1;
 /// File extension of model files.
 pub const EXTENSION: &str = "wdrq";
 /// Most units a layer may declare (keeps size arithmetic far from overflow).
@@ -80,6 +85,11 @@ pub struct ModelBody<'a> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
 pub enum ModelError {
+    /// An integer model in a format version whose integer layout this build no longer reads.
+    ObsoleteIntegerLayout {
+        /// The version in the file.
+        found: u16,
+    },
     /// The input ends before the envelope says it should.
     Truncated {
         /// Bytes the envelope needs.
@@ -147,6 +157,12 @@ impl core::fmt::Display for ModelError {
                 write!(f, "model file truncated: needs {needed} bytes, has {found}")
             }
             Self::BadMagic => write!(f, "not a wdrq model file (bad magic number)"),
+            Self::ObsoleteIntegerLayout { found } => write!(
+                f,
+                "integer model in format version {found}, whose requantisation layout this build \
+                 no longer reads (it reads {FORMAT_VERSION}); re-export it from its f32 model \
+                 with `wdrq export`"
+            ),
             Self::UnsupportedVersion { found } => write!(
                 f,
                 "model format version {found} is not supported (this build reads {FORMAT_VERSION})"
@@ -259,18 +275,20 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             return Err(ModelError::InvalidNormalisation { input });
         }
     }
-    let (w_bytes, b_bytes, r_bytes, in_bytes) = match h.quant {
-        Quantization::F32 => (4, 4, 0, 0),
-        Quantization::Int8 { .. } => (1, 4, REQUANT_RECORD_BYTES, INPUT_RECORD_BYTES),
-        Quantization::Int16 => (2, 8, REQUANT_RECORD_BYTES, INPUT_RECORD_BYTES),
-    };
+    let (w_bytes, bias_bytes, integer, in_bytes): (usize, fn(usize) -> usize, bool, usize) =
+        match h.quant {
+            Quantization::F32 => (4, |n| 4 * n, false, 0),
+            Quantization::Int8 { .. } => (1, Int8::bias_bytes, true, INPUT_RECORD_BYTES),
+            Quantization::Int16 => (2, Int16::bias_bytes, true, INPUT_RECORD_BYTES),
+        };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
     for ((layer, (n_in, n_out)), names) in
         body.layers.iter().zip(arch.layer_dims()).zip(LAYER_FIELDS)
     {
         expect_len(names[0], layer.weights, n_in * n_out * w_bytes)?;
-        expect_len(names[1], layer.bias, n_out * b_bytes)?;
-        expect_len(names[2], layer.requant, n_out * r_bytes)?;
+        expect_len(names[1], layer.bias, bias_bytes(n_out))?;
+        let r_bytes = if integer { requant_bytes(n_out) } else { 0 };
+        expect_len(names[2], layer.requant, r_bytes)?;
     }
     Ok(())
 }
@@ -285,12 +303,15 @@ pub struct ModelView<'a> {
 impl<'a> ModelView<'a> {
     /// Checks envelope, checksum, header and blob sizes; every error has its own variant.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
-        let payload = open_envelope(bytes)?;
+        let (payload, version) = open_envelope(bytes)?;
         let body: ModelBody<'a> = match postcard::take_from_bytes(payload) {
             Ok((body, [])) => body,
             Ok((_, rest)) => return Err(ModelError::TrailingBytes { extra: rest.len() }),
             Err(_) => return Err(ModelError::Malformed),
         };
+        if version != FORMAT_VERSION && body.header.quant != Quantization::F32 {
+            return Err(ModelError::ObsoleteIntegerLayout { found: version });
+        }
         validate_body(&body)?;
         Ok(Self {
             body,
@@ -402,8 +423,8 @@ impl<'a> ModelView<'a> {
     }
 }
 
-/// Verifies magic, version, length and checksum; returns the payload.
-fn open_envelope(bytes: &[u8]) -> Result<&[u8], ModelError> {
+/// Verifies magic, version, length and checksum; returns the payload and the version.
+fn open_envelope(bytes: &[u8]) -> Result<(&[u8], u16), ModelError> {
     let truncated = |needed| ModelError::Truncated {
         needed,
         found: bytes.len(),
@@ -413,7 +434,7 @@ fn open_envelope(bytes: &[u8]) -> Result<&[u8], ModelError> {
         return Err(ModelError::BadMagic);
     }
     let version = u16::from_le_bytes([head[4], head[5]]);
-    if version != FORMAT_VERSION {
+    if !(OLDEST_FLOAT_VERSION..=FORMAT_VERSION).contains(&version) {
         return Err(ModelError::UnsupportedVersion { found: version });
     }
     let len = u32::from_le_bytes([head[6], head[7], head[8], head[9]]) as usize;
@@ -435,7 +456,7 @@ fn open_envelope(bytes: &[u8]) -> Result<&[u8], ModelError> {
     if stored != computed {
         return Err(ModelError::ChecksumMismatch { stored, computed });
     }
-    Ok(payload)
+    Ok((payload, version))
 }
 
 /// Encodes a body into `out` without allocating; returns the bytes written.

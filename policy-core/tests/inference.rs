@@ -71,14 +71,16 @@ fn spec_fixed(view: &ModelView<'_>, state: &[i32; 8], act_max: i128, wbytes: usi
             r(state[i] as i128 - off, m, s).clamp(-act_max, act_max)
         })
         .collect();
-    let bbytes = if wbytes == 1 { 4 } else { 8 };
+    let bbytes = if wbytes == 1 { 2 } else { 8 };
     for (k, l) in body.layers.iter().enumerate() {
         let n_out = l.bias.len() / bbytes;
         let n_in = x.len();
         let mut out = Vec::new();
         for j in 0..n_out {
             let mut acc: i128 = if wbytes == 1 {
-                i32::from_le_bytes(l.bias[j * 4..j * 4 + 4].try_into().unwrap()) as i128
+                // Format 2: i16 mantissas, then the layer's exponent byte.
+                (i16::from_le_bytes(l.bias[j * 2..j * 2 + 2].try_into().unwrap()) as i128)
+                    << *l.bias.last().unwrap()
             } else {
                 i64::from_le_bytes(l.bias[j * 8..j * 8 + 8].try_into().unwrap()) as i128
             };
@@ -91,7 +93,9 @@ fn spec_fixed(view: &ModelView<'_>, state: &[i32; 8], act_max: i128, wbytes: usi
                 };
                 acc += w * xi;
             }
-            let (m, s) = rec(l.requant, j * 5);
+            // Format 2: the channels' i16 multipliers, then one shift for the layer.
+            let m = i16::from_le_bytes(l.requant[j * 2..j * 2 + 2].try_into().unwrap()) as i128;
+            let s = *l.requant.last().unwrap() as u32;
             out.push(if k < 2 {
                 r(acc.max(0), m, s).clamp(0, act_max)
             } else {
@@ -147,7 +151,8 @@ fn fixed_point_matches_float_and_the_integer_spec() {
         (Target::Int16, 32767, 2, 2e-3, 2e-4),
     ] {
         let (owned, report) = quantize(&float_view, target, &calib_refs).unwrap();
-        assert_eq!(report.weight_clamps, 0);
+        // The scale search may clip a few outlying weights on purpose, never many.
+        assert!(report.weight_clamps <= arch.macs() / 200, "{report:?}");
         assert_eq!(report.bias_clamps, 0);
         let qbytes = owned.encode().unwrap();
         let view = ModelView::from_bytes(&qbytes).unwrap();

@@ -197,3 +197,30 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn version_1_float_models_still_read_but_integer_ones_ask_for_a_re_export() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures");
+    let as_v1 = |name: &str| {
+        let mut bytes = std::fs::read(root.join(name)).unwrap();
+        bytes[4..6].copy_from_slice(&1u16.to_le_bytes());
+        bytes
+    };
+    // The float layout did not change in version 2, so a version 1 float file is the same model.
+    let f32_v1 = as_v1("placeholder-f32.wdrq");
+    let view = ModelView::from_bytes(&f32_v1).unwrap();
+    assert!(view.f32_mlp::<8, 150, 150, 9>().is_ok());
+    for name in ["placeholder-i8.wdrq", "placeholder-i16.wdrq"] {
+        let err = ModelView::from_bytes(&as_v1(name)).unwrap_err();
+        assert_eq!(err, ModelError::ObsoleteIntegerLayout { found: 1 }, "{name}");
+        assert!(err.to_string().contains("re-export"), "{err}");
+    }
+    assert!(matches!(
+        ModelView::from_bytes(&{
+            let mut b = f32_v1.clone();
+            b[4..6].copy_from_slice(&0u16.to_le_bytes());
+            b
+        }),
+        Err(ModelError::UnsupportedVersion { found: 0 })
+    ));
+}

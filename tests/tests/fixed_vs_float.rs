@@ -39,7 +39,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::{policy_action, MOVE_ACTIONS};
-use policy_core::fixed::{to_q16, FixedMlp, FixedScheme, Int16, Int8, REQUANT_RECORD_BYTES};
+use policy_core::fixed::{requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, Quantization};
 use policy_core::state::assemble;
@@ -166,9 +166,8 @@ impl FixedRef {
             let (n_in, n_out) = float.dims[k];
             let l = &body.layers[k];
             for j in 0..n_out {
-                let rec = &l.requant[j * REQUANT_RECORD_BYTES..(j + 1) * REQUANT_RECORD_BYTES];
-                let m = i32::from_le_bytes([rec[0], rec[1], rec[2], rec[3]]);
-                let r = f64::from(m) / 2f64.powi(i32::from(rec[4]));
+                let (m, shift) = requant_record(l.requant, j);
+                let r = f64::from(m) / 2f64.powi(i32::from(shift));
                 let unit_w = r * s[k + 1] / s[k];
                 let wb = S::WEIGHT_BYTES;
                 for i in 0..n_in {
@@ -182,7 +181,7 @@ impl FixedRef {
                     wt_abs[k].push(wt.abs());
                     dw_abs[k].push((wt - float.w[k][j * n_in + i]).abs());
                 }
-                let bq = S::bias(&l.bias[j * S::BIAS_BYTES..(j + 1) * S::BIAS_BYTES]) as f64;
+                let bq = S::bias(l.bias, j) as f64;
                 db_abs[k].push((bq * r * s[k + 1] - float.b[k][j]).abs());
             }
         }

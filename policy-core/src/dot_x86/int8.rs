@@ -5,7 +5,7 @@
 use super::*;
 
 /// `out[j] = bias_j + sum_i w[j * n + i] * x[i]` in wrapping `i32` for an output-major int8
-/// matrix (`n = x.len()`, `out.len()` rows, biases `i32` LE): the portable result, bit for bit.
+/// matrix (`n = x.len()`, `out.len()` rows, biases `i16` LE): the portable result, bit for bit.
 ///
 /// `scratch` (at least `x.len()` bytes) receives the activations as bytes when the byte kernel
 /// applies. Slices of the wrong length fall back to the scalar definition.
@@ -37,11 +37,10 @@ pub(crate) fn dense_i8_hidden(
 ) -> u32 {
     let n_out = out.len();
     let mut sink = Hidden {
-        records_fit: requant.len() >= REQUANT_RECORD_BYTES * n_out,
+        k: layer_shift(requant, n_out).map(|shift| Requant::new(act_max, shift)),
         out,
         requant,
         act_max,
-        k: Requant::new(act_max),
         clamps: 0,
     };
     dense_i8_rows(weights, bias, x, scratch, n_out, &mut sink);
@@ -59,7 +58,8 @@ pub(super) fn dense_i8_rows(
     sink: &mut impl Sink,
 ) {
     let n_in = x.len();
-    if !fits(weights, 1, bias, 4, n_in, n_out) {
+    // The int8 bias blob is n_out i16 mantissas plus the exponent byte.
+    if !fits(weights, 1, bias, 2, n_in, n_out) || bias.len() <= 2 * n_out {
         return dense_i8_scalar_rows(weights, bias, x, 0..n_out, sink);
     }
     if let Some(act) = scratch.get_mut(..n_in) {
@@ -133,7 +133,7 @@ pub(super) fn plan_u8(act: &[u8], nch: usize, last: __m256i) -> u64 {
 }
 
 /// Byte kernel: activations in `0..=127` as bytes, `32 <= act.len() <= MAX_U8_INPUTS`, and
-/// `fits(weights, 1, bias, 4, act.len(), n_out)`.
+/// `fits(weights, 1, bias, 2, act.len(), n_out)`.
 #[target_feature(enable = "avx2")]
 pub(super) fn dense_u8(
     weights: &[u8],
@@ -169,7 +169,7 @@ pub(super) fn dense_u8(
     for j in blocks.singles.clone() {
         // SAFETY: j < n_out, so row j exists.
         let acc = unsafe { k.one(j) };
-        sink.one(j, read_i32(bias, 4 * j).wrapping_add(acc));
+        sink.one(j, bias_i8(bias, j).wrapping_add(acc));
     }
 }
 
@@ -303,7 +303,7 @@ pub(super) fn dense_i8_wd(
     for j in blocks.singles.clone() {
         let mut acc = [_mm256_setzero_si256()];
         rows(j, &mut acc);
-        sink.one(j, read_i32(bias, 4 * j).wrapping_add(hsum_i32(acc[0])));
+        sink.one(j, bias_i8(bias, j).wrapping_add(hsum_i32(acc[0])));
     }
 }
 
@@ -364,18 +364,17 @@ pub(super) fn dense_i8_scalar_rows(
         let dot = row.iter().zip(x).fold(0i32, |s, (&w, &a)| {
             s.wrapping_add(w as i8 as i32 * a as i32)
         });
-        sink.one(j, read_i32(bias, 4 * j).wrapping_add(dot));
+        sink.one(j, bias_i8(bias, j).wrapping_add(dot));
     }
 }
 
 /// One row of [`requant8`], in scalar code; returns 1 if it clamped. Rows past `out` or its
 /// records are skipped.
 pub(super) fn requant1(requant: &[u8], j: usize, acc: i32, act_max: i16, out: &mut [i16]) -> u32 {
-    let at = REQUANT_RECORD_BYTES * j;
-    let (Some(o), Some(&shift)) = (out.get_mut(j), requant.get(at + 4)) else {
+    let (Some(o), Some((m, shift))) = (out.get_mut(j), record(requant, j)) else {
         return 0;
     };
-    let v = requantize_i64((acc as i64).max(0), read_i32(requant, at), shift);
+    let v = requantize_i64((acc as i64).max(0), m, shift);
     if v > act_max as i64 {
         *o = act_max;
         1

@@ -37,7 +37,7 @@
 
 use core::arch::x86_64::*;
 
-use crate::fixed::{requant_hidden_wide, requantize_i64, REQUANT_RECORD_BYTES};
+use crate::fixed::{requant_bytes, requant_hidden_wide, requantize_i64, REQUANT_MULTIPLIER_BYTES};
 
 /// Rows per register block.
 pub(super) const ROWS: usize = 8;
@@ -51,11 +51,39 @@ pub(super) const U8_RUN_LIMIT: i16 = 256;
 pub(super) const I16_RUN_LIMIT: i32 = 65535;
 
 #[inline(always)]
-pub(super) fn read_i32(bytes: &[u8], at: usize) -> i32 {
-    match bytes.get(at..at + 4) {
-        Some(b) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+pub(super) fn read_i16(bytes: &[u8], at: usize) -> i16 {
+    match bytes.get(at..at + 2) {
+        Some(b) => i16::from_le_bytes([b[0], b[1]]),
         None => 0,
     }
+}
+
+/// The exponent byte that ends an int8 bias blob (0 for an empty blob).
+#[inline(always)]
+pub(super) fn bias_exponent(bias: &[u8]) -> u32 {
+    bias.last().map_or(0, |&e| u32::from(e) & 31)
+}
+
+/// Row `j`'s int8 bias, `mantissa << exponent` (0 past the blob).
+#[inline(always)]
+pub(super) fn bias_i8(bias: &[u8], j: usize) -> i32 {
+    i32::from(read_i16(bias, 2 * j)).wrapping_shl(bias_exponent(bias))
+}
+
+/// Row `j`'s multiplier and the layer's shift, if the requant blob holds them (validated blobs
+/// do).
+#[inline(always)]
+pub(super) fn record(requant: &[u8], j: usize) -> Option<(i32, u8)> {
+    let (&shift, multipliers) = requant.split_last()?;
+    let at = REQUANT_MULTIPLIER_BYTES * j;
+    let b = multipliers.get(at..at + REQUANT_MULTIPLIER_BYTES)?;
+    Some((i32::from(i16::from_le_bytes([b[0], b[1]])), shift))
+}
+
+/// The layer's shift, if the requant blob holds `n` multipliers and it.
+#[inline(always)]
+pub(super) fn layer_shift(requant: &[u8], n: usize) -> Option<u8> {
+    (requant.len() >= requant_bytes(n)).then(|| requant[requant.len() - 1])
 }
 
 #[inline(always)]
@@ -90,7 +118,7 @@ pub(super) fn dense_i8_scalar(weights: &[u8], bias: &[u8], x: &[i16], out: &mut 
         let dot = row.iter().zip(x).fold(0i32, |s, (&w, &a)| {
             s.wrapping_add(w as i8 as i32 * a as i32)
         });
-        *o = read_i32(bias, 4 * j).wrapping_add(dot);
+        *o = bias_i8(bias, j).wrapping_add(dot);
     }
 }
 
@@ -165,14 +193,16 @@ pub(super) fn hsum_i64(v: __m256i) -> i64 {
     _mm_cvtsi128_si64(s)
 }
 
-/// `bias + sums` for rows `j0..j0 + 8` as one `i32x8`.
+/// `bias + sums` for rows `j0..j0 + 8` (`i16` mantissas << the blob's exponent) as one `i32x8`.
 ///
 /// # Safety
-/// `bias.len() >= 4 * (j0 + 8)`.
+/// `bias.len() >= 2 * (j0 + 8)`.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn with_bias8(bias: &[u8], j0: usize, sums: (__m128i, __m128i)) -> __m256i {
-    // SAFETY: rows j0..j0 + 8 have biases (caller's contract); unaligned load.
-    let b = unsafe { _mm256_loadu_si256(bias.as_ptr().add(4 * j0).cast()) };
+    // SAFETY: rows j0..j0 + 8 have `i16` mantissas (caller's contract); unaligned 16-byte load.
+    let b = unsafe { _mm_loadu_si128(bias.as_ptr().add(2 * j0).cast()) };
+    let count = _mm_cvtsi32_si128(bias_exponent(bias) as i32);
+    let b = _mm256_sll_epi32(_mm256_cvtepi16_epi32(b), count);
     _mm256_add_epi32(_mm256_set_m128i(sums.1, sums.0), b)
 }
 
@@ -213,19 +243,19 @@ impl Sink for ToI32<'_> {
 pub(super) struct Hidden<'a> {
     out: &'a mut [i16],
     requant: &'a [u8],
-    records_fit: bool,
+    /// The vector requantiser, when the blob holds every row's multiplier and the shift.
+    k: Option<Requant>,
     act_max: i16,
-    k: Requant,
     clamps: u32,
 }
 
 impl Sink for Hidden<'_> {
     #[inline(always)]
     unsafe fn eight(&mut self, j0: usize, acc: __m256i, fresh: i32) {
-        if self.records_fit {
+        if let Some(k) = self.k {
             // SAFETY: AVX2 is available (trait contract); j0 + 8 <= n_out = out.len() and the
-            // records of all n_out rows exist (`records_fit`).
-            self.clamps += unsafe { self.k.eight::<true>(self.requant, j0, acc, fresh, self.out) };
+            // multipliers of all n_out rows exist (`k` is only set then).
+            self.clamps += unsafe { k.eight::<true>(self.requant, j0, acc, fresh, self.out) };
             return;
         }
         let mut v = [0i32; ROWS];

@@ -4,62 +4,31 @@
 use super::*;
 
 /// Hidden-layer requantisation of eight accumulators at a time:
-/// `out[j] = clamp(R(max(acc_j, 0); m_j, s_j), 0, act_max)` with `R` the rule of
+/// `out[j] = clamp(R(max(acc_j, 0); m_j, s), 0, act_max)` with `R` the rule of
 /// [`requantize_i64`], the value `FixedMlp`'s portable code computes.
 ///
-/// Requires (as `FixedMlp::new` validates) multipliers `> 0` and shifts in `1..=62`; then for
-/// inputs in `[0, 2^32)` (an `i32` after the ReLU, or an int16 accumulator checked by the caller)
-/// the product `v * m` is below 2^63 and non-negative, so unsigned 64-bit lanes and logical
-/// shifts give the arithmetic result, and nothing overflows. `act_max` must be in `0..=32767`.
+/// Requires (as `FixedMlp::new` validates) multipliers `> 0` and the layer's shift `s` in
+/// `1..=62`; then for inputs in `[0, 2^32)` (an `i32` after the ReLU, or an int16 accumulator
+/// checked by the caller) the product `v * m` is below 2^63 and non-negative, so unsigned 64-bit
+/// lanes and logical shifts give the arithmetic result, and nothing overflows. `act_max` must be
+/// in `0..=32767`.
 #[derive(Clone, Copy)]
 pub(super) struct Requant {
-    s_all: __m256i,
-    m_even: __m256i,
-    m_odd_a: __m256i,
-    m_odd_b: __m256i,
-    s_even: __m256i,
-    s_odd: __m256i,
+    /// `s - 1` as a shift count: `((p >> (s - 1)) + 1) >> 1` is `(p + 2^(s-1)) >> s`.
+    count_m1: __m128i,
+    /// `s - 33` when `s >= 33`: then only the high halves of the products matter.
+    count_hi: Option<__m128i>,
     max32: __m256i,
 }
 
 impl Requant {
+    /// The requantiser of a layer with shift `shift` (in `1..=62`).
     #[target_feature(enable = "avx2")]
-    pub(super) fn new(act_max: i16) -> Self {
-        // Each 128-bit half handles four records (20 bytes), loaded as `a` (record bytes 0..16) and
-        // `b` (bytes 4..20). These shuffles gather multipliers and shifts into 64-bit lanes: records
-        // 0 and 2 of the half ("even", matching `vpmuludq` on the even `i32` lanes) and 1 and 3.
-        let m_even = _mm256_setr_epi8(
-            0, 1, 2, 3, -1, -1, -1, -1, 10, 11, 12, 13, -1, -1, -1, -1, 0, 1, 2, 3, -1, -1, -1, -1,
-            10, 11, 12, 13, -1, -1, -1, -1,
-        );
-        let m_odd_a = _mm256_setr_epi8(
-            5, 6, 7, 8, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 5, 6, 7, 8, -1, -1, -1, -1,
-            -1, -1, -1, -1, -1, -1, -1, -1,
-        );
-        let m_odd_b = _mm256_setr_epi8(
-            -1, -1, -1, -1, -1, -1, -1, -1, 11, 12, 13, 14, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1,
-            -1, -1, 11, 12, 13, 14, -1, -1, -1, -1,
-        );
-        let s_even = _mm256_setr_epi8(
-            0, -1, -1, -1, -1, -1, -1, -1, 10, -1, -1, -1, -1, -1, -1, -1, 0, -1, -1, -1, -1, -1,
-            -1, -1, 10, -1, -1, -1, -1, -1, -1, -1,
-        );
-        let s_odd = _mm256_setr_epi8(
-            5, -1, -1, -1, -1, -1, -1, -1, 15, -1, -1, -1, -1, -1, -1, -1, 5, -1, -1, -1, -1, -1,
-            -1, -1, 15, -1, -1, -1, -1, -1, -1, -1,
-        );
-        // All four shifts of a half, as i32 lanes (from `b`: record k's shift is byte 5k).
-        let s_all = _mm256_setr_epi8(
-            0, -1, -1, -1, 5, -1, -1, -1, 10, -1, -1, -1, 15, -1, -1, -1, 0, -1, -1, -1, 5, -1, -1,
-            -1, 10, -1, -1, -1, 15, -1, -1, -1,
-        );
+    pub(super) fn new(act_max: i16, shift: u8) -> Self {
+        let shift = i64::from(shift.clamp(1, 62));
         Self {
-            s_all,
-            m_even,
-            m_odd_a,
-            m_odd_b,
-            s_even,
-            s_odd,
+            count_m1: _mm_set_epi64x(0, shift - 1),
+            count_hi: (shift >= 33).then(|| _mm_set_epi64x(0, shift - 33)),
             max32: _mm256_set1_epi32(act_max as i32),
         }
     }
@@ -69,7 +38,7 @@ impl Requant {
     /// forced inline into the kernels.
     ///
     /// # Safety
-    /// The CPU supports AVX2, `j0 + 8 <= out.len()` and `requant.len() >= 5 * (j0 + 8)`.
+    /// The CPU supports AVX2, `j0 + 8 <= out.len()` and `requant.len() >= 2 * (j0 + 8)`.
     #[inline(always)]
     pub(super) unsafe fn eight<const RELU: bool>(
         &self,
@@ -95,57 +64,35 @@ impl Requant {
         fresh: i32,
         out: &mut [i16],
     ) -> u32 {
-        let Self {
-            s_all,
-            m_even,
-            m_odd_a,
-            m_odd_b,
-            s_even,
-            s_odd,
-            max32,
-        } = *self;
-        let one8 = _mm256_set1_epi8(1);
         let one64 = _mm256_set1_epi64x(1);
         let zero = _mm256_setzero_si256();
-        // SAFETY: the eight records occupy bytes 5 * j0 .. 5 * j0 + 40 <= requant.len(); the
-        // last load ends exactly there.
-        let (a, b) = unsafe {
-            let r = requant.as_ptr().add(REQUANT_RECORD_BYTES * j0);
-            (
-                _mm256_loadu2_m128i(r.add(20).cast(), r.cast()),
-                _mm256_loadu2_m128i(r.add(24).cast(), r.add(4).cast()),
+        // SAFETY: the eight `i16` multipliers occupy bytes 2 * j0 .. 2 * j0 + 16 <=
+        // requant.len() (contract); unaligned load. Validated multipliers are positive, so
+        // zero extension equals sign extension.
+        let m = _mm256_cvtepu16_epi32(unsafe {
+            _mm_loadu_si128(
+                requant
+                    .as_ptr()
+                    .add(REQUANT_MULTIPLIER_BYTES * j0)
+                    .cast(),
             )
-        };
+        });
         // With RELU the lanes are i32 accumulators; without, unsigned values below 2^32 whose ReLU
-        // was applied by the caller. Either way `vpmuludq` sees factors below 2^32 and 2^31.
+        // was applied by the caller. Either way `vpmuludq` sees factors below 2^32 and 2^16.
         let v = if RELU {
             _mm256_max_epi32(acc, zero)
         } else {
             acc
         };
-        // Shift bytes minus one (shifts are >= 1): R = ((p >> (s - 1)) + 1) >> 1 is exactly
-        // (p + 2^(s-1)) >> s, with one variable shift instead of two.
-        let b1 = _mm256_sub_epi8(b, one8);
-        let me = _mm256_shuffle_epi8(a, m_even);
-        let mo = _mm256_or_si256(
-            _mm256_shuffle_epi8(a, m_odd_a),
-            _mm256_shuffle_epi8(b, m_odd_b),
-        );
-        let pe = _mm256_mul_epu32(v, me);
-        let po = _mm256_mul_epu32(_mm256_srli_epi64::<32>(v), mo);
-        // Shifts as i32 lanes in record order.
-        let s8 = _mm256_shuffle_epi8(b, s_all);
-        if _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(
-            s8,
-            _mm256_set1_epi32(32),
-        ))) == 0xff
-        {
-            // Every shift is at least 33: p >> (s - 1) == (p >> 32) >> (s - 33), and p >> 32 (below
-            // 2^31) is the high half of each product, so one 32-bit variable shift does all eight.
+        let pe = _mm256_mul_epu32(v, m);
+        let po = _mm256_mul_epu32(_mm256_srli_epi64::<32>(v), _mm256_srli_epi64::<32>(m));
+        if let Some(count_hi) = self.count_hi {
+            // The shift is at least 33: p >> (s - 1) == (p >> 32) >> (s - 33), and p >> 32
+            // (below 2^16) is the high half of each product, so one 32-bit shift does all eight.
             let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
-            let q = _mm256_srlv_epi32(hi, _mm256_sub_epi32(s8, _mm256_set1_epi32(33)));
+            let q = _mm256_srl_epi32(hi, count_hi);
             let r = _mm256_srli_epi32::<1>(_mm256_add_epi32(q, _mm256_set1_epi32(1)));
-            let c = _mm256_min_epi32(r, max32);
+            let c = _mm256_min_epi32(r, self.max32);
             let kept = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(c, r)));
             let packed =
                 _mm_packs_epi32(_mm256_castsi256_si128(c), _mm256_extracti128_si256::<1>(c));
@@ -154,11 +101,11 @@ impl Requant {
             let over = !kept & fresh & 0xff;
             return if over == 0 { 0 } else { over.count_ones() };
         }
-        let re = _mm256_srlv_epi64(pe, _mm256_shuffle_epi8(b1, s_even));
-        let ro = _mm256_srlv_epi64(po, _mm256_shuffle_epi8(b1, s_odd));
+        let re = _mm256_srl_epi64(pe, self.count_m1);
+        let ro = _mm256_srl_epi64(po, self.count_m1);
         let re = _mm256_srli_epi64::<1>(_mm256_add_epi64(re, one64));
         let ro = _mm256_srli_epi64::<1>(_mm256_add_epi64(ro, one64));
-        // Results in record order: low and high 32-bit halves (values are below 2^62).
+        // Results in row order: low and high 32-bit halves (values are below 2^62).
         let lo = _mm256_blend_epi32::<0b1010_1010>(re, _mm256_slli_epi64::<32>(ro));
         let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(re), ro);
         // A non-zero high half saturates the low half, then an unsigned min clamps.
@@ -166,7 +113,7 @@ impl Requant {
             lo,
             _mm256_xor_si256(_mm256_cmpeq_epi32(hi, zero), _mm256_set1_epi32(-1)),
         );
-        let r = _mm256_min_epu32(lo, max32);
+        let r = _mm256_min_epu32(lo, self.max32);
         let kept = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(r, lo)));
         let packed = _mm_packs_epi32(_mm256_castsi256_si128(r), _mm256_extracti128_si256::<1>(r));
         // SAFETY: out[j0..j0 + 8] exists (contract); unaligned store.
@@ -189,13 +136,13 @@ pub(super) fn requant_hidden_i8(acc: &[i32], requant: &[u8], act_max: i16, out: 
     let n = out.len().min(acc.len());
     let blocks = RowBlocks::new(n);
     let mut clamps = 0;
-    if requant.len() < REQUANT_RECORD_BYTES * n || n < ROWS {
+    let Some(shift) = layer_shift(requant, n).filter(|_| n >= ROWS) else {
         for (j, &a) in acc[..n].iter().enumerate() {
             clamps += requant1(requant, j, a, act_max, out);
         }
         return clamps;
-    }
-    let k = Requant::new(act_max);
+    };
+    let k = Requant::new(act_max, shift);
     for j0 in blocks.starts() {
         // SAFETY: j0 + 8 <= n (`RowBlocks`), which bounds `acc`, `out` and the records.
         unsafe {
@@ -224,19 +171,17 @@ pub(crate) fn requant_hidden_i16(
     let n = out.len().min(acc.len());
     let mut clamps = 0u32;
     let scalar = |j: usize, out: &mut [i16], clamps: &mut u32| {
-        let at = REQUANT_RECORD_BYTES * j;
-        if let (Some(o), Some(&shift)) = (out.get_mut(j), requant.get(at + 4)) {
-            let m = read_i32(requant, at);
+        if let (Some(o), Some((m, shift))) = (out.get_mut(j), record(requant, j)) {
             *o = requant_hidden_wide(acc[j].max(0), m, shift, act_max as i64, clamps) as i16;
         }
     };
-    if n < ROWS || requant.len() < REQUANT_RECORD_BYTES * n {
+    let Some(shift) = layer_shift(requant, n).filter(|_| n >= ROWS) else {
         for j in 0..n {
             scalar(j, out, &mut clamps);
         }
         return clamps;
-    }
-    let k = Requant::new(act_max);
+    };
+    let k = Requant::new(act_max, shift);
     let blocks = RowBlocks::new(n);
     let zero = _mm256_setzero_si256();
     for j0 in blocks.starts() {

@@ -22,6 +22,14 @@ impl Rng {
     }
 }
 
+/// The requant blob without its last row's multiplier (the shift kept): a blob one row short.
+fn one_row_short(rec: &[u8]) -> Vec<u8> {
+    let (&shift, muls) = rec.split_last().unwrap();
+    let mut out = muls[..muls.len().saturating_sub(REQUANT_MULTIPLIER_BYTES)].to_vec();
+    out.push(shift);
+    out
+}
+
 fn have_avx2() -> bool {
     std::is_x86_feature_detected!("avx2")
 }
@@ -61,7 +69,10 @@ fn int8_kernels_match_scalar_for_edge_shapes() {
     for &n_in in &ins {
         for &n_out in &outs {
             let w: Vec<u8> = (0..n_in * n_out).map(|_| rng.byte()).collect();
-            let b: Vec<u8> = (0..4 * n_out).map(|_| rng.next() as u8).collect();
+            // i16 mantissas, then the exponent byte (0..=3).
+            let b: Vec<u8> = (0..2 * n_out + 1)
+                .map(|k| if k == 2 * n_out { (rng.next() % 4) as u8 } else { rng.next() as u8 })
+                .collect();
             for kind in 0..3 {
                 let x = acts(&mut rng, n_in, kind);
                 let mut want = vec![0i32; n_out];
@@ -85,12 +96,18 @@ fn fused_hidden_layer_matches_dense_then_requant() {
     for &n_in in &[8usize, 16, 40, 150] {
         for &n_out in &[1usize, 5, 8, 9, 10, 11, 13, 16, 17, 150] {
             let w: Vec<u8> = (0..n_in * n_out).map(|_| rng.byte()).collect();
-            let b: Vec<u8> = (0..4 * n_out).map(|_| rng.next() as u8 & 0x0f).collect();
+            let b: Vec<u8> = (0..2 * n_out + 1)
+                .map(|k| match k {
+                    k if k == 2 * n_out => (rng.next() % 3) as u8,
+                    k if k % 2 == 1 => 0,
+                    _ => rng.next() as u8 & 0x0f,
+                })
+                .collect();
             let mut rec = Vec::new();
             for _ in 0..n_out {
-                rec.extend_from_slice(&((rng.next() >> 1).max(1) as i32).to_le_bytes());
-                rec.push(20 + (rng.next() % 20) as u8);
+                rec.extend_from_slice(&((rng.next() >> 17).max(1) as u16).to_le_bytes());
             }
+            rec.push(5 + (rng.next() % 20) as u8);
             for (kind, act_max) in [(0u32, 127i16), (2, 32767)] {
                 let x = acts(&mut rng, n_in, kind);
                 let mut acc = vec![0i32; n_out];
@@ -100,10 +117,11 @@ fn fused_hidden_layer_matches_dense_then_requant() {
                 for (j, &a) in acc.iter().enumerate() {
                     want_clamps += requant1(&rec, j, a, act_max, &mut want);
                 }
-                // Full records, then records one short (the checked per-row path).
+                // Full records, then records one row short (the checked per-row path).
+                let short = one_row_short(&rec);
                 for cut in [0usize, 1] {
                     let mut got = vec![-7i16; n_out];
-                    let r = &rec[..rec.len() - cut];
+                    let r = if cut == 0 { &rec[..] } else { &short[..] };
                     // SAFETY: AVX2 support was checked at the top of the test.
                     let clamps = unsafe {
                         dense_i8_hidden(&w, &b, r, act_max, &x, &mut vec![0u8; n_in], &mut got)
@@ -244,27 +262,20 @@ fn requant_matches_scalar_and_counts_clamps_once() {
         return;
     }
     let mut rng = Rng(9);
-    // Shift ranges: any (mostly the general 64-bit path), all >= 33 (the high-half path),
-    // and >= 33 with an occasional smaller one (blocks switch paths).
-    for shifts in [(1u8, 62u8, 0u32), (33, 62, 0), (33, 48, 13)] {
+    // Layer shifts: every value 1..=62, so both the general 64-bit path (below 33) and the
+    // high-half path (33 and up) run, and the boundary 32/33 is crossed.
+    for shift in 1u8..=62 {
         for n in [0usize, 1, 5, 7, 8, 9, 12, 15, 16, 17, 150] {
             for act_max in [127i16, 32767] {
                 let mut rec = Vec::new();
                 let mut acc = Vec::new();
                 for _ in 0..n {
-                    let (lo, hi, odd) = shifts;
-                    let s = if odd > 0 && rng.next().is_multiple_of(odd) {
-                        // 32 is the first shift the high-half path must not take.
-                        [32, 1 + (rng.next() % 32) as u8][rng.next() as usize % 2]
-                    } else {
-                        lo + (rng.next() % (hi - lo + 1) as u32) as u8
-                    };
                     // Log-uniform multiplier and accumulator so that the result spans
                     // zero, the clamp and far beyond; plus the extremes.
                     let m = match rng.next() % 6 {
-                        0 => i32::MAX,
+                        0 => i16::MAX as u16,
                         1 => 1,
-                        _ => ((rng.next() >> 1) >> (rng.next() % 31)).max(1) as i32,
+                        _ => ((rng.next() >> 17) >> (rng.next() % 15)).max(1) as u16,
                     };
                     let a = match rng.next() % 7 {
                         0 => i32::MAX,
@@ -273,14 +284,14 @@ fn requant_matches_scalar_and_counts_clamps_once() {
                         _ => ((rng.next() >> 1) >> (rng.next() % 31)) as i32,
                     };
                     rec.extend_from_slice(&m.to_le_bytes());
-                    rec.push(s);
                     acc.push(a);
                 }
+                rec.push(shift);
                 let mut want = vec![0i16; n];
                 let mut want_clamps = 0u32;
                 for (j, o) in want.iter_mut().enumerate() {
-                    let m = i32::from_le_bytes(rec[5 * j..5 * j + 4].try_into().unwrap());
-                    let v = requantize_i64((acc[j] as i64).max(0), m, rec[5 * j + 4]);
+                    let m = i32::from(u16::from_le_bytes([rec[2 * j], rec[2 * j + 1]]));
+                    let v = requantize_i64((acc[j] as i64).max(0), m, shift);
                     if v > act_max as i64 {
                         want_clamps += 1;
                     }
@@ -289,11 +300,11 @@ fn requant_matches_scalar_and_counts_clamps_once() {
                 let mut got = vec![-1i16; n];
                 // SAFETY: AVX2 support was checked at the top of the test.
                 let clamps = unsafe { requant_hidden_i8(&acc, &rec, act_max, &mut got) };
-                assert_eq!(got, want, "n {n} max {act_max} shifts {shifts:?}");
-                assert_eq!(clamps, want_clamps, "n {n} max {act_max} shifts {shifts:?}");
+                assert_eq!(got, want, "n {n} max {act_max} shift {shift}");
+                assert_eq!(clamps, want_clamps, "n {n} max {act_max} shift {shift}");
                 // The cases are not degenerate: some results are neither 0 nor clamped.
-                if n == 150 {
-                    assert!(want.iter().any(|&w| w > 0 && w < act_max), "{shifts:?}");
+                if n == 150 && (8..=30).contains(&shift) {
+                    assert!(want.iter().any(|&w| w > 0 && w < act_max), "shift {shift}");
                 }
             }
         }
@@ -309,17 +320,15 @@ fn int16_requant_matches_the_wide_rule() {
     for n in [0usize, 3, 8, 9, 12, 16, 17, 150] {
         for act_max in [127i16, 32767] {
             let mut rec = Vec::new();
+            let shift = match rng.next() % 3 {
+                0 => 1 + (rng.next() % 62) as u8,
+                _ => 33 + (rng.next() % 30) as u8,
+            };
             let acc: Vec<i64> = (0..n)
                 .map(|_| {
                     rec.extend_from_slice(
-                        &((rng.next() >> 1) >> (rng.next() % 20))
-                            .max(1)
-                            .to_le_bytes()[..4],
+                        &(((rng.next() >> 17) >> (rng.next() % 10)).max(1) as u16).to_le_bytes(),
                     );
-                    rec.push(match rng.next() % 3 {
-                        0 => 1 + (rng.next() % 62) as u8,
-                        _ => 33 + (rng.next() % 30) as u8,
-                    });
                     match rng.next() % 40 {
                         // Rare values at or above 2^32 send their block down the scalar path.
                         0 => i64::MAX >> (rng.next() % 30),
@@ -330,11 +339,12 @@ fn int16_requant_matches_the_wide_rule() {
                     }
                 })
                 .collect();
+            rec.push(shift);
             let mut want = vec![0i16; n];
             let mut want_clamps = 0u32;
             for (j, o) in want.iter_mut().enumerate() {
-                let m = i32::from_le_bytes(rec[5 * j..5 * j + 4].try_into().unwrap());
-                let v = crate::fixed::requantize_i128(acc[j].max(0), m, rec[5 * j + 4]);
+                let m = i32::from(u16::from_le_bytes([rec[2 * j], rec[2 * j + 1]]));
+                let v = crate::fixed::requantize_i128(acc[j].max(0), m, shift);
                 if v > act_max as i64 {
                     want_clamps += 1;
                 }
@@ -345,7 +355,8 @@ fn int16_requant_matches_the_wide_rule() {
                     continue;
                 }
                 let mut got = vec![-1i16; n];
-                let r = &rec[..rec.len() - cut];
+                let short = one_row_short(&rec);
+                let r = if cut == 0 { &rec[..] } else { &short[..] };
                 // SAFETY: AVX2 support was checked at the top of the test.
                 let clamps = unsafe { requant_hidden_i16(&acc, r, act_max, &mut got) };
                 let keep = n - cut;

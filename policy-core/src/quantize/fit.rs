@@ -100,13 +100,22 @@ pub(crate) struct FitMode {
 ///
 /// Objective: `Var(s q . u - w . v)` over the calibration states, i.e. the output error the
 /// rounding causes, measured on the inputs the integer net really sees.
-pub(crate) fn fit_row(w: &[f64], b: f64, st: &LayerStats, w_max: f64, mode: FitMode) -> RowFit {
+///
+/// `snap` maps every candidate scale onto the grid the requant multipliers can represent.
+pub(crate) fn fit_row(
+    w: &[f64],
+    b: f64,
+    st: &LayerStats,
+    w_max: f64,
+    snap: &dyn Fn(f64) -> f64,
+    mode: FitMode,
+) -> RowFit {
     let n = st.n;
     let col_max = w.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if col_max == 0.0 {
         return RowFit {
             q: vec![0; n],
-            scale: 1.0,
+            scale: snap(1.0),
             bias: b,
         };
     }
@@ -127,7 +136,7 @@ pub(crate) fn fit_row(w: &[f64], b: f64, st: &LayerStats, w_max: f64, mode: FitM
     };
     let mut best: Option<(f64, Vec<i32>, f64)> = None;
     for &alpha in alphas {
-        let s = alpha * col_max / w_max;
+        let s = snap(alpha * col_max / w_max);
         let mut q: Vec<i32> = w
             .iter()
             .map(|&v| libm::round(v / s).clamp(-w_max, w_max) as i32)

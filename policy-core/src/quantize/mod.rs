@@ -12,10 +12,16 @@
 //!   channel's output error `Var(s q.u - w.v)` over the calibration states is smallest
 //!   (greedy coordinate descent, AdaRound-style, `optimise_rounding`).
 //! - Biases: the float bias plus the mean output error of the channel (`bias_correction`),
-//!   rounded to the accumulator unit `s_in * s_w[j]`, clamped so the int8 accumulator
-//!   provably fits `i32`.
-//! - Multipliers: the real factor `s_in * s_w[j] / s_out` as `m * 2^-shift` with
-//!   `m` in `[2^30, 2^31)`.
+//!   rounded to the accumulator unit `s_in * s_w[j]`. int8 biases are stored as `i16` mantissas
+//!   with the smallest per-layer exponent that holds the layer's largest bias (rounding then
+//!   costs at most `2^(exponent - 1)` accumulator units); a bias beyond the accumulator bound is
+//!   clamped and counted.
+//! - Multipliers: the real factor `s_in * s_w[j] / s_out` as `m_j * 2^-shift`, `m_j` in
+//!   `1..=32767` and one shift per layer, the largest that keeps the layer's largest possible
+//!   factor within 15 bits (`layer_shift`). Every candidate weight scale is snapped to the grid this makes
+//!   exact (`s = m * s_out / (s_in * 2^shift)`), so the stored multiplier *is* the fitted scale
+//!   and the 15-bit width costs no accuracy beyond a grid of relative spacing 2^-14 or finer for
+//!   the layer's widest channels.
 //! - Q-values: one common output scale `max|q| / 2^20`, leaving 2^11 of headroom in `i32` for
 //!   states outside the calibration set.
 //!
@@ -27,7 +33,10 @@ mod fit;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::fixed::{requantize_i128, to_q16, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES};
+use crate::fixed::{
+    requant_bytes, requantize_i128, to_q16, FixedScheme, Int8, INPUT_RECORD_BYTES,
+    MAX_BIAS_EXPONENT,
+};
 use crate::model::{ModelError, ModelView, OwnedModel, QuantScales, Quantization};
 use fit::{activation_scale, fit_row, refine_outputs, FitMode, IntLayer, LayerStats};
 
@@ -151,6 +160,34 @@ fn requant_record(real: f64) -> Result<(i32, u8), ModelError> {
 fn push_record(out: &mut Vec<u8>, (m, shift): (i32, u8)) {
     out.extend_from_slice(&m.to_le_bytes());
     out.push(shift);
+}
+
+/// Largest multiplier a requant blob stores (a positive `i16`).
+pub const MULTIPLIER_MAX: i32 = i16::MAX as i32;
+
+/// The shift of a layer whose largest factor is at most `max`: the largest shift (at most 62)
+/// with `max * 2^shift <= MULTIPLIER_MAX`, so that factor keeps 15 bits. `None` if `max` is not
+/// positive and finite or no shift in `1..=62` fits.
+pub fn layer_shift(max: f64) -> Option<u8> {
+    if !(max.is_finite() && max > 0.0) {
+        return None;
+    }
+    let shift = libm::floor(libm::log2(f64::from(MULTIPLIER_MAX) / max));
+    // Guard the floor against log2 rounding at exact powers of two.
+    let shift = (shift as i32..=shift as i32 + 1)
+        .rev()
+        .find(|&s| max * libm::exp2(f64::from(s)) <= f64::from(MULTIPLIER_MAX))?;
+    (1..=62).contains(&shift).then_some(shift as u8)
+}
+
+/// The multiplier closest to `real * 2^shift` that a blob can hold (`1..=MULTIPLIER_MAX`).
+pub fn layer_multiplier(real: f64, shift: u8) -> i32 {
+    let m = libm::round(real * libm::exp2(f64::from(shift)));
+    if m.is_nan() {
+        1
+    } else {
+        m.clamp(1.0, f64::from(MULTIPLIER_MAX)) as i32
+    }
 }
 
 /// Float activations of every calibration state, `states x n` row-major per tensor.
@@ -324,12 +361,13 @@ pub fn quantize_with(
         let stats = LayerStats::new(&u, &float.acts[k], n_in);
         let mut weights = Vec::with_capacity(n_in * n_out * w_bytes);
         let mut bias = Vec::new();
-        let mut requant = Vec::with_capacity(n_out * REQUANT_RECORD_BYTES);
+        let mut requant = Vec::with_capacity(requant_bytes(n_out));
         let mut q_all = vec![0i32; n_in * n_out];
         let mut b_all = vec![0i64; n_out];
-        let mut r_all = Vec::with_capacity(n_out);
+        let mut multipliers: Vec<i32> = Vec::with_capacity(n_out);
+        // int8: the i32 accumulator must hold bias plus the worst dot product (validated).
         let bias_limit = if w_bytes == 1 {
-            i32::MAX as f64 - n_in as f64 * w_max * act_max
+            (Int8::BIAS_MAX as f64).min(i32::MAX as f64 - n_in as f64 * w_max * act_max)
         } else {
             i64::MAX as f64 / 4.0
         };
@@ -341,11 +379,37 @@ pub fn quantize_with(
             })
             .collect();
         let float_bias: Vec<f64> = layer.b.iter().map(|&b| f64::from(b)).collect();
+        // No candidate scale exceeds max |w| / w_max, which fixes the shift.
+        let widest_possible = float_rows
+            .iter()
+            .map(|row| row.iter().fold(0.0f64, |m, v| m.max(v.abs())) / w_max)
+            .fold(0.0f64, f64::max);
+        let shift = layer_shift(s_in * widest_possible.max(f64::MIN_POSITIVE) / s_out)
+            .ok_or(ModelError::Encode { needed: 0 })?;
+        let unit = s_out / (s_in * libm::exp2(f64::from(shift)));
+        // Rounding up never makes a weight overflow its integer range.
+        let snap = |scale: f64| {
+            let m = libm::ceil(scale / unit).clamp(1.0, f64::from(MULTIPLIER_MAX));
+            m * unit
+        };
         let mut fits: Vec<_> = float_rows
             .iter()
             .zip(&float_bias)
-            .map(|(row, &b)| fit_row(row, b, &stats, w_max, mode))
+            .map(|(row, &b)| fit_row(row, b, &stats, w_max, &snap, mode))
             .collect();
+        // An all-zero row may take any scale: give it the layer's largest, so that its bias
+        // needs the fewest bits.
+        let widest = fits
+            .iter()
+            .zip(&float_rows)
+            .filter(|(_, row)| row.iter().any(|w| *w != 0.0))
+            .map(|(f, _)| f.scale)
+            .fold(0.0f64, f64::max);
+        for (fit, row) in fits.iter_mut().zip(&float_rows) {
+            if widest > 0.0 && row.iter().all(|w| *w == 0.0) {
+                fit.scale = snap(widest);
+            }
+        }
         if k == 2 && options.optimise_rounding {
             refine_outputs(
                 &mut fits,
@@ -373,17 +437,33 @@ pub fn quantize_with(
             if bq.abs() > bias_limit {
                 report.bias_clamps += 1;
             }
-            let bq = bq.clamp(-bias_limit, bias_limit);
-            b_all[j] = bq as i64;
-            if w_bytes == 1 {
-                bias.extend_from_slice(&(bq as i32).to_le_bytes());
-            } else {
-                bias.extend_from_slice(&(bq as i64).to_le_bytes());
-            }
-            let rec = requant_record(s_in * fit.scale / s_out)?;
-            push_record(&mut requant, rec);
-            r_all.push(rec);
+            b_all[j] = bq.clamp(-bias_limit, bias_limit) as i64;
+            // Exact: the scale was snapped to this multiplier's grid.
+            multipliers.push(layer_multiplier(fit.scale / unit, 0));
         }
+        if w_bytes == 1 {
+            // i16 mantissas with the smallest exponent that holds the largest bias.
+            let largest = b_all.iter().map(|b| b.unsigned_abs()).max().unwrap_or(0);
+            let exponent = (0..=MAX_BIAS_EXPONENT)
+                .find(|&e| largest >> e <= i16::MAX as u64)
+                .unwrap_or(MAX_BIAS_EXPONENT);
+            for b in b_all.iter_mut() {
+                let m = libm::round(*b as f64 / libm::exp2(f64::from(exponent)));
+                let m = m.clamp(-f64::from(i16::MAX), f64::from(i16::MAX)) as i16;
+                bias.extend_from_slice(&m.to_le_bytes());
+                *b = i64::from(m) << exponent;
+            }
+            bias.push(exponent);
+        } else {
+            for b in &b_all {
+                bias.extend_from_slice(&b.to_le_bytes());
+            }
+        }
+        for &m in &multipliers {
+            requant.extend_from_slice(&(m as i16).to_le_bytes());
+        }
+        requant.push(shift);
+        let r_all: Vec<(i32, u8)> = multipliers.iter().map(|&m| (m, shift)).collect();
         if k < 2 {
             let int = IntLayer {
                 n_in,
@@ -432,5 +512,20 @@ mod tests {
         assert!(multiplier(-1.0).is_none());
         assert!(multiplier(f64::NAN).is_none());
         assert!(multiplier(1e30).is_none());
+    }
+
+    #[test]
+    fn layer_shift_keeps_the_widest_factor_in_15_bits() {
+        for max in [1e-6, 0.37, 1.0, 2.0, 123.4, 15000.0] {
+            let shift = layer_shift(max).unwrap();
+            let m = max * 2f64.powi(i32::from(shift));
+            assert!(m <= 32767.0 && m > 16383.0, "{max}: {m}");
+            assert_eq!(f64::from(layer_multiplier(max, shift)), m.round());
+        }
+        assert!(layer_shift(0.0).is_none());
+        assert!(layer_shift(f64::NAN).is_none());
+        assert!(layer_shift(1e30).is_none());
+        assert_eq!(layer_multiplier(1e-30, 10), 1);
+        assert_eq!(layer_multiplier(1e30, 10), MULTIPLIER_MAX);
     }
 }

@@ -137,11 +137,18 @@ fn blob_values(quant: Quantization, bytes: &[u8], kind: &str) -> serde_json::Val
             .chunks_exact(8)
             .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect::<Vec<_>>()),
-        (_, "bias") => json!(words4(bytes).into_iter().map(i32::from_le_bytes).collect::<Vec<_>>()),
-        _ => json!(bytes
-            .chunks_exact(5)
-            .map(|c| json!({"multiplier": i32::from_le_bytes([c[0], c[1], c[2], c[3]]), "shift": c[4]}))
+        (_, "bias") => json!(bytes
+            .chunks_exact(2)
+            .map(|c| i16::from_le_bytes([c[0], c[1]]))
             .collect::<Vec<_>>()),
+        // One multiplier per channel, then the layer's shift (format version 2).
+        _ => match bytes.split_last() {
+            Some((&shift, multipliers)) => json!({
+                "multipliers": words4(multipliers).into_iter().map(i32::from_le_bytes).collect::<Vec<_>>(),
+                "shift": shift,
+            }),
+            None => json!(null),
+        },
     }
 }
 
