@@ -1,7 +1,8 @@
 //! int8 inference with the Cortex-M4 DSP extension: `SMLAD` dual 16-bit multiply-accumulate.
 //!
 //! The kernel reads the same validated weight bytes as policy-core's portable path (output-major
-//! int8 rows, `i32` biases, 5-byte requantisation records, straight from flash) and computes the
+//! int8 rows, `i16` bias mantissas with a per-layer exponent, 15-bit multipliers with one shift
+//! per layer; format version 2, straight from flash) and computes the
 //! same integers, so its [`FixedOutput`] equals `FixedMlp::q_values_portable`'s bit for bit:
 //!
 //! * **Dot products.** One 32-bit load fetches four weights `w0..w3` of a row; `SXTB16`
@@ -15,8 +16,10 @@
 //!   products does not change the sum, and the sum fits `i32` (policy-core proves it in
 //!   `FixedMlp::new`); `SMLAD` wraps exactly like the portable path's `wrapping_add`.
 //! * **Requantisation.** `R(v; m, shift) = floor((v * m + 2^(shift-1)) / 2^shift)` is computed
-//!   as `((P >> (shift - 1)) + 1) >> 1` with `P = v * m`, and for `shift >= 33` from the high
-//!   word of `P` alone (see [`requantize`]).
+//!   as `((P >> (shift - 1)) + 1) >> 1` with `P = v * m`, and for `shift >= 17` from
+//!   `P >> 16` alone, which is what one `SMULWB` (32 x 16-bit signed multiply, top 32 bits of
+//!   the 48-bit product) gives for a multiplier below 2^15 (see [`requantize`]).
+//! * **Biases** are `mantissa << exponent` (`LDRSH`, then `LSL` by the layer's exponent).
 //! * **Input quantisation** uses the same identity in `i64` instead of policy-core's `i128`
 //!   (see [`quantise_input`]).
 //! * **Clamps** are counted exactly as in the portable path.
@@ -31,8 +34,12 @@
 use core::arch::global_asm;
 
 use policy_core::fixed::{
-    FixedError, FixedLayer, FixedMlp, FixedOutput, Int8, INPUT_RECORD_BYTES, REQUANT_RECORD_BYTES,
+    requant_bytes, requant_record, FixedError, FixedLayer, FixedMlp, FixedOutput, FixedScheme,
+    Int8, INPUT_RECORD_BYTES,
 };
+
+/// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
+const FAST_SHIFT_MIN: i32 = 17;
 
 /// Where activation `i` is stored: bits 0 and 1 of the index swapped, so that the 32-bit
 /// words of the buffer hold `(x[4k], x[4k+2])` and `(x[4k+1], x[4k+3])`.
@@ -53,17 +60,18 @@ pub fn round_shift(p: i64, shift: u8) -> i64 {
 }
 
 /// `R(v; m, shift)` of policy-core, equal to `requantize_i64(v, m, shift)` for `|v| <= 2^31`,
-/// `0 < m < 2^31`, `1 <= shift <= 62` (the ranges policy-core validates).
+/// `0 < m < 2^31`, `1 <= shift <= 62` (the ranges policy-core validates; its model format keeps
+/// `m < 2^15`).
 ///
-/// For `shift >= 33` only the high word `hi` of `P = v * m = hi * 2^32 + lo` matters: the
-/// rounding term `2^(shift-1)` is a multiple of `2^32` and `lo / 2^32 < 1` cannot carry into
-/// the quotient, so the result is [`round_shift`]`(hi, shift - 32)`: `SMULL`, `ASR`, `ADDS`,
-/// `ASRS` in the assembly. `|P| < 2^62` keeps every step in range.
+/// For `shift >= 17`, `floor(P / 2^(shift-1)) = floor(floor(P / 2^16) / 2^(shift-17))` (floors
+/// of floors), so the result is [`round_shift`]`(P >> 16, shift - 16)`. With `m < 2^15`,
+/// `P >> 16` is exactly `SMULWB v, m`, so the assembly is `SMULWB`, `ASR #(shift - 17)`,
+/// `ADDS #1`, `ASRS #1`. `|P| < 2^62` keeps every step in range.
 #[inline(always)]
 pub fn requantize(v: i32, m: i32, shift: u8) -> i64 {
     let p = i64::from(v) * i64::from(m);
-    if shift >= 33 {
-        round_shift(p >> 32, shift - 32)
+    if i32::from(shift) >= FAST_SHIFT_MIN {
+        round_shift(p >> 16, shift - 16)
     } else {
         round_shift(p, shift)
     }
@@ -78,7 +86,7 @@ pub fn quantise_one(s: i32, offset: i32, m: i32, shift: u8) -> i64 {
     round_shift((i64::from(s) - i64::from(offset)) * i64::from(m), shift)
 }
 
-/// The assembly's out-of-line path for hidden units whose shift is below 33 (not produced by
+/// The assembly's out-of-line path for hidden layers whose shift is below 17 (not produced by
 /// policy-core's quantiser for hidden layers, but valid): `min(R(acc; m, shift), i32::MAX)` for
 /// `acc >= 0`; the caller clamps to the activation range and counts the clamp.
 #[no_mangle]
@@ -92,9 +100,9 @@ extern "C" fn wdrq_requant_slow(acc: i32, m: i32, shift: u32) -> i32 {
 // the weight word r12 and its sign-extended halves lr; r0 = first weight row, r1 = activation
 // words (SXTB16 order, zero-padded to a multiple of 4).
 //
-// `ctx` ([`Ctx`], offsets fixed): +0 weights, +4 activations in, +8 biases, +12 requant
-// records, +16 activations out (i16, the slot of the first row), +20 act_max, +24 clamps,
-// +28 scratch (loop counter).
+// `ctx` ([`Ctx`], offsets fixed): +0 weights, +4 activations in, +8 bias mantissas, +12
+// multipliers, +16 activations out (i16, the slot of the first row), +20 act_max, +24 clamps,
+// +28 scratch (loop counter), +32 the layer's shift minus 17, +36 its bias exponent.
 global_asm!(
     r#"
     .syntax unified
@@ -156,6 +164,32 @@ global_asm!(
         .endif
     .endm
 
+    @ Loads `rows` i16 bias mantissas from [\base] into r4.., shifted left by \e.
+    .macro WDRQ_BIAS16 rows, base, e
+        ldrsh   r4, [\base]
+        lsl     r4, r4, \e
+        .if \rows > 1
+        ldrsh   r5, [\base, #2]
+        lsl     r5, r5, \e
+        .endif
+        .if \rows > 2
+        ldrsh   r6, [\base, #4]
+        lsl     r6, r6, \e
+        .endif
+        .if \rows > 3
+        ldrsh   r7, [\base, #6]
+        lsl     r7, r7, \e
+        .endif
+        .if \rows > 4
+        ldrsh   r8, [\base, #8]
+        lsl     r8, r8, \e
+        .endif
+        .if \rows > 5
+        ldrsh   r9, [\base, #10]
+        lsl     r9, r9, \e
+        .endif
+    .endm
+
     .macro WDRQ_FUNC name
         .section .text.\name,"ax",%progbits
         .global \name
@@ -199,15 +233,15 @@ global_asm!(
         pop     {{r4-r11, pc}}
     .size wdrq_dot_r3_i150, . - wdrq_dot_r3_i150
 
-    @ ReLU, requantise accumulator \acc (record \r at r3), clamp to [0, r1] counting in lr,
-    @ store as i16 at [\out, #\off]. Temporaries r10-r12.
-    .macro WDRQ_ACT acc, r, out, off
-        ldr     r10, [r3, #(5 * \r)]
-        ldrb    r11, [r3, #(5 * \r + 4)]
+    @ ReLU, requantise accumulator \acc (multiplier \r at r3, shift - 17 at [\sb, #\so]),
+    @ clamp to [0, r1] counting in lr, store as i16 at [\out, #\off]. Temporaries r10-r12.
+    .macro WDRQ_ACT acc, r, out, off, sb, so
+        ldrh    r10, [r3, #(2 * \r)]
+        ldr     r11, [\sb, #\so]
         bic     \acc, \acc, \acc, asr #31
-        subs    r11, r11, #33
-        bpl     5f
-        adds    r11, r11, #33
+        cmp     r11, #0
+        bge     5f
+        adds    r11, r11, #17
         push    {{r0-r3, r12, lr}}
         mov     r0, \acc
         mov     r1, r10
@@ -217,7 +251,7 @@ global_asm!(
         pop     {{r0-r3, r12, lr}}
         b       6f
     5:
-        smull   r12, \acc, \acc, r10
+        smulwb  \acc, \acc, r10
         asr     \acc, \acc, r11
         adds    \acc, \acc, #1
         asrs    \acc, \acc, #1
@@ -233,12 +267,12 @@ global_asm!(
     @ leaves the unclamped value in \acc; a saturation sets the sticky Q flag, and the block
     @ then counts its clamps from the unclamped values (WDRQ_RECOUNT).
     .macro WDRQ_ACT_SAT acc, r, out, off, ab
-        ldr     r10, [r3, #(5 * \r)]
-        ldrb    r11, [r3, #(5 * \r + 4)]
+        ldrh    r10, [r3, #(2 * \r)]
+        ldr     r11, [r2, #32]
         bic     \acc, \acc, \acc, asr #31
-        subs    r11, r11, #33
-        bpl     5f
-        adds    r11, r11, #33
+        cmp     r11, #0
+        bge     5f
+        adds    r11, r11, #17
         push    {{r0-r3, r12, lr}}
         mov     r0, \acc
         mov     r1, r10
@@ -248,7 +282,7 @@ global_asm!(
         pop     {{r0-r3, r12, lr}}
         b       6f
     5:
-        smull   r12, \acc, \acc, r10
+        smulwb  \acc, \acc, r10
         asr     \acc, \acc, r11
         adds    \acc, \acc, #1
         asrs    \acc, \acc, #1
@@ -277,8 +311,9 @@ global_asm!(
         ldr     r0, [r2]
         ldr     r1, [r2, #4]
         ldr     r3, [r2, #8]
-        WDRQ_BIAS 6, r3
-        adds    r3, r3, #24
+        ldr     r12, [r2, #36]
+        WDRQ_BIAS16 6, r3, r12
+        adds    r3, r3, #12
         str     r3, [r2, #8]
         bl      wdrq_acc6_i150
         addw    r0, r0, #900
@@ -293,7 +328,7 @@ global_asm!(
         WDRQ_ACT_SAT r7, 3, r0, \o3, \ab
         WDRQ_ACT_SAT r8, 4, r0, \o4, \ab
         WDRQ_ACT_SAT r9, 5, r0, \o5, \ab
-        adds    r3, r3, #30
+        adds    r3, r3, #12
         str     r3, [r2, #12]
         adds    r0, r0, #12
         str     r0, [r2, #16]
@@ -327,10 +362,12 @@ global_asm!(
     WDRQ_HIDDEN150 wdrq_hidden_i150_a8, 7
     WDRQ_HIDDEN150 wdrq_hidden_i150_a16, 15
 
-    @ One row of the 8-input layer: weights at r0 + 8k, bias r2 + 4k, record k at r3;
-    @ activations in r4..r7; result stored at [r9, #\off].
+    @ One row of the 8-input layer: weights at r0 + 8k, bias mantissa r2 + 2k (exponent at
+    @ [sp, #12]), multiplier k at r3; activations in r4..r7; result stored at [r9, #\off].
     .macro WDRQ_ROW8 k, off
-        ldr     r8, [r2, #(4 * \k)]
+        ldr     r12, [sp, #12]
+        ldrsh   r8, [r2, #(2 * \k)]
+        lsl     r8, r8, r12
         ldr     r10, [r0, #(8 * \k)]
         ldr     r11, [r0, #(8 * \k + 4)]
         sxtb16  r12, r10
@@ -341,13 +378,18 @@ global_asm!(
         smlad   r8, r12, r6, r8
         sxtb16  r12, r11, ror #8
         smlad   r8, r12, r7, r8
-        WDRQ_ACT r8, \k, r9, \off
+        WDRQ_ACT r8, \k, r9, \off, sp, 8
     .endm
 
     @ AAPCS: wdrq_hidden_i8(ctx): the 8x150 first layer, four rows per iteration.
     WDRQ_FUNC wdrq_hidden_i8
         push    {{r3-r11, lr}}
-        push    {{r0, r1}}
+        @ [sp] ctx, [sp, #4] loop end, [sp, #8] shift - 17, [sp, #12] bias exponent.
+        push    {{r0-r3}}
+        ldr     r12, [r0, #32]
+        str     r12, [sp, #8]
+        ldr     r12, [r0, #36]
+        str     r12, [sp, #12]
         ldr     r1, [r0, #4]
         ldrd    r4, r5, [r1]
         ldrd    r6, r7, [r1, #8]
@@ -357,7 +399,7 @@ global_asm!(
         ldr     r1, [r0, #20]
         ldr     lr, [r0, #24]
         ldr     r0, [r0]
-        add     r12, r2, #592
+        add     r12, r2, #296
         str     r12, [sp, #4]
     8:
         WDRQ_ROW8 0, 0
@@ -365,15 +407,15 @@ global_asm!(
         WDRQ_ROW8 2, 2
         WDRQ_ROW8 3, 6
         adds    r0, r0, #32
-        adds    r2, r2, #16
-        adds    r3, r3, #20
+        adds    r2, r2, #8
+        adds    r3, r3, #8
         adds    r9, r9, #8
         ldr     r12, [sp, #4]
         cmp     r2, r12
         bne     8b
         WDRQ_ROW8 0, 0
         WDRQ_ROW8 1, 4
-        pop     {{r0, r1}}
+        pop     {{r0-r3}}
         str     lr, [r0, #24]
         pop     {{r3-r11, pc}}
     .size wdrq_hidden_i8, . - wdrq_hidden_i8
@@ -393,6 +435,10 @@ struct Ctx {
     act_max: i32,
     clamps: u32,
     scratch: u32,
+    /// The layer's shift minus [`FAST_SHIFT_MIN`] (negative: the exact out-of-line path).
+    shift_m17: i32,
+    /// The layer's bias exponent.
+    bias_exp: u32,
 }
 
 extern "C" {
@@ -518,8 +564,8 @@ impl<'a> DspInt8<'a> {
         assert!(
             INP == n_in.div_ceil(4) * 4
                 && layer.weights.len() == 150 * n_in
-                && layer.bias.len() == 150 * 4
-                && layer.requant.len() == 150 * REQUANT_RECORD_BYTES
+                && layer.bias.len() == Int8::bias_bytes(150)
+                && layer.requant.len() == requant_bytes(150)
         );
         // The kernel writes the slots of rows 0..150, i.e. every slot but 149 and 151 (rows
         // 150 and 151), which are the zero padding.
@@ -539,6 +585,8 @@ impl<'a> DspInt8<'a> {
             act_max: self.act_max,
             clamps: *clamps,
             scratch: 0,
+            shift_m17: i32::from(requant_record(layer.requant, 0).1) - FAST_SHIFT_MIN,
+            bias_exp: u32::from(layer.bias[layer.bias.len() - 1]),
         };
         // SAFETY: the assertion above gives the kernel the 150 rows of `n_in` weights, biases
         // and records it reads and the padded activations; it writes the slots of rows
@@ -556,30 +604,32 @@ impl<'a> DspInt8<'a> {
         let layer = &self.layers[2];
         assert!(
             layer.weights.len() == 9 * 150
-                && layer.bias.len() == 9 * 4
-                && layer.requant.len() == 9 * REQUANT_RECORD_BYTES
+                && layer.bias.len() == Int8::bias_bytes(9)
+                && layer.requant.len() == requant_bytes(9)
         );
+        // Nine biases: decoded here and handed to the dot kernels as i32 words.
+        let bias: [i32; 9] = core::array::from_fn(|j| Int8::bias(layer.bias, j) as i32);
         let mut acc = [0i32; 9];
-        // SAFETY: rows 0..6 and 6..9 (150 bytes each), their biases and the 9 outputs exist
+        // SAFETY: rows 0..6 and 6..9 (150 bytes each), their nine decoded biases and the outputs exist
         // (asserted), and `x` holds the 152 padded activations the kernels read.
         unsafe {
             wdrq_dot_r6_i150(
                 layer.weights.as_ptr(),
                 x.words(),
-                layer.bias.as_ptr(),
+                bias.as_ptr().cast(),
                 acc.as_mut_ptr(),
             );
             wdrq_dot_r3_i150(
                 layer.weights.as_ptr().add(6 * 150),
                 x.words(),
-                layer.bias.as_ptr().add(6 * 4),
+                bias.as_ptr().add(6).cast(),
                 acc.as_mut_ptr().add(6),
             );
         }
         let mut q = [0i32; 9];
         for (j, (qj, &a)) in q.iter_mut().zip(&acc).enumerate() {
-            let rec = &layer.requant[j * REQUANT_RECORD_BYTES..(j + 1) * REQUANT_RECORD_BYTES];
-            let v = requantize(a, le_i32(rec, 0), rec[4]);
+            let (m, shift) = requant_record(layer.requant, j);
+            let v = requantize(a, m, shift);
             *qj = if v > i64::from(i32::MAX) {
                 *clamps = clamps.saturating_add(1);
                 i32::MAX

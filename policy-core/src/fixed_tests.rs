@@ -205,7 +205,10 @@ fn validation_rejects_bad_shift_multiplier_and_overflow() {
     };
     assert!(matches!(
         FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer, l5, layer], 8),
-        Err(FixedError::BiasExponent { layer: 1, exponent: 16 })
+        Err(FixedError::BiasExponent {
+            layer: 1,
+            exponent: 16
+        })
     ));
     assert!(matches!(
         FixedMlp::<Int8, 1, 1, 1, 1>::new(&input, [layer; 3], 12),

@@ -212,7 +212,11 @@ fn version_1_float_models_still_read_but_integer_ones_ask_for_a_re_export() {
     assert!(view.f32_mlp::<8, 150, 150, 9>().is_ok());
     for name in ["placeholder-i8.wdrq", "placeholder-i16.wdrq"] {
         let err = ModelView::from_bytes(&as_v1(name)).unwrap_err();
-        assert_eq!(err, ModelError::ObsoleteIntegerLayout { found: 1 }, "{name}");
+        assert_eq!(
+            err,
+            ModelError::ObsoleteIntegerLayout { found: 1 },
+            "{name}"
+        );
         assert!(err.to_string().contains("re-export"), "{err}");
     }
     assert!(matches!(

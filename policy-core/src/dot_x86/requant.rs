@@ -70,12 +70,7 @@ impl Requant {
         // requant.len() (contract); unaligned load. Validated multipliers are positive, so
         // zero extension equals sign extension.
         let m = _mm256_cvtepu16_epi32(unsafe {
-            _mm_loadu_si128(
-                requant
-                    .as_ptr()
-                    .add(REQUANT_MULTIPLIER_BYTES * j0)
-                    .cast(),
-            )
+            _mm_loadu_si128(requant.as_ptr().add(REQUANT_MULTIPLIER_BYTES * j0).cast())
         });
         // With RELU the lanes are i32 accumulators; without, unsigned values below 2^32 whose ReLU
         // was applied by the caller. Either way `vpmuludq` sees factors below 2^32 and 2^16.

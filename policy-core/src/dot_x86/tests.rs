@@ -71,7 +71,13 @@ fn int8_kernels_match_scalar_for_edge_shapes() {
             let w: Vec<u8> = (0..n_in * n_out).map(|_| rng.byte()).collect();
             // i16 mantissas, then the exponent byte (0..=3).
             let b: Vec<u8> = (0..2 * n_out + 1)
-                .map(|k| if k == 2 * n_out { (rng.next() % 4) as u8 } else { rng.next() as u8 })
+                .map(|k| {
+                    if k == 2 * n_out {
+                        (rng.next() % 4) as u8
+                    } else {
+                        rng.next() as u8
+                    }
+                })
                 .collect();
             for kind in 0..3 {
                 let x = acts(&mut rng, n_in, kind);

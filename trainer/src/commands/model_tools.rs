@@ -127,8 +127,13 @@ fn blob_values(quant: Quantization, bytes: &[u8], kind: &str) -> serde_json::Val
             .collect::<Vec<_>>()
     };
     match (quant, kind) {
-        (Quantization::F32, _) => json!(words4(bytes).into_iter().map(f32::from_le_bytes).collect::<Vec<_>>()),
-        (Quantization::Int8 { .. }, "weights") => json!(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>()),
+        (Quantization::F32, _) => json!(words4(bytes)
+            .into_iter()
+            .map(f32::from_le_bytes)
+            .collect::<Vec<_>>()),
+        (Quantization::Int8 { .. }, "weights") => {
+            json!(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>())
+        }
         (Quantization::Int16, "weights") => json!(bytes
             .chunks_exact(2)
             .map(|c| i16::from_le_bytes([c[0], c[1]]))
