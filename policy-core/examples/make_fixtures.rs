@@ -12,7 +12,7 @@ use policy_core::model::{
     Algorithm, Architecture, ModelHeader, ModelView, OwnedModel, QuantScales, Quantization,
     TrainingMeta,
 };
-use policy_core::quantize::{quantize, Target};
+use policy_core::quantize::{quantize_with, QuantOptions, Target};
 use policy_core::reward::RewardParams;
 use policy_core::scene::{Point, Scene};
 use policy_core::state::{assemble, InputNorm};
@@ -82,8 +82,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .collect();
     let calib_refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
-    let (i8_model, report) = quantize(&view, Target::Int8 { activation_bits: 8 }, &calib_refs)?;
-    let (i16_model, _) = quantize(&view, Target::Int16, &calib_refs)?;
+    // The plain quantiser (max-abs scales, nearest rounding): these states come from one scene,
+    // and the fitted steps overfit them. Measured on 5000 generator states, the fitted int16
+    // placeholder agreed with float on 85.7% of actions, the plain one on 99.99%.
+    let plain = QuantOptions::NAIVE;
+    let (i8_model, report) =
+        quantize_with(&view, Target::Int8 { activation_bits: 8 }, &calib_refs, plain)?;
+    let (i16_model, _) = quantize_with(&view, Target::Int16, &calib_refs, plain)?;
 
     for (name, bytes) in [
         ("placeholder-f32.wdrq", f32_bytes.clone()),
