@@ -86,8 +86,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // and the fitted steps overfit them. Measured on 5000 generator states, the fitted int16
     // placeholder agreed with float on 85.7% of actions, the plain one on 99.99%.
     let plain = QuantOptions::NAIVE;
-    let (i8_model, report) =
-        quantize_with(&view, Target::Int8 { activation_bits: 8 }, &calib_refs, plain)?;
+    let (i8_model, report) = quantize_with(
+        &view,
+        Target::Int8 { activation_bits: 8 },
+        &calib_refs,
+        plain,
+    )?;
     let (i16_model, _) = quantize_with(&view, Target::Int16, &calib_refs, plain)?;
 
     for (name, bytes) in [
