@@ -12,10 +12,11 @@
 //!   the largest bound, so that quantisation provably cannot change the action.
 //!
 //! # The bound
-//! In real units the integer net computes, per layer `k` with input scale `S_k` and output
-//! scale `S_{k+1}`, `z~ = W~ a~ + b~` with effective weights `W~_ij = w_ij r_j S_{k+1} / S_k`
-//! and biases `b~_j = b_j r_j S_{k+1}` (`r_j = m_j / 2^shift_j`, exact), then rounds
-//! (`|err| <= S_{k+1} / 2`) and clamps to `[0, act_max S_{k+1}]`. With `a` the exact float
+//! In real units the integer net computes, per layer `k` with input unit `S_k[i]` per channel
+//! and output unit `S_{k+1}[j]`, `z~ = W~ a~ + b~` with effective weights
+//! `W~_ji = w_ji r_j S_{k+1}[j] / S_k[i]` and biases `b~_j = b_j r_j S_{k+1}[j]`
+//! (`r_j = m_j / 2^shift`, exact), then rounds (`|err| <= S_{k+1}[j] / 2`) and clamps to
+//! `[0, act_max S_{k+1}[j]]`. The units are recovered from the file (see `FixedRef::new`). With `a` the exact float
 //! activations and `e` a bound on `|a~ - a|`:
 //! `|z~ - z| <= |W~| e + |W~ - W| |a| + |b~ - b|`, ReLU and clamping are 1-Lipschitz, and the
 //! float net does not clamp, so `e' = |z~ - z| + S_{k+1} / 2 + max(0, relu(z) - act_max S_{k+1})`,
@@ -138,8 +139,9 @@ impl FloatRef {
 
 /// The integer network as real-valued effective weights, and its distance to the float one.
 struct FixedRef {
-    /// Activation scales `[input, hidden1, hidden2, output]`.
-    s: [f64; 4],
+    /// Real value of one integer unit, per channel: `[input, hidden1, hidden2]`, then the
+    /// common Q-value scale (one entry).
+    s: [Vec<f64>; 4],
     act_max: f64,
     /// `|W~|`, output-major.
     wt_abs: [Vec<f64>; 3],
@@ -150,39 +152,83 @@ struct FixedRef {
 }
 
 impl FixedRef {
+    /// The file holds no activation scales (quantisers may choose one per channel), so they are
+    /// recovered: input scales exactly from the input records, each hidden channel's from its
+    /// accumulator unit `u_j` (least squares of `q_j` against the float row in integer input
+    /// units) as `u_j / r_j`, the Q-value scale from the header. Any positive `u_j` describes
+    /// the integer net exactly (it only relabels the channel's real unit), so the bound below
+    /// is valid whatever the fit; a good fit keeps it tight.
     fn new<S: FixedScheme>(view: &ModelView<'_>, float: &FloatRef) -> Self {
         let h = view.header();
-        let sc = h.scales;
-        let s = [sc.input, sc.hidden1, sc.hidden2, sc.output].map(f64::from);
         let act_max = match h.quant {
             Quantization::Int8 { activation_bits: 8 } => 127.0,
             _ => 32767.0,
         };
         let body = view.body();
+        let input: Vec<f64> = body
+            .input_quant
+            .chunks_exact(9)
+            .zip(&float.scale_abs)
+            .map(|(rec, sc)| {
+                let m = f64::from(i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]));
+                sc * 2f64.powi(i32::from(rec[8])) / (65536.0 * m)
+            })
+            .collect();
+        let mut s: [Vec<f64>; 4] = [
+            input,
+            Vec::new(),
+            Vec::new(),
+            vec![f64::from(h.scales.output)],
+        ];
         let mut wt_abs: [Vec<f64>; 3] = Default::default();
         let mut dw_abs: [Vec<f64>; 3] = Default::default();
         let mut db_abs: [Vec<f64>; 3] = Default::default();
         for k in 0..3 {
             let (n_in, n_out) = float.dims[k];
             let l = &body.layers[k];
+            let wb = S::WEIGHT_BYTES;
+            let mut next = Vec::with_capacity(n_out);
             for j in 0..n_out {
                 let (m, shift) = requant_record(l.requant, j);
                 let r = f64::from(m) / 2f64.powi(i32::from(shift));
-                let unit_w = r * s[k + 1] / s[k];
-                let wb = S::WEIGHT_BYTES;
-                for i in 0..n_in {
-                    let at = (j * n_in + i) * wb;
-                    let q = if wb == 1 {
-                        f64::from(l.weights[at] as i8)
+                let q: Vec<f64> = (0..n_in)
+                    .map(|i| {
+                        let at = (j * n_in + i) * wb;
+                        if wb == 1 {
+                            f64::from(l.weights[at] as i8)
+                        } else {
+                            f64::from(i16::from_le_bytes([l.weights[at], l.weights[at + 1]]))
+                        }
+                    })
+                    .collect();
+                let row = &float.w[k][j * n_in..(j + 1) * n_in];
+                let unit = if k == 2 {
+                    r * s[3][0]
+                } else {
+                    let qq: f64 = q.iter().map(|q| q * q).sum();
+                    let qw: f64 = q
+                        .iter()
+                        .zip(row)
+                        .zip(&s[k])
+                        .map(|((q, w), si)| q * w * si)
+                        .sum();
+                    if qq > 0.0 && qw > 0.0 {
+                        qw / qq
                     } else {
-                        f64::from(i16::from_le_bytes([l.weights[at], l.weights[at + 1]]))
-                    };
-                    let wt = q * unit_w;
+                        r * f64::from(h.scales.hidden1.max(h.scales.hidden2))
+                    }
+                };
+                for (i, qi) in q.iter().enumerate() {
+                    let wt = qi * unit / s[k][i];
                     wt_abs[k].push(wt.abs());
-                    dw_abs[k].push((wt - float.w[k][j * n_in + i]).abs());
+                    dw_abs[k].push((wt - row[i]).abs());
                 }
                 let bq = S::bias(l.bias, j) as f64;
-                db_abs[k].push((bq * r * s[k + 1] - float.b[k][j]).abs());
+                db_abs[k].push((bq * unit - float.b[k][j]).abs());
+                next.push(unit / r);
+            }
+            if k < 2 {
+                s[k + 1] = next;
             }
         }
         Self {
@@ -191,6 +237,15 @@ impl FixedRef {
             wt_abs,
             dw_abs,
             db_abs,
+        }
+    }
+
+    /// Real value of one unit of tensor `k`'s channel `j` (the Q-value scale for `k = 3`).
+    fn unit(&self, k: usize, j: usize) -> f64 {
+        if k == 3 {
+            self.s[3][0]
+        } else {
+            self.s[k][j]
         }
     }
 }
@@ -267,7 +322,8 @@ fn fixed_bound(f: &FloatRef, q: &FixedRef, pass: &FloatPass, xq: &[i16]) -> Vec<
     let mut e: Vec<f64> = xq
         .iter()
         .zip(&pass.acts[0])
-        .map(|(&v, &x)| (f64::from(v) * q.s[0] - x).abs())
+        .enumerate()
+        .map(|(i, (&v, &x))| (f64::from(v) * q.s[0][i] - x).abs())
         .collect();
     for k in 0..3 {
         let n_out = f.dims[k].1;
@@ -276,10 +332,10 @@ fn fixed_bound(f: &FloatRef, q: &FixedRef, pass: &FloatPass, xq: &[i16]) -> Vec<
         let ez: Vec<f64> = (0..n_out)
             .map(|j| through[j] + weights[j] + q.db_abs[k][j])
             .collect();
-        let unit = q.s[k + 1];
         if k < 2 {
             e = (0..n_out)
                 .map(|j| {
+                    let unit = q.unit(k + 1, j);
                     let z = pass.z[k][j];
                     if z + ez[j] < 0.0 {
                         // Both units are certainly off: the integer accumulator is negative,
@@ -291,7 +347,7 @@ fn fixed_bound(f: &FloatRef, q: &FixedRef, pass: &FloatPass, xq: &[i16]) -> Vec<
                 })
                 .collect();
         } else {
-            return ez.iter().map(|v| v + 0.5 * unit).collect();
+            return ez.iter().map(|v| v + 0.5 * q.unit(3, 0)).collect();
         }
     }
     unreachable!()
@@ -355,7 +411,7 @@ fn account<S: FixedScheme>(
     let deq: Vec<f64> = out
         .q
         .iter()
-        .map(|&v| f64::from(v) * q.reference.s[3])
+        .map(|&v| f64::from(v) * q.reference.unit(3, 0))
         .collect();
     let qf: Vec<f64> = q32.iter().map(|&v| f64::from(v)).collect();
     let a_float = policy_action(q32, false);

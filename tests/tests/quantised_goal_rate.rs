@@ -17,7 +17,7 @@ use std::env;
 use std::path::{Path, PathBuf};
 
 use policy_core::model::ModelView;
-use trainer::cli::QuantArg;
+use trainer::cli::{ChannelScalesArg, QuantArg};
 use trainer::commands::common::{eval_noise_cov, quantise_model, with_policy};
 use trainer::env::{evaluate, SceneGenerator};
 
@@ -57,6 +57,7 @@ fn quantised_goal_rates_match_float() {
     let (i8a16, _, _) = quantise_model(
         &view,
         QuantArg::I8a16,
+        ChannelScalesArg::Wide,
         &generator,
         CALIBRATION_STATES,
         CALIBRATION_SEED,

@@ -158,6 +158,17 @@ pub enum QuantArg {
     I8a16,
 }
 
+/// Which activation tensors the quantiser scales per unit (`policy_core::quantize::ChannelScales`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ChannelScalesArg {
+    /// One scale per tensor.
+    Tensor,
+    /// Per unit for 16-bit activations only.
+    Wide,
+    /// Per unit everywhere (better int8 agreement; see fixtures/README.md for the trade-off).
+    All,
+}
+
 /// Where training noise samples come from.
 #[derive(Debug, Clone, Args)]
 pub struct NoiseArgs {
@@ -312,6 +323,9 @@ pub struct EvalArgs {
     /// Calibration states for on-the-fly quantisation.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
+    /// Which activation tensors on-the-fly quantisation scales per unit.
+    #[arg(long, value_enum, default_value = "wide")]
+    pub channel_scales: ChannelScalesArg,
     /// Worker threads.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -332,6 +346,9 @@ pub struct ExportArgs {
     /// Calibration states drawn from the scene generator.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
+    /// Which activation tensors get one scale per unit.
+    #[arg(long, value_enum, default_value = "wide")]
+    pub channel_scales: ChannelScalesArg,
     /// Scene generator for calibration.
     #[arg(long, default_value = "authors")]
     pub scenes: String,

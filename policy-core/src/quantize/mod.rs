@@ -4,9 +4,13 @@
 //! The integer inference is untouched by any of the choices below; they only pick better
 //! parameters for it. Layers are fitted in order, each on the inputs the *integer* net
 //! actually produces for the calibration states, so later layers compensate earlier errors.
-//! - Activations: one symmetric scale per tensor. 16-bit: `2 max|a| / 32767` (one bit of
-//!   headroom). 8-bit hidden layers: the clipping of the calibrated max (30%..100%) that
-//!   minimises the mean squared rounding-plus-clamping error (`activation_search`).
+//! - Activations: one symmetric scale per tensor, or per unit ([`ChannelScales`]; by default
+//!   per unit for 16-bit tensors only). 16-bit: `2 max|a| / 32767` (one bit of headroom; a unit
+//!   keeps at least 1/8 of its tensor's range). 8-bit hidden layers: the clipping of the
+//!   calibrated max (30%..100%) that minimises the mean squared rounding-plus-clamping error
+//!   (`activation_search`). Per-unit scales cost nothing at inference: the fit works in the
+//!   integer net's input units (float weights times input scales), so the scales end up in the
+//!   integer weights and multipliers.
 //! - Weights: one symmetric scale per output channel, chosen among clippings of
 //!   `max_i |w_ij| / w_max` (`scale_search`); each weight rounded down or up so that the
 //!   channel's output error `Var(s q.u - w.v)` over the calibration states is smallest
@@ -39,6 +43,9 @@ use crate::fixed::{
 };
 use crate::model::{ModelError, ModelView, OwnedModel, QuantScales, Quantization};
 use fit::{activation_scale, fit_row, refine_outputs, FitMode, IntLayer, LayerStats};
+
+/// A 16-bit channel's activation range is at least its tensor's divided by this.
+const WIDE_CHANNEL_FLOOR: f64 = 8.0;
 
 /// Bits of resolution given to the largest calibrated |Q| on the integer output scale.
 pub const OUTPUT_BITS: u32 = 20;
@@ -128,6 +135,26 @@ pub struct QuantOptions {
     pub bias_correction: bool,
     /// Clip 8-bit hidden activation ranges where that lowers their mean squared error.
     pub activation_search: bool,
+    /// Which activation tensors get one scale per unit instead of one per tensor.
+    pub channel_scales: ChannelScales,
+}
+
+/// Which activation tensors [`quantize_with`] scales per unit (input or hidden channel).
+///
+/// The integer format has no activation scales (they live in the weights and multipliers), so
+/// every choice runs on the same inference code. Measured on the trained DQN fixture (1e5
+/// held-out states, `fixtures/README.md`): per-unit 8-bit scales raise int8 agreement from
+/// 91.3% to 94.6% and cut mean regret from 9.3e-4 to 3.9e-4, but move the goal rate on the
+/// evaluation episodes by +0.69 pp (beyond the 0.5 pp the project holds quantised policies
+/// to), so 8-bit tensors keep one scale unless asked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelScales {
+    /// One scale per tensor.
+    PerTensor,
+    /// One scale per unit for 16-bit activations, one per tensor for 8-bit ones (the default).
+    Wide,
+    /// One scale per unit everywhere.
+    All,
 }
 
 impl Default for QuantOptions {
@@ -143,6 +170,7 @@ impl QuantOptions {
         optimise_rounding: true,
         bias_correction: true,
         activation_search: true,
+        channel_scales: ChannelScales::Wide,
     };
     /// Plain max-abs scales and nearest rounding (the original quantiser, for comparison).
     pub const NAIVE: Self = Self {
@@ -150,6 +178,7 @@ impl QuantOptions {
         optimise_rounding: false,
         bias_correction: false,
         activation_search: false,
+        channel_scales: ChannelScales::PerTensor,
     };
 }
 
@@ -314,26 +343,56 @@ pub fn quantize_with(
     let wide = act_max > 127.0;
     let headroom = if wide { 2.0 } else { 1.0 };
     let positive = |v: f32| if v > 0.0 { v as f64 * headroom } else { 1.0 };
-    let hidden_scale = |k: usize| {
-        if wide {
-            positive(report_max[k]) / act_max
+    // One scale per tensor, or per channel: the integer format has no activation scales (they
+    // live in the weights and multipliers), so both are the same inference.
+    let scale_of = |values: &[f64], k: usize| {
+        let m = values.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        if wide || k == 0 {
+            positive(m as f32) / act_max
         } else {
-            let m = f64::from(report_max[k]);
-            activation_scale(&float.acts[k], m, act_max, options.activation_search)
+            activation_scale(values, m, act_max, options.activation_search)
         }
     };
-    let act_scales = [
-        positive(report.input_max) / act_max,
-        hidden_scale(1),
-        hidden_scale(2),
-        positive(report.output_max) / (1u64 << OUTPUT_BITS) as f64,
-    ];
+    let tensor_scales = |k: usize| -> Vec<f64> {
+        let n = if k == 0 { inputs } else { dims[k - 1].1 };
+        let per_channel = match options.channel_scales {
+            ChannelScales::PerTensor => false,
+            ChannelScales::Wide => wide,
+            ChannelScales::All => true,
+        };
+        if per_channel {
+            // 16-bit channels keep at least 1/WIDE_CHANNEL_FLOOR of the tensor's range: a
+            // channel that is nearly idle in calibration would otherwise saturate on the first
+            // state that wakes it, and 16 bits have precision to spare.
+            let floor = if wide {
+                scale_of(&float.acts[k], k) / WIDE_CHANNEL_FLOOR
+            } else {
+                0.0
+            };
+            (0..n)
+                .map(|j| {
+                    let column: Vec<f64> =
+                        float.acts[k].iter().skip(j).step_by(n).copied().collect();
+                    scale_of(&column, k).max(floor)
+                })
+                .collect()
+        } else {
+            vec![scale_of(&float.acts[k], k); n]
+        }
+    };
+    let act_scales: [Vec<f64>; 3] = [tensor_scales(0), tensor_scales(1), tensor_scales(2)];
+    let output_scale = positive(report.output_max) / (1u64 << OUTPUT_BITS) as f64;
 
     let mut input_quant = Vec::with_capacity(inputs * INPUT_RECORD_BYTES);
     let mut input_records = Vec::with_capacity(inputs);
-    for (o, sc) in header.norm_offset.iter().zip(&scale_abs) {
+    for ((o, sc), s_in) in header
+        .norm_offset
+        .iter()
+        .zip(&scale_abs)
+        .zip(&act_scales[0])
+    {
         let offset = to_q16(*o);
-        let rec = requant_record(*sc as f64 / (65536.0 * act_scales[0]))?;
+        let rec = requant_record(*sc as f64 / (65536.0 * s_in))?;
         input_quant.extend_from_slice(&offset.to_le_bytes());
         push_record(&mut input_quant, rec);
         input_records.push((offset, rec));
@@ -355,10 +414,23 @@ pub fn quantize_with(
     };
     let mut out_layers: [[Vec<u8>; 3]; 3] = Default::default();
     for (k, layer) in layers.iter().enumerate() {
-        let (s_in, s_out) = (act_scales[k], act_scales[k + 1]);
         let (n_in, n_out) = (layer.n_in, layer.n_out);
-        let u: Vec<f64> = x_int.iter().map(|&a| a as f64 * s_in).collect();
-        let stats = LayerStats::new(&u, &float.acts[k], n_in);
+        let s_in = &act_scales[k];
+        let s_out: Vec<f64> = match act_scales.get(k + 1) {
+            Some(s) => s.clone(),
+            None => vec![output_scale; n_out],
+        };
+        // The fit works in the integer net's input units: inputs are the integers themselves,
+        // the float inputs are divided by their scales and the float weights multiplied by
+        // them (which leaves every float product unchanged), so a row's scale is its
+        // accumulator unit.
+        let u: Vec<f64> = x_int.iter().map(|&a| a as f64).collect();
+        let v: Vec<f64> = float.acts[k]
+            .iter()
+            .enumerate()
+            .map(|(t, a)| a / s_in[t % n_in])
+            .collect();
+        let stats = LayerStats::new(&u, &v, n_in);
         let mut weights = Vec::with_capacity(n_in * n_out * w_bytes);
         let mut bias = Vec::new();
         let mut requant = Vec::with_capacity(requant_bytes(n_out));
@@ -374,40 +446,47 @@ pub fn quantize_with(
         let float_rows: Vec<Vec<f64>> = (0..n_out)
             .map(|j| {
                 (0..n_in)
-                    .map(|i| f64::from(layer.w[i * n_out + j]))
+                    .map(|i| f64::from(layer.w[i * n_out + j]) * s_in[i])
                     .collect()
             })
             .collect();
         let float_bias: Vec<f64> = layer.b.iter().map(|&b| f64::from(b)).collect();
-        // No candidate scale exceeds max |w| / w_max, which fixes the shift.
-        let widest_possible = float_rows
+        // Row j's factor is scale_j / s_out[j], and no candidate scale exceeds
+        // max |w_j| / w_max, which fixes the shift.
+        let widest_factor = float_rows
             .iter()
-            .map(|row| row.iter().fold(0.0f64, |m, v| m.max(v.abs())) / w_max)
+            .zip(&s_out)
+            .map(|(row, so)| row.iter().fold(0.0f64, |m, v| m.max(v.abs())) / (w_max * so))
             .fold(0.0f64, f64::max);
-        let shift = layer_shift(s_in * widest_possible.max(f64::MIN_POSITIVE) / s_out)
+        let shift = layer_shift(widest_factor.max(f64::MIN_POSITIVE))
             .ok_or(ModelError::Encode { needed: 0 })?;
-        let unit = s_out / (s_in * libm::exp2(f64::from(shift)));
+        let units: Vec<f64> = s_out
+            .iter()
+            .map(|so| so / libm::exp2(f64::from(shift)))
+            .collect();
         // Rounding up never makes a weight overflow its integer range.
-        let snap = |scale: f64| {
+        let snap = |unit: f64, scale: f64| {
             let m = libm::ceil(scale / unit).clamp(1.0, f64::from(MULTIPLIER_MAX));
             m * unit
         };
         let mut fits: Vec<_> = float_rows
             .iter()
             .zip(&float_bias)
-            .map(|(row, &b)| fit_row(row, b, &stats, w_max, &snap, mode))
+            .zip(&units)
+            .map(|((row, &b), &unit)| fit_row(row, b, &stats, w_max, &|s| snap(unit, s), mode))
             .collect();
-        // An all-zero row may take any scale: give it the layer's largest, so that its bias
-        // needs the fewest bits.
+        // An all-zero row may take any scale: give it the layer's largest factor, so that its
+        // bias needs the fewest bits.
         let widest = fits
             .iter()
             .zip(&float_rows)
-            .filter(|(_, row)| row.iter().any(|w| *w != 0.0))
-            .map(|(f, _)| f.scale)
+            .zip(&s_out)
+            .filter(|((_, row), _)| row.iter().any(|w| *w != 0.0))
+            .map(|((f, _), so)| f.scale / so)
             .fold(0.0f64, f64::max);
-        for (fit, row) in fits.iter_mut().zip(&float_rows) {
+        for (((fit, row), so), &unit) in fits.iter_mut().zip(&float_rows).zip(&s_out).zip(&units) {
             if widest > 0.0 && row.iter().all(|w| *w == 0.0) {
-                fit.scale = snap(widest);
+                fit.scale = snap(unit, widest * so);
             }
         }
         if k == 2 && options.optimise_rounding {
@@ -433,13 +512,13 @@ pub fn quantize_with(
                     weights.extend_from_slice(&(q as i16).to_le_bytes());
                 }
             }
-            let bq = libm::round(fit.bias / (s_in * fit.scale));
+            let bq = libm::round(fit.bias / fit.scale);
             if bq.abs() > bias_limit {
                 report.bias_clamps += 1;
             }
             b_all[j] = bq.clamp(-bias_limit, bias_limit) as i64;
             // Exact: the scale was snapped to this multiplier's grid.
-            multipliers.push(layer_multiplier(fit.scale / unit, 0));
+            multipliers.push(layer_multiplier(fit.scale / units[j], 0));
         }
         if w_bytes == 1 {
             // i16 mantissas with the smallest exponent that holds the largest bias.
@@ -480,11 +559,13 @@ pub fn quantize_with(
     let mut new_header = header.clone();
     new_header.quant = quant;
     new_header.norm_scale.iter_mut().for_each(|s| *s = s.abs());
+    // Per-channel scales do not fit the header: it records each tensor's largest.
+    let widest = |k: usize| act_scales[k].iter().copied().fold(0.0f64, f64::max) as f32;
     new_header.scales = QuantScales {
-        input: act_scales[0] as f32,
-        hidden1: act_scales[1] as f32,
-        hidden2: act_scales[2] as f32,
-        output: act_scales[3] as f32,
+        input: widest(0),
+        hidden1: widest(1),
+        hidden2: widest(2),
+        output: output_scale as f32,
     };
     Ok((
         OwnedModel {

@@ -7,12 +7,12 @@ use policy_core::dynamics::Dynamics;
 use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
-use policy_core::quantize::{quantize, QuantReport, Target};
+use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, QuantReport, Target};
 use policy_core::scene::Region;
 use policy_core::state::assemble;
 use rand::RngExt;
 
-use crate::cli::{NoiseArgs, QuantArg};
+use crate::cli::{ChannelScalesArg, NoiseArgs, QuantArg};
 use crate::env::{episode_rng, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 
@@ -114,6 +114,7 @@ pub fn calibration_states(
 pub fn quantise_model(
     view: &ModelView<'_>,
     quant: QuantArg,
+    channel_scales: ChannelScalesArg,
     generator: &SceneGenerator,
     states: usize,
     seed: u64,
@@ -128,7 +129,15 @@ pub fn quantise_model(
     };
     let calib = calibration_states(generator, states.max(1), seed)?;
     let refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
-    let (model, report) = quantize(view, target, &refs).map_err(|e| e.to_string())?;
+    let options = QuantOptions {
+        channel_scales: match channel_scales {
+            ChannelScalesArg::Tensor => ChannelScales::PerTensor,
+            ChannelScalesArg::Wide => ChannelScales::Wide,
+            ChannelScalesArg::All => ChannelScales::All,
+        },
+        ..QuantOptions::FULL
+    };
+    let (model, report) = quantize_with(view, target, &refs, options).map_err(|e| e.to_string())?;
     Ok((model, report, calib))
 }
 

@@ -67,8 +67,14 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
     let bytes = if matches_file {
         file.clone()
     } else if file_quant == Quantization::F32 {
-        let (model, _, _) =
-            quantise_model(&view, wanted, &generator, a.calibration_states, a.seed)?;
+        let (model, _, _) = quantise_model(
+            &view,
+            wanted,
+            a.channel_scales,
+            &generator,
+            a.calibration_states,
+            a.seed,
+        )?;
         model.encode().map_err(|e| e.to_string())?
     } else {
         return Err(format!(

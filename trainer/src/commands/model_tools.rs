@@ -57,8 +57,14 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         };
         (file.clone(), report)
     } else {
-        let (model, q, calib) =
-            quantise_model(&view, a.quant, &generator, a.calibration_states, a.seed)?;
+        let (model, q, calib) = quantise_model(
+            &view,
+            a.quant,
+            a.channel_scales,
+            &generator,
+            a.calibration_states,
+            a.seed,
+        )?;
         let bytes = model.encode().map_err(|e| e.to_string())?;
         let qview = ModelView::from_bytes(&bytes).map_err(|e| e.to_string())?;
         let clamps: Vec<u32> = match a.quant {
