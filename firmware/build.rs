@@ -39,7 +39,7 @@ struct ModelSpec {
     len_const: &'static str,
 }
 
-const MODELS: [ModelSpec; 3] = [
+const MODELS: [ModelSpec; 4] = [
     ModelSpec {
         var: "WDRQ_MODEL_F32",
         default: "../fixtures/placeholder-f32.wdrq",
@@ -53,6 +53,13 @@ const MODELS: [ModelSpec; 3] = [
         out: "model-i8.wdrq",
         kind: Kind::I8,
         len_const: "I8_LEN",
+    },
+    ModelSpec {
+        var: "WDRQ_MODEL_I8A16",
+        default: "../fixtures/placeholder-i8a16.wdrq",
+        out: "model-i8a16.wdrq",
+        kind: Kind::I8,
+        len_const: "I8A16_LEN",
     },
     ModelSpec {
         var: "WDRQ_MODEL_I16",
@@ -149,7 +156,7 @@ fn main() {
             bytes.len()
         )
         .unwrap();
-        if matches!(spec.kind, Kind::I8) {
+        if spec.var == "WDRQ_MODEL_I8" {
             i8_bytes = bytes;
         }
     }

@@ -3,7 +3,8 @@
 //! same lines, which must equal the host's portable fixed-point inference bit for bit.
 //!
 //! On DSP cores the image also checks, on the chip, that the DSP kernel equals the portable
-//! path on every golden state and on 512 pseudo-random states, and that its requantisation
+//! path on every golden state and on 512 pseudo-random states (for the int8 model and for an
+//! int8-weight model with 16-bit activations, `WDRQ_MODEL_I8A16`), and that its requantisation
 //! and input-quantisation rules equal policy-core's on 100000 random operands each (exit
 //! status 3 otherwise).
 #![no_std]
@@ -23,6 +24,13 @@ use wdrq_firmware::{golden, load, models, status, ARCH};
 #[no_mangle]
 static WDRQ_MODEL_I8: [u8; models::I8_LEN] =
     *include_bytes!(concat!(env!("OUT_DIR"), "/model-i8.wdrq"));
+
+/// An int8-weight model with 16-bit activations, in flash: only the DSP image runs it, to check
+/// the kernel's 16-bit path on the chip (the 8-bit path is the one printed).
+#[cfg(wdrq_dsp)]
+#[no_mangle]
+static WDRQ_MODEL_I8A16: [u8; models::I8A16_LEN] =
+    *include_bytes!(concat!(env!("OUT_DIR"), "/model-i8a16.wdrq"));
 
 /// Repetitions per state when counting instructions.
 const REPS: u32 = 16;
@@ -100,6 +108,25 @@ fn main() -> ! {
         metric("selfcheck_dsp_random_identical", same);
         metric("selfcheck_dsp_random_total", RANDOM);
         metric("selfcheck_dsp_random_with_layer_clamps", hidden_clamped);
+        // The 16-bit-activation kernel on the same golden and pseudo-random states.
+        let wide = load::dsp_int8_model(&WDRQ_MODEL_I8A16).unwrap_or_else(|e| reject(e));
+        let mut wide_same = 0;
+        let mut wide_total = 0;
+        let mut wide_rng = board::XorShift(0x9e37_79b9);
+        for k in 0..(golden::COUNT as u32 + RANDOM) {
+            let s = match golden::Q16.get(k as usize) {
+                Some(s) => *s,
+                None => wide_rng.state_q16(),
+            };
+            wide_total += 1;
+            if wide.net.q_values(&s) == wide.net.portable().q_values_portable(&s) {
+                wide_same += 1;
+            }
+        }
+        metric("selfcheck_dsp_a16_quant", wide.quant);
+        metric("selfcheck_dsp_a16_identical", wide_same);
+        metric("selfcheck_dsp_a16_total", wide_total);
+        ok &= wide_same == wide_total && wide.quant == "i8a16";
         let mut rq_same = 0;
         const RQ: u32 = 100_000;
         for n in 0..RQ {
