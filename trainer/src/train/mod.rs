@@ -478,7 +478,7 @@ impl Trainer {
                         // Fixed atoms: the dual's tables are built once per run (and not at
                         // all at radius 0, where the target is the nominal mean).
                         tables: match cfg.dr_samples {
-                            None if lip.radius() > 0.0 => {
+                            None if target::dual_uses_tables(lip.radius() as f32) => {
                                 if w.dual_tables.is_none() {
                                     w.dual_tables = Some(DualTables::new(&self.atoms, &cfg.dual)?);
                                 }

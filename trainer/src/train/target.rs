@@ -195,6 +195,12 @@ struct TransitionTarget {
     lambda: f64,
 }
 
+/// Whether the dual target at `radius` reads the atom tables: at radius 0 (or below) it is the
+/// nominal mean, so the trainer builds no tables for it.
+pub fn dual_uses_tables(radius: f32) -> bool {
+    radius > 0.0
+}
+
 /// DR targets `y_j` for every transition of `batch` into `out`.
 pub fn dr_targets(
     target: &Mlp,
@@ -213,7 +219,7 @@ pub fn dr_targets(
         Robust::Dual {
             tables: Some(t), ..
         } if t.atoms == ctx.atoms.points.len() => t,
-        Robust::Dual { radius, config, .. } if radius > 0.0 => {
+        Robust::Dual { radius, config, .. } if dual_uses_tables(radius) => {
             built = DualTables::new(ctx.atoms, config)?;
             &built
         }
@@ -328,7 +334,7 @@ fn transition_target(
         Robust::Lipschitz { penalty, l_h } => (nominal - penalty as f64, l_h as f64),
         // A ball of radius 0 holds only the nominal law; the solver would return the nominal
         // mean too (tested in `dual`), so the candidate set is not built.
-        Robust::Dual { radius, .. } if radius <= 0.0 => (nominal, 0.0),
+        Robust::Dual { radius, .. } if !dual_uses_tables(radius) => (nominal, 0.0),
         Robust::Dual { radius, config, .. } => {
             evaluate_h(
                 target,
