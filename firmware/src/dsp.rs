@@ -144,49 +144,34 @@ global_asm!(
         .endif
     .endm
 
-    @ Loads `rows` biases from [\base] into r4.. .
-    .macro WDRQ_BIAS rows, base
-        ldr     r4, [\base]
-        .if \rows > 1
-        ldr     r5, [\base, #4]
-        .endif
-        .if \rows > 2
-        ldr     r6, [\base, #8]
-        .endif
-        .if \rows > 3
-        ldr     r7, [\base, #12]
-        .endif
-        .if \rows > 4
-        ldr     r8, [\base, #16]
-        .endif
-        .if \rows > 5
-        ldr     r9, [\base, #20]
+    @ One bias into \reg: the i32 word k of [\base], or, when \e (a register) is given, the
+    @ i16 mantissa k shifted left by \e.
+    .macro WDRQ_BIAS1 reg, k, base, e
+        .ifb \e
+        ldr     \reg, [\base, #(4 * \k)]
+        .else
+        ldrsh   \reg, [\base, #(2 * \k)]
+        lsl     \reg, \reg, \e
         .endif
     .endm
 
-    @ Loads `rows` i16 bias mantissas from [\base] into r4.., shifted left by \e.
-    .macro WDRQ_BIAS16 rows, base, e
-        ldrsh   r4, [\base]
-        lsl     r4, r4, \e
+    @ Loads `rows` biases from [\base] into r4.. (see WDRQ_BIAS1).
+    .macro WDRQ_BIAS rows, base, e
+        WDRQ_BIAS1 r4, 0, \base, \e
         .if \rows > 1
-        ldrsh   r5, [\base, #2]
-        lsl     r5, r5, \e
+        WDRQ_BIAS1 r5, 1, \base, \e
         .endif
         .if \rows > 2
-        ldrsh   r6, [\base, #4]
-        lsl     r6, r6, \e
+        WDRQ_BIAS1 r6, 2, \base, \e
         .endif
         .if \rows > 3
-        ldrsh   r7, [\base, #6]
-        lsl     r7, r7, \e
+        WDRQ_BIAS1 r7, 3, \base, \e
         .endif
         .if \rows > 4
-        ldrsh   r8, [\base, #8]
-        lsl     r8, r8, \e
+        WDRQ_BIAS1 r8, 4, \base, \e
         .endif
         .if \rows > 5
-        ldrsh   r9, [\base, #10]
-        lsl     r9, r9, \e
+        WDRQ_BIAS1 r9, 5, \base, \e
         .endif
     .endm
 
@@ -312,7 +297,7 @@ global_asm!(
         ldr     r1, [r2, #4]
         ldr     r3, [r2, #8]
         ldr     r12, [r2, #36]
-        WDRQ_BIAS16 6, r3, r12
+        WDRQ_BIAS 6, r3, r12
         adds    r3, r3, #12
         str     r3, [r2, #8]
         bl      wdrq_acc6_i150
