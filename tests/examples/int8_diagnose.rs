@@ -13,9 +13,8 @@ use policy_core::fixed::{to_q16, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, Quantization};
 use policy_core::quantize::{quantize_with, QuantOptions, Target};
-use policy_core::state::assemble;
 use trainer::commands::common::calibration_states;
-use trainer::env::{episode_rng, SceneGenerator, EVAL_LAMBDA};
+use trainer::env::{SceneGenerator, EVAL_LAMBDA};
 
 const SEED: u64 = 0x5744_5251_f0f0;
 
@@ -23,11 +22,9 @@ const SEED: u64 = 0x5744_5251_f0f0;
 type Config = (String, [Vec<f64>; 3], [Option<(f64, f64)>; 3]);
 
 fn draw_state(k: usize) -> [f32; 8] {
-    let mut rng = episode_rng(SEED, k as u64);
-    let (scene, start) = SceneGenerator::Authors
-        .sample(&mut rng, EVAL_LAMBDA)
-        .expect("authors generator");
-    assemble(&start, &scene)
+    SceneGenerator::Authors
+        .start_state(SEED, k as u64, EVAL_LAMBDA)
+        .expect("authors generator")
 }
 
 fn words(b: &[u8]) -> Vec<f64> {

@@ -10,9 +10,8 @@ use policy_core::fixed::{to_q16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::ModelView;
 use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, Target};
-use policy_core::state::assemble;
 use trainer::commands::common::calibration_states;
-use trainer::env::{episode_rng, SceneGenerator, EVAL_LAMBDA};
+use trainer::env::{SceneGenerator, EVAL_LAMBDA};
 
 const STATES: usize = 3000;
 
@@ -49,13 +48,11 @@ fn per_unit_scales_fit_the_trained_policy_better() {
     let float = view.f32_mlp::<8, 150, 150, 9>().expect("f32 network");
     let calib = calibration_states(&SceneGenerator::Authors, 4096, 7).expect("calibration");
     let refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
-    let held_out: Vec<[f32; 8]> = (0..STATES)
+    let held_out: Vec<[f32; 8]> = (0..STATES as u64)
         .map(|k| {
-            let mut rng = episode_rng(0x00c4_a2e1, k as u64);
-            let (scene, start) = SceneGenerator::Authors
-                .sample(&mut rng, EVAL_LAMBDA)
-                .expect("authors generator");
-            assemble(&start, &scene)
+            SceneGenerator::Authors
+                .start_state(0x00c4_a2e1, k, EVAL_LAMBDA)
+                .expect("authors generator")
         })
         .collect();
     let run = |bits: u8, scales: ChannelScales| {

@@ -43,8 +43,7 @@ use policy_core::actions::{policy_action, MOVE_ACTIONS};
 use policy_core::fixed::{requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, Quantization};
-use policy_core::state::assemble;
-use trainer::env::{episode_rng, SceneGenerator, EVAL_LAMBDA};
+use trainer::env::{SceneGenerator, EVAL_LAMBDA};
 
 /// Seed of the draw (state `k` uses `episode_rng(SEED, k)`).
 const SEED: u64 = 0x5744_5251_f0f0;
@@ -453,11 +452,9 @@ fn account<S: FixedScheme>(
 }
 
 fn draw_state(k: usize) -> [f32; 8] {
-    let mut rng = episode_rng(SEED, k as u64);
-    let (scene, start) = SceneGenerator::Authors
-        .sample(&mut rng, EVAL_LAMBDA)
-        .expect("authors generator");
-    assemble(&start, &scene)
+    SceneGenerator::Authors
+        .start_state(SEED, k as u64, EVAL_LAMBDA)
+        .expect("authors generator")
 }
 
 fn report(name: &str, s: &Stats) {

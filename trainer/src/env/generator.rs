@@ -99,6 +99,14 @@ impl SceneGenerator {
         }
     }
 
+    /// The network input of draw `k` of seed `seed`: the scene and start of
+    /// `sample(&mut episode_rng(seed, k), lambda)` (what evaluation episode `k` starts from).
+    pub fn start_state(&self, seed: u64, k: u64, lambda: f32) -> Result<[f32; 8], EnvError> {
+        let mut rng = super::episode_rng(seed, k);
+        let (scene, start) = self.sample(&mut rng, lambda)?;
+        Ok(policy_core::state::assemble(&start, &scene))
+    }
+
     /// Draws a scene and a start position; `lambda` bounds the start-goal distance for
     /// [`SceneGenerator::Authors`] only.
     pub fn sample<R: Rng + ?Sized>(
