@@ -12,7 +12,7 @@
 //!   and biases) and `i64` for int16 weights. Biases are in accumulator units: for int8 layers an
 //!   `i16` mantissa per channel and one exponent per layer (`b = mantissa << exponent`, the
 //!   exponent last in the blob, at most [`MAX_BIAS_EXPONENT`]); `i64` for int16 layers.
-//! - Requantisation: one positive `i32` multiplier per output channel and one shift per layer
+//! - Requantisation: one multiplier in `1..=32767` per output channel and one shift per layer
 //!   (see [`requant_bytes`]).
 //! - Hidden outputs: `a_j = clamp(R(max(acc_j, 0); m_j, shift_j), 0, act_max)`; the Q-values:
 //!   `q_j = clamp(R(acc_j; m_j, shift_j), i32::MIN, i32::MAX)` on one common scale for all
@@ -30,6 +30,13 @@ use core::marker::PhantomData;
 pub const INPUT_RECORD_BYTES: usize = 9;
 /// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
 pub const MAX_BIAS_EXPONENT: u8 = 15;
+
+/// The exponent byte that ends an int8 bias blob, as a shift count (0 for an empty blob; the
+/// mask keeps an unvalidated byte from overflowing the shift).
+#[inline(always)]
+pub fn int8_bias_exponent(blob: &[u8]) -> u32 {
+    blob.last().map_or(0, |&e| u32::from(e) & 31)
+}
 
 /// Bytes of one channel's requantisation multiplier (a positive `i16`) in a layer's requant blob.
 pub const REQUANT_MULTIPLIER_BYTES: usize = 2;
@@ -135,7 +142,7 @@ impl FixedScheme for Int8 {
     #[inline(always)]
     fn bias(blob: &[u8], channel: usize) -> i64 {
         let mantissa = i16::from_le_bytes([blob[2 * channel], blob[2 * channel + 1]]) as i64;
-        mantissa << (blob[blob.len() - 1] & 31)
+        mantissa << int8_bias_exponent(blob)
     }
 
     #[inline(always)]

@@ -37,7 +37,7 @@ pub(crate) fn dense_i8_hidden(
 ) -> u32 {
     let n_out = out.len();
     let mut sink = Hidden {
-        k: layer_shift(requant, n_out).map(|shift| Requant::new(act_max, shift)),
+        k: blob_shift(requant, n_out).map(|shift| Requant::new(act_max, shift)),
         out,
         requant,
         act_max,

@@ -37,7 +37,10 @@
 
 use core::arch::x86_64::*;
 
-use crate::fixed::{requant_bytes, requant_hidden_wide, requantize_i64, REQUANT_MULTIPLIER_BYTES};
+use crate::fixed::{
+    int8_bias_exponent, requant_bytes, requant_hidden_wide, requant_record, requantize_i64,
+    FixedScheme, Int8, REQUANT_MULTIPLIER_BYTES,
+};
 
 /// Rows per register block.
 pub(super) const ROWS: usize = 8;
@@ -50,39 +53,27 @@ pub(super) const U8_RUN_LIMIT: i16 = 256;
 /// Largest per-lane `|activation|` sum for which an `i32` run sum of int16 products is exact.
 pub(super) const I16_RUN_LIMIT: i32 = 65535;
 
+/// Row `j`'s int8 bias, [`Int8::bias`] truncated to the `i32` accumulator (0 unless the blob
+/// holds the row's mantissa and the exponent byte).
 #[inline(always)]
-pub(super) fn read_i16(bytes: &[u8], at: usize) -> i16 {
-    match bytes.get(at..at + 2) {
-        Some(b) => i16::from_le_bytes([b[0], b[1]]),
-        None => 0,
+pub(super) fn bias_i8(bias: &[u8], j: usize) -> i32 {
+    if bias.len() > 2 * j + 2 {
+        Int8::bias(bias, j) as i32
+    } else {
+        0
     }
 }
 
-/// The exponent byte that ends an int8 bias blob (0 for an empty blob).
-#[inline(always)]
-pub(super) fn bias_exponent(bias: &[u8]) -> u32 {
-    bias.last().map_or(0, |&e| u32::from(e) & 31)
-}
-
-/// Row `j`'s int8 bias, `mantissa << exponent` (0 past the blob).
-#[inline(always)]
-pub(super) fn bias_i8(bias: &[u8], j: usize) -> i32 {
-    i32::from(read_i16(bias, 2 * j)).wrapping_shl(bias_exponent(bias))
-}
-
-/// Row `j`'s multiplier and the layer's shift, if the requant blob holds them (validated blobs
-/// do).
+/// Row `j`'s multiplier and the layer's shift ([`requant_record`]), if the requant blob holds
+/// them (validated blobs do).
 #[inline(always)]
 pub(super) fn record(requant: &[u8], j: usize) -> Option<(i32, u8)> {
-    let (&shift, multipliers) = requant.split_last()?;
-    let at = REQUANT_MULTIPLIER_BYTES * j;
-    let b = multipliers.get(at..at + REQUANT_MULTIPLIER_BYTES)?;
-    Some((i32::from(i16::from_le_bytes([b[0], b[1]])), shift))
+    (requant.len() > REQUANT_MULTIPLIER_BYTES * (j + 1)).then(|| requant_record(requant, j))
 }
 
 /// The layer's shift, if the requant blob holds `n` multipliers and it.
 #[inline(always)]
-pub(super) fn layer_shift(requant: &[u8], n: usize) -> Option<u8> {
+pub(super) fn blob_shift(requant: &[u8], n: usize) -> Option<u8> {
     (requant.len() >= requant_bytes(n)).then(|| requant[requant.len() - 1])
 }
 
@@ -201,7 +192,7 @@ pub(super) fn hsum_i64(v: __m256i) -> i64 {
 pub(super) unsafe fn with_bias8(bias: &[u8], j0: usize, sums: (__m128i, __m128i)) -> __m256i {
     // SAFETY: rows j0..j0 + 8 have `i16` mantissas (caller's contract); unaligned 16-byte load.
     let b = unsafe { _mm_loadu_si128(bias.as_ptr().add(2 * j0).cast()) };
-    let count = _mm_cvtsi32_si128(bias_exponent(bias) as i32);
+    let count = _mm_cvtsi32_si128(int8_bias_exponent(bias) as i32);
     let b = _mm256_sll_epi32(_mm256_cvtepi16_epi32(b), count);
     _mm256_add_epi32(_mm256_set_m128i(sums.1, sums.0), b)
 }

@@ -131,7 +131,7 @@ pub(super) fn requant_hidden_i8(acc: &[i32], requant: &[u8], act_max: i16, out: 
     let n = out.len().min(acc.len());
     let blocks = RowBlocks::new(n);
     let mut clamps = 0;
-    let Some(shift) = layer_shift(requant, n).filter(|_| n >= ROWS) else {
+    let Some(shift) = blob_shift(requant, n).filter(|_| n >= ROWS) else {
         for (j, &a) in acc[..n].iter().enumerate() {
             clamps += requant1(requant, j, a, act_max, out);
         }
@@ -170,7 +170,7 @@ pub(crate) fn requant_hidden_i16(
             *o = requant_hidden_wide(acc[j].max(0), m, shift, act_max as i64, clamps) as i16;
         }
     };
-    let Some(shift) = layer_shift(requant, n).filter(|_| n >= ROWS) else {
+    let Some(shift) = blob_shift(requant, n).filter(|_| n >= ROWS) else {
         for j in 0..n {
             scalar(j, out, &mut clamps);
         }

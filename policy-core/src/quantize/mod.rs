@@ -22,10 +22,10 @@
 //!   clamped and counted.
 //! - Multipliers: the real factor `s_in * s_w[j] / s_out` as `m_j * 2^-shift`, `m_j` in
 //!   `1..=32767` and one shift per layer, the largest that keeps the layer's largest possible
-//!   factor within 15 bits (`layer_shift`). Every candidate weight scale is snapped to the grid this makes
-//!   exact (`s = m * s_out / (s_in * 2^shift)`), so the stored multiplier *is* the fitted scale
-//!   and the 15-bit width costs no accuracy beyond a grid of relative spacing 2^-14 or finer for
-//!   the layer's widest channels.
+//!   factor within 15 bits (`layer_shift`). Every candidate weight scale is snapped to the grid
+//!   this makes exact (`s = m * s_out / (s_in * 2^shift)`), so the stored multiplier *is* the
+//!   fitted scale and the 15-bit width costs no accuracy beyond a grid of relative spacing
+//!   2^-14 or finer for the layer's widest channels.
 //! - Q-values: one common output scale `max|q| / 2^20`, leaving 2^11 of headroom in `i32` for
 //!   states outside the calibration set.
 //!
