@@ -16,8 +16,8 @@
 //! and output unit `S_{k+1}[j]`, `z~ = W~ a~ + b~` with effective weights
 //! `W~_ji = w_ji r_j S_{k+1}[j] / S_k[i]` and biases `b~_j = b_j r_j S_{k+1}[j]`
 //! (`r_j = m_j / 2^shift`, exact), then rounds (`|err| <= S_{k+1}[j] / 2`) and clamps to
-//! `[0, act_max S_{k+1}[j]]`. The units are recovered from the file (see `FixedRef::new`). With `a` the exact float
-//! activations and `e` a bound on `|a~ - a|`:
+//! `[0, act_max S_{k+1}[j]]`. The units are recovered from the file (see `FixedRef::new`).
+//! With `a` the exact float activations and `e` a bound on `|a~ - a|`:
 //! `|z~ - z| <= |W~| e + |W~ - W| |a| + |b~ - b|`, ReLU and clamping are 1-Lipschitz, and the
 //! float net does not clamp, so `e' = |z~ - z| + S_{k+1} / 2 + max(0, relu(z) - act_max S_{k+1})`,
 //! except that a unit whose float pre-activation is below `-|z~ - z|` is off in both nets
@@ -40,7 +40,9 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::{policy_action, MOVE_ACTIONS};
-use policy_core::fixed::{requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8};
+use policy_core::fixed::{
+    requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8, INPUT_RECORD_BYTES,
+};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, Quantization};
 use trainer::env::{SceneGenerator, EVAL_LAMBDA};
@@ -138,8 +140,8 @@ impl FloatRef {
 
 /// The integer network as real-valued effective weights, and its distance to the float one.
 struct FixedRef {
-    /// Real value of one integer unit, per channel: `[input, hidden1, hidden2]`, then the
-    /// common Q-value scale (one entry).
+    /// Real value of one integer unit, per channel: input, hidden1, hidden2 and the Q-values
+    /// (whose scale is common).
     s: [Vec<f64>; 4],
     act_max: f64,
     /// `|W~|`, output-major.
@@ -166,7 +168,7 @@ impl FixedRef {
         let body = view.body();
         let input: Vec<f64> = body
             .input_quant
-            .chunks_exact(9)
+            .chunks_exact(INPUT_RECORD_BYTES)
             .zip(&float.scale_abs)
             .map(|(rec, sc)| {
                 let m = f64::from(i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]));
@@ -177,7 +179,7 @@ impl FixedRef {
             input,
             Vec::new(),
             Vec::new(),
-            vec![f64::from(h.scales.output)],
+            vec![f64::from(h.scales.output); float.dims[2].1],
         ];
         let mut wt_abs: [Vec<f64>; 3] = Default::default();
         let mut dw_abs: [Vec<f64>; 3] = Default::default();
@@ -202,7 +204,7 @@ impl FixedRef {
                     .collect();
                 let row = &float.w[k][j * n_in..(j + 1) * n_in];
                 let unit = if k == 2 {
-                    r * s[3][0]
+                    r * s[3][j]
                 } else {
                     let qq: f64 = q.iter().map(|q| q * q).sum();
                     let qw: f64 = q
@@ -236,15 +238,6 @@ impl FixedRef {
             wt_abs,
             dw_abs,
             db_abs,
-        }
-    }
-
-    /// Real value of one unit of tensor `k`'s channel `j` (the Q-value scale for `k = 3`).
-    fn unit(&self, k: usize, j: usize) -> f64 {
-        if k == 3 {
-            self.s[3][0]
-        } else {
-            self.s[k][j]
         }
     }
 }
@@ -334,7 +327,7 @@ fn fixed_bound(f: &FloatRef, q: &FixedRef, pass: &FloatPass, xq: &[i16]) -> Vec<
         if k < 2 {
             e = (0..n_out)
                 .map(|j| {
-                    let unit = q.unit(k + 1, j);
+                    let unit = q.s[k + 1][j];
                     let z = pass.z[k][j];
                     if z + ez[j] < 0.0 {
                         // Both units are certainly off: the integer accumulator is negative,
@@ -346,7 +339,11 @@ fn fixed_bound(f: &FloatRef, q: &FixedRef, pass: &FloatPass, xq: &[i16]) -> Vec<
                 })
                 .collect();
         } else {
-            return ez.iter().map(|v| v + 0.5 * q.unit(3, 0)).collect();
+            return ez
+                .iter()
+                .zip(&q.s[3])
+                .map(|(v, unit)| v + 0.5 * unit)
+                .collect();
         }
     }
     unreachable!()
@@ -410,7 +407,8 @@ fn account<S: FixedScheme>(
     let deq: Vec<f64> = out
         .q
         .iter()
-        .map(|&v| f64::from(v) * q.reference.unit(3, 0))
+        .zip(&q.reference.s[3])
+        .map(|(&v, unit)| f64::from(v) * unit)
         .collect();
     let qf: Vec<f64> = q32.iter().map(|&v| f64::from(v)).collect();
     let a_float = policy_action(q32, false);

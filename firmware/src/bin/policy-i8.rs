@@ -111,14 +111,13 @@ fn main() -> ! {
         // The 16-bit-activation kernel on the same golden and pseudo-random states.
         let wide = load::dsp_int8_model(&WDRQ_MODEL_I8A16).unwrap_or_else(|e| reject(e));
         let mut wide_same = 0;
-        let mut wide_total = 0;
+        let wide_total = golden::COUNT as u32 + RANDOM;
         let mut wide_rng = board::XorShift(0x9e37_79b9);
-        for k in 0..(golden::COUNT as u32 + RANDOM) {
+        for k in 0..wide_total {
             let s = match golden::Q16.get(k as usize) {
                 Some(s) => *s,
                 None => wide_rng.state_q16(),
             };
-            wide_total += 1;
             if wide.net.q_values(&s) == wide.net.portable().q_values_portable(&s) {
                 wide_same += 1;
             }
