@@ -355,6 +355,12 @@ pub struct ExportArgs {
     /// Seed for calibration states.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Quantisation-aware fine-tuning rounds after quantising (int8 weights only; 0: none).
+    #[arg(long, default_value_t = 0)]
+    pub fine_tune_rounds: usize,
+    /// States drawn for fine-tuning (a further quarter of this is held out for validation).
+    #[arg(long, default_value_t = 65536)]
+    pub fine_tune_states: usize,
     /// Output model file.
     #[arg(long)]
     pub out: PathBuf,

@@ -12,6 +12,7 @@ pub mod nn;
 pub mod noise;
 pub mod oracle;
 pub mod plot;
+pub mod qat;
 pub mod replay;
 pub mod reproduce;
 pub mod scene_file;

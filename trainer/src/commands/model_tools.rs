@@ -5,11 +5,13 @@ use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use super::common::{quantise_model, read_model, scene_generator, CliResult};
+use super::common::{calibration_states, quantise_model, read_model, scene_generator, CliResult};
 use super::train::write_atomic;
 use crate::cli::{ExportArgs, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
+use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
 use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
+use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
 
 /// `wdrq export` report.
 #[derive(Debug, Serialize)]
@@ -30,6 +32,8 @@ pub struct ExportReport {
     pub inference_clamps: u64,
     /// Calibration states whose integer inference saturated anything.
     pub states_with_clamps: usize,
+    /// Quantisation-aware fine-tuning, when asked for.
+    pub fine_tune: Option<QatReport>,
 }
 
 /// Runs `wdrq export`.
@@ -43,6 +47,9 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             view.header().quant.name()
         ));
     }
+    if a.fine_tune_rounds > 0 && !matches!(a.quant, QuantArg::I8 | QuantArg::I8a16) {
+        return Err("--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights)".into());
+    }
     let (generator, _) = scene_generator(&a.scenes)?;
     let (bytes, report) = if a.quant == QuantArg::F32 {
         let report = ExportReport {
@@ -54,6 +61,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             bias_clamps: 0,
             inference_clamps: 0,
             states_with_clamps: 0,
+            fine_tune: None,
         };
         (file.clone(), report)
     } else {
@@ -65,7 +73,14 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             a.calibration_states,
             a.seed,
         )?;
-        let bytes = model.encode().map_err(|e| e.to_string())?;
+        let mut bytes = model.encode().map_err(|e| e.to_string())?;
+        let fine_tune = if a.fine_tune_rounds > 0 {
+            let (tuned, r) = fine_tune_export(a, &view, &bytes, &generator)?;
+            bytes = tuned;
+            Some(r)
+        } else {
+            None
+        };
         let qview = ModelView::from_bytes(&bytes).map_err(|e| e.to_string())?;
         let clamps: Vec<u32> = match a.quant {
             QuantArg::I8 | QuantArg::I8a16 => {
@@ -100,6 +115,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             bias_clamps: q.bias_clamps,
             inference_clamps: clamps.iter().map(|&c| c as u64).sum(),
             states_with_clamps: clamps.iter().filter(|&&c| c > 0).count(),
+            fine_tune,
         };
         (bytes, report)
     };
@@ -122,8 +138,56 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             report.inference_clamps,
             report.states_with_clamps
         );
+        if let Some(t) = &report.fine_tune {
+            println!(
+                "fine-tuned {} rounds (best at {}, {} weights changed): validation agreement \
+                 {:.3}% -> {:.3}%, mean regret {:.2e} -> {:.2e} on {} states",
+                a.fine_tune_rounds,
+                t.best_round,
+                t.weights_changed,
+                100.0 * t.before.agreement,
+                100.0 * t.after.agreement,
+                t.before.mean_regret,
+                t.after.mean_regret,
+                t.validation_states
+            );
+        }
     }
     Ok(())
+}
+
+/// Runs `--fine-tune-rounds` on the quantised `bytes`, printing validation progress to stderr.
+fn fine_tune_export(
+    a: &ExportArgs,
+    teacher: &ModelView<'_>,
+    bytes: &[u8],
+    generator: &SceneGenerator,
+) -> CliResult<(Vec<u8>, QatReport)> {
+    let student = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
+    // Seeds apart from the calibration draw, so neither set is the other.
+    let train = calibration_states(generator, a.fine_tune_states.max(1), a.seed ^ 0x5154_0001)?;
+    let validation = calibration_states(
+        generator,
+        (a.fine_tune_states / 4).max(1),
+        a.seed ^ 0x5154_0002,
+    )?;
+    let config = QatConfig {
+        rounds: a.fine_tune_rounds,
+        seed: a.seed,
+        ..QatConfig::default()
+    };
+    let show = |round: usize, s: &Agreement| {
+        eprintln!(
+            "fine-tune round {round:>6}: validation agreement {:.3}%, mean regret {:.2e}, \
+             mean |dQ| {:.2e}",
+            100.0 * s.agreement,
+            s.mean_regret,
+            s.mean_abs_dq
+        )
+    };
+    let (model, report) = fine_tune(teacher, &student, &train, &validation, &config, show)
+        .map_err(|e| e.to_string())?;
+    Ok((model.encode().map_err(|e| e.to_string())?, report))
 }
 
 fn blob_values(quant: Quantization, bytes: &[u8], kind: &str) -> serde_json::Value {
