@@ -4,9 +4,11 @@
 //! the float policy's, on the same 1e4 episodes (the CLI's defaults: `SceneGenerator::Authors`,
 //! Gaussian noise with Sigma = 0.15, seed 1). It runs `trainer::env::evaluate` through the
 //! CLI's own policy adapter (`with_policy`) on the trained fixtures `dqn-f32`, `dqn-i16`,
-//! `dqn-i8` (or `WDRQ_MODEL_F32/I16/I8`), and on i8a16 (int8 weights, 16-bit activations)
+//! `dqn-i8` (or `WDRQ_MODEL_F32/I16/I8`), on i8a16 (int8 weights, 16-bit activations)
 //! quantised here exactly as `wdrq export --quant i8a16` does (4096 calibration states,
-//! calibration seed 7, so none of them is an evaluation episode).
+//! calibration seed 7, so none of them is an evaluation episode), and on the fine-tuned i8a16
+//! fixture `dqn-i8a16` (`WDRQ_MODEL_I8A16`; `wdrq export --fine-tune-rounds`, `fixtures/README.md`).
+//! `dqn-i8` is fine-tuned too.
 //!
 //! Release only (`cargo test --release -p tests --test quantised_goal_rate -- --nocapture`,
 //! a few seconds); `WDRQ_GOAL_RATE_EPISODES` overrides the episode count.
@@ -68,6 +70,7 @@ fn quantised_goal_rates_match_float() {
         ("i16", model("WDRQ_MODEL_I16", "dqn-i16.wdrq")),
         ("i8", model("WDRQ_MODEL_I8", "dqn-i8.wdrq")),
         ("i8a16", i8a16.encode().expect("encode")),
+        ("i8a16-tuned", model("WDRQ_MODEL_I8A16", "dqn-i8a16.wdrq")),
     ];
     let noise = eval_noise_cov(0.15).expect("noise");
     let mut rates = Vec::new();
@@ -102,7 +105,7 @@ fn quantised_goal_rates_match_float() {
         } else {
             "MISSES"
         };
-        println!("  {name:>5}: {rate:6.2}%  ({gap:+.2} pp, {verdict} +-{TOLERANCE_PP} pp)");
+        println!("  {name:>11}: {rate:6.2}%  ({gap:+.2} pp, {verdict} +-{TOLERANCE_PP} pp)");
     }
     for &(name, rate) in &rates[1..] {
         assert!(

@@ -175,6 +175,11 @@ fn main() -> ! {
             core::hint::black_box(model.net.q_values(s));
         });
         report_spread("insns", dsp);
+        // The 16-bit-activation path (int8 weights), for users who flash an i8a16 model.
+        let dsp_a16 = counter.over(REPS, &golden::Q16, |s| {
+            core::hint::black_box(wide.net.q_values(s));
+        });
+        report_spread("insns_a16", dsp_a16);
 
         let portable = counter.over(REPS, &golden::Q16, |s| {
             core::hint::black_box(model.net.portable().q_values_portable(s));

@@ -221,9 +221,9 @@ fn write_model(student: &ModelView<'_>, s: &Student) -> OwnedModel {
 
 /// The batch loss (mean over rows) and, into `dq`, its gradient `dL/dq` (`rows x 9`).
 ///
-/// A hinge asking the teacher's move to lead by a margin was tried on top and lowered the
-/// validation agreement (int8 weights, 16-bit activations, 2500 rounds: 97.25% at weight 1 and
-/// 95.6% at weight 20, against 97.41% without).
+/// A hinge asking the teacher's move to lead by a margin was tried on top and did not help
+/// (int8 weights, 16-bit activations, 2500 rounds: 97.25% validation agreement at weight 1 and
+/// 95.6% at weight 20, against 97.29% without).
 fn loss(q: &[f32], t: &[f32], c: &QatConfig, dq: &mut Vec<f32>) -> f64 {
     dq.clear();
     dq.resize(q.len(), 0.0);

@@ -134,7 +134,12 @@ pub(crate) fn print_size_report(reports: &[(&Run, RunReport)]) {
                 .get("insns_portable_mean")
                 .map(|p| format!(", policy-core portable path {p} instructions on average"))
                 .unwrap_or_default();
-            println!("  {}: kernel {k}{portable}", run.name());
+            let a16 = r
+                .metrics
+                .get("insns_a16_mean")
+                .map(|p| format!(", 16-bit activations {p}"))
+                .unwrap_or_default();
+            println!("  {}: kernel {k}{portable}{a16}", run.name());
         }
     }
     println!();
