@@ -26,7 +26,7 @@ pub(super) struct LayerConst {
     pub factor: Vec<f64>,
     /// Accumulator units per bias mantissa unit (`2^exponent`).
     pub bias_grid: f32,
-    /// Largest bias mantissa the accumulator bound allows.
+    /// Largest bias mantissa magnitude the `i16` and the accumulator bound allow.
     pub bias_mantissa_max: f32,
 }
 
@@ -116,7 +116,10 @@ impl Student {
                 n_out,
                 factor,
                 bias_grid,
-                bias_mantissa_max: (bias_max / f64::from(bias_grid)).floor() as f32,
+                // Both the i16 mantissa and the accumulator bound `FixedMlp::new` checks.
+                bias_mantissa_max: (bias_max / f64::from(bias_grid))
+                    .floor()
+                    .min(f64::from(i16::MAX)) as f32,
             });
         }
         Ok(Self {

@@ -235,7 +235,7 @@ fn loss(q: &[f32], t: &[f32], c: &QatConfig, dq: &mut Vec<f32>) -> f64 {
         .zip(t.chunks_exact(9))
         .zip(dq.chunks_exact_mut(9))
     {
-        let e: Vec<f32> = qr.iter().zip(tr).map(|(a, b)| a - b).collect();
+        let e: [f32; 9] = core::array::from_fn(|a| qr[a] - tr[a]);
         let mean = e[..MOVE_ACTIONS].iter().sum::<f32>() / moves;
         let mut l = 0.0f32;
         for a in 0..MOVE_ACTIONS {
@@ -256,7 +256,7 @@ fn loss(q: &[f32], t: &[f32], c: &QatConfig, dq: &mut Vec<f32>) -> f64 {
 }
 
 /// One candidate move: an integer of `layer` (`index` into its weights, or a bias mantissa
-/// when `bias`), changed by `step`, with the first-order loss decrease `gain`.
+/// when `bias`), changed by `step`, with the loss decrease `gain` predicted to second order.
 #[derive(Debug, Clone, Copy)]
 struct Move {
     layer: usize,
