@@ -218,9 +218,9 @@ global_asm!(
         pop     {{r4-r11, pc}}
     .size wdrq_dot_r3_i150, . - wdrq_dot_r3_i150
 
-    @ ReLU, requantise accumulator \acc (multiplier \r at r3, shift - 17 at [\sb, #\so]),
-    @ clamp to [0, r1] counting in lr, store as i16 at [\out, #\off]. Temporaries r10-r12.
-    .macro WDRQ_ACT acc, r, out, off, sb, so
+    @ ReLU and requantise accumulator \acc in place: multiplier \r at r3, shift - 17 at
+    @ [\sb, #\so]; shifts below 17 take the exact out-of-line path. Temporaries r10, r11.
+    .macro WDRQ_REQUANT acc, r, sb, so
         ldrh    r10, [r3, #(2 * \r)]
         ldr     r11, [\sb, #\so]
         bic     \acc, \acc, \acc, asr #31
@@ -241,6 +241,11 @@ global_asm!(
         adds    \acc, \acc, #1
         asrs    \acc, \acc, #1
     6:
+    .endm
+
+    @ WDRQ_REQUANT, then clamp to [0, r1] counting in lr, store as i16 at [\out, #\off].
+    .macro WDRQ_ACT acc, r, out, off, sb, so
+        WDRQ_REQUANT \acc, \r, \sb, \so
         cmp     \acc, r1
         itt     gt
         movgt   \acc, r1
@@ -248,30 +253,11 @@ global_asm!(
         strh    \acc, [\out, #\off]
     .endm
 
-    @ Like WDRQ_ACT, but saturates with USAT (bits \ab: act_max = 2^\ab - 1) into r12 and
-    @ leaves the unclamped value in \acc; a saturation sets the sticky Q flag, and the block
-    @ then counts its clamps from the unclamped values (WDRQ_RECOUNT).
+    @ WDRQ_REQUANT (shift at [r2, #32]), then saturate with USAT (bits \ab: act_max =
+    @ 2^\ab - 1) into r12, leaving the unclamped value in \acc; a saturation sets the sticky
+    @ Q flag, and the block then counts its clamps from the unclamped values (WDRQ_RECOUNT).
     .macro WDRQ_ACT_SAT acc, r, out, off, ab
-        ldrh    r10, [r3, #(2 * \r)]
-        ldr     r11, [r2, #32]
-        bic     \acc, \acc, \acc, asr #31
-        cmp     r11, #0
-        bge     5f
-        adds    r11, r11, #17
-        push    {{r0-r3, r12, lr}}
-        mov     r0, \acc
-        mov     r1, r10
-        mov     r2, r11
-        bl      wdrq_requant_slow
-        mov     \acc, r0
-        pop     {{r0-r3, r12, lr}}
-        b       6f
-    5:
-        smulwb  \acc, \acc, r10
-        asr     \acc, \acc, r11
-        adds    \acc, \acc, #1
-        asrs    \acc, \acc, #1
-    6:
+        WDRQ_REQUANT \acc, \r, r2, 32
         usat    r12, #\ab, \acc
         strh    r12, [\out, #\off]
     .endm

@@ -52,7 +52,11 @@ global_asm!(
         vmla.f32 \a, \x, s26
     .endm
 
-    WDRQ_FFUNC wdrq_f32_block25
+    @ Block kernel entry: loads the job (r0 base, r1 offsets, r2 values, r3 count, r12
+    @ accumulators), the accumulators \first-\last, and opens the loop over active inputs
+    @ with the input value in \x and its weight row at r4.
+    .macro WDRQ_FBLOCK_ENTER name, first, last, x
+        WDRQ_FFUNC \name
         push    {{r4-r6, lr}}
         vpush   {{s16-s31}}
         ldr     r1, [r0, #4]
@@ -60,13 +64,27 @@ global_asm!(
         ldr     r3, [r0, #12]
         ldr     r12, [r0, #16]
         ldr     r0, [r0]
-        vldmia  r12, {{s0-s24}}
+        vldmia  r12, {{\first-\last}}
         cmp     r3, #0
         beq     4f
     3:
         ldr     r4, [r1], #4
-        vldmia  r2!, {{s25}}
+        vldmia  r2!, {{\x}}
         add     r4, r0, r4
+    .endm
+
+    @ Closes the loop and stores the accumulators back.
+    .macro WDRQ_FBLOCK_LEAVE name, first, last
+        subs    r3, r3, #1
+        bne     3b
+    4:
+        vstmia  r12, {{\first-\last}}
+        vpop    {{s16-s31}}
+        pop     {{r4-r6, pc}}
+        .size \name, . - \name
+    .endm
+
+    WDRQ_FBLOCK_ENTER wdrq_f32_block25, s0, s24, s25
         WDRQ_FPAIR s0, s1, s25, 0
         WDRQ_FPAIR s2, s3, s25, 8
         WDRQ_FPAIR s4, s5, s25, 16
@@ -80,41 +98,15 @@ global_asm!(
         WDRQ_FPAIR s20, s21, s25, 80
         WDRQ_FPAIR s22, s23, s25, 88
         WDRQ_FONE s24, s25, 96
-        subs    r3, r3, #1
-        bne     3b
-    4:
-        vstmia  r12, {{s0-s24}}
-        vpop    {{s16-s31}}
-        pop     {{r4-r6, pc}}
-    .size wdrq_f32_block25, . - wdrq_f32_block25
+    WDRQ_FBLOCK_LEAVE wdrq_f32_block25, s0, s24
 
-    WDRQ_FFUNC wdrq_f32_block9
-        push    {{r4-r6, lr}}
-        vpush   {{s16-s31}}
-        ldr     r1, [r0, #4]
-        ldr     r2, [r0, #8]
-        ldr     r3, [r0, #12]
-        ldr     r12, [r0, #16]
-        ldr     r0, [r0]
-        vldmia  r12, {{s0-s8}}
-        cmp     r3, #0
-        beq     4f
-    3:
-        ldr     r4, [r1], #4
-        vldmia  r2!, {{s9}}
-        add     r4, r0, r4
+    WDRQ_FBLOCK_ENTER wdrq_f32_block9, s0, s8, s9
         WDRQ_FPAIR s0, s1, s9, 0
         WDRQ_FPAIR s2, s3, s9, 8
         WDRQ_FPAIR s4, s5, s9, 16
         WDRQ_FPAIR s6, s7, s9, 24
         WDRQ_FONE s8, s9, 32
-        subs    r3, r3, #1
-        bne     3b
-    4:
-        vstmia  r12, {{s0-s8}}
-        vpop    {{s16-s31}}
-        pop     {{r4-r6, pc}}
-    .size wdrq_f32_block9, . - wdrq_f32_block9
+    WDRQ_FBLOCK_LEAVE wdrq_f32_block9, s0, s8
 
     .text
 "#
