@@ -9,7 +9,7 @@
 //! checkpoints. The backward pass treats rounding as the identity and clamping as a cut-off
 //! (the straight-through estimator).
 
-use policy_core::fixed::{int8_bias_exponent, requant_record, FixedScheme, Int8};
+use policy_core::fixed::{int8_bias_exponent, requant_record, to_q16, FixedMlp, FixedScheme, Int8};
 use policy_core::model::{ModelError, ModelView, Quantization};
 
 use crate::nn::{gemm, Grads, Head, Layer, Mlp};
@@ -61,6 +61,22 @@ pub(super) struct Tape {
     slopes: [Vec<f32>; 2],
     /// Q-values in real units, `rows x outputs`.
     pub q: Vec<f32>,
+}
+
+/// The integer input activations of `states` (`n x 8`, as `f32`), exactly as `net` quantises
+/// them: the simulation's first-layer input.
+pub(super) fn integer_inputs(
+    net: &FixedMlp<'_, Int8, 8, 150, 150, 9>,
+    states: &[[f32; 8]],
+) -> Vec<f32> {
+    states
+        .iter()
+        .flat_map(|st| {
+            let mut clamps = 0;
+            net.quantise_input(&st.map(to_q16), &mut clamps)
+                .map(f32::from)
+        })
+        .collect()
 }
 
 impl Tape {
@@ -331,7 +347,6 @@ impl Student {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use policy_core::fixed::to_q16;
 
     fn fixture(name: &str) -> Vec<u8> {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures");
@@ -352,14 +367,7 @@ mod tests {
             let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("int8");
             let student = Student::from_view(&view).expect("student");
             let s = states(512);
-            let x: Vec<f32> = s
-                .iter()
-                .flat_map(|st| {
-                    let mut clamps = 0;
-                    net.quantise_input(&st.map(to_q16), &mut clamps)
-                        .map(f32::from)
-                })
-                .collect();
+            let x = integer_inputs(&net, &s);
             let mut tape = Tape::default();
             student.forward(&student.rounded(), &x, s.len(), &mut tape);
             let scale = view.header().scales.output;
@@ -386,14 +394,7 @@ mod tests {
         let student = Student::from_view(&view).expect("student");
         let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("int8");
         let s = states(256);
-        let x: Vec<f32> = s
-            .iter()
-            .flat_map(|st| {
-                let mut clamps = 0;
-                net.quantise_input(&st.map(to_q16), &mut clamps)
-                    .map(f32::from)
-            })
-            .collect();
+        let x = integer_inputs(&net, &s);
         let mut tape = Tape::default();
         let p = student.rounded();
         student.forward(&p, &x, s.len(), &mut tape);

@@ -33,7 +33,7 @@ use rayon::prelude::*;
 use std::fmt;
 
 use crate::nn::Grads;
-use fake::{Student, Tape};
+use fake::{integer_inputs, Student, Tape};
 
 /// Rounds between recomputations of the curvature (slowly changing, and 60% of a round).
 const CURVATURE_EVERY: usize = 8;
@@ -156,14 +156,7 @@ fn data(
         .par_iter()
         .flat_map_iter(|st| f.q_values(st))
         .collect();
-    let x = states
-        .iter()
-        .flat_map(|st| {
-            let mut clamps = 0;
-            s.quantise_input(&st.map(to_q16), &mut clamps)
-                .map(f32::from)
-        })
-        .collect();
+    let x = integer_inputs(&s, states);
     Ok(Data {
         x,
         t,
