@@ -530,6 +530,18 @@ impl OwnedModel {
         }
     }
 
+    /// An owned copy of a validated model, to edit some blobs and encode again.
+    pub fn from_view(view: &ModelView<'_>) -> Self {
+        let body = view.body();
+        Self {
+            header: body.header.clone(),
+            input_quant: body.input_quant.to_vec(),
+            layers: body
+                .layers
+                .map(|l| [l.weights.to_vec(), l.bias.to_vec(), l.requant.to_vec()]),
+        }
+    }
+
     /// A borrowed body for encoding.
     pub fn body(&self) -> ModelBody<'_> {
         ModelBody {

@@ -3,7 +3,7 @@
 mod common;
 
 use common::{f32_model, random_layers, reference_q, Rng};
-use policy_core::model::{Architecture, ModelError, ModelView, FORMAT_VERSION};
+use policy_core::model::{Architecture, ModelError, ModelView, OwnedModel, FORMAT_VERSION};
 use proptest::prelude::*;
 
 const SMALL: Architecture = Architecture {
@@ -227,4 +227,20 @@ fn version_1_float_models_still_read_but_integer_ones_ask_for_a_re_export() {
         }),
         Err(ModelError::UnsupportedVersion { found: 0 })
     ));
+}
+
+#[test]
+fn an_owned_copy_of_a_file_encodes_to_the_same_bytes() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures");
+    for name in [
+        "placeholder-f32.wdrq",
+        "placeholder-i8.wdrq",
+        "placeholder-i16.wdrq",
+    ] {
+        let bytes = std::fs::read(root.join(name)).unwrap();
+        let view = ModelView::from_bytes(&bytes).unwrap();
+        let owned = OwnedModel::from_view(&view);
+        assert_eq!(&owned.body(), view.body(), "{name}");
+        assert_eq!(owned.encode().unwrap(), bytes, "{name}");
+    }
 }

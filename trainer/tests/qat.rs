@@ -139,18 +139,9 @@ fn fine_tuning_refuses_what_it_cannot_tune() {
     // The teacher must be the float model.
     assert!(matches!(run(&s, &s, &states), QatError::Teacher(_)));
     // A student whose inputs are normalised otherwise cannot come from this teacher.
-    let body = s.body();
-    let mut header = body.header.clone();
-    header.norm_offset[0] += 1.0;
-    let moved = OwnedModel {
-        header,
-        input_quant: body.input_quant.to_vec(),
-        layers: body
-            .layers
-            .map(|l| [l.weights.to_vec(), l.bias.to_vec(), l.requant.to_vec()]),
-    }
-    .encode()
-    .unwrap();
+    let mut moved = OwnedModel::from_view(&s);
+    moved.header.norm_offset[0] += 1.0;
+    let moved = moved.encode().unwrap();
     let moved = ModelView::from_bytes(&moved).unwrap();
     let err = run(&t, &moved, &states);
     assert_eq!(err, QatError::Mismatch("the input normalisation"), "{err}");

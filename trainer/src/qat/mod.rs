@@ -194,22 +194,15 @@ fn score(bytes: &[u8], d: &Data) -> Result<Agreement, QatError> {
 
 /// `student` with the integers of `s` in place of its weights and bias mantissas.
 fn write_model(student: &ModelView<'_>, s: &Student) -> OwnedModel {
-    let body = student.body();
-    let mut layers: [[Vec<u8>; 3]; 3] = Default::default();
-    for (k, (blobs, p)) in body.layers.iter().zip(&s.params.layers).enumerate() {
-        let weights = p.w.iter().map(|&v| v as i8 as u8).collect();
-        let mut bias: Vec<u8> = Vec::with_capacity(blobs.bias.len());
-        for &m in &p.b {
-            bias.extend_from_slice(&(m as i16).to_le_bytes());
-        }
-        bias.push(blobs.bias[blobs.bias.len() - 1]);
-        layers[k] = [weights, bias, blobs.requant.to_vec()];
+    let mut model = OwnedModel::from_view(student);
+    for (blobs, p) in model.layers.iter_mut().zip(&s.params.layers) {
+        blobs[0] = p.w.iter().map(|&v| v as i8 as u8).collect();
+        // The mantissas change, the layer's exponent byte (last) stays.
+        let exponent = blobs[1][blobs[1].len() - 1];
+        blobs[1] = p.b.iter().flat_map(|&m| (m as i16).to_le_bytes()).collect();
+        blobs[1].push(exponent);
     }
-    OwnedModel {
-        header: body.header.clone(),
-        input_quant: body.input_quant.to_vec(),
-        layers,
-    }
+    model
 }
 
 /// The batch loss (mean over rows) and, into `dq`, its gradient `dL/dq` (`rows x 9`).
@@ -368,7 +361,9 @@ pub fn fine_tune(
     let bias_steps: [f32; 3] =
         core::array::from_fn(|k| (means[k] / s.layers[k].bias_grid).round().max(1.0));
 
-    let mut best_bytes = owned_copy(student).encode().map_err(QatError::Encode)?;
+    let mut best_bytes = OwnedModel::from_view(student)
+        .encode()
+        .map_err(QatError::Encode)?;
     report.before = score(&best_bytes, &val)?;
     report.after = report.before;
     progress(0, &report.before);
@@ -440,16 +435,5 @@ pub fn fine_tune(
         .zip(&original.layers)
         .map(|(a, b)| a.w.iter().zip(&b.w).filter(|(x, y)| x != y).count())
         .sum();
-    Ok((owned_copy(&best), report))
-}
-
-fn owned_copy(view: &ModelView<'_>) -> OwnedModel {
-    let body = view.body();
-    OwnedModel {
-        header: body.header.clone(),
-        input_quant: body.input_quant.to_vec(),
-        layers: body
-            .layers
-            .map(|l| [l.weights.to_vec(), l.bias.to_vec(), l.requant.to_vec()]),
-    }
+    Ok((OwnedModel::from_view(&best), report))
 }
