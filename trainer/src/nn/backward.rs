@@ -2,7 +2,7 @@
 //! probes, the gradient with respect to the input.
 
 use super::mlp::{Head, Mlp, Workspace};
-use super::{check_len, gemm, Grads, NnError};
+use super::{add_column_sums, check_len, gemm, Grads, NnError};
 
 impl Mlp {
     /// Backward pass for the last [`Mlp::forward`]: adds dL/dθ to `grads`.
@@ -77,11 +77,7 @@ impl Mlp {
                     1.0,
                     (&mut g.w, ni, 1),
                 );
-                for row in delta.chunks_exact(no) {
-                    for (gb, &d) in g.b.iter_mut().zip(row) {
-                        *gb += d;
-                    }
-                }
+                add_column_sums(&mut g.b, delta);
             }
             if li == 0 && dx.is_none() {
                 break;

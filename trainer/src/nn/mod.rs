@@ -166,6 +166,16 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
     }
 }
 
+/// Adds each column of the row-major matrix `m` (rows of `into.len()`) to `into`, row by row
+/// in order: the bias gradient of a batch.
+pub(crate) fn add_column_sums(into: &mut [f32], m: &[f32]) {
+    for row in m.chunks_exact(into.len().max(1)) {
+        for (acc, &v) in into.iter_mut().zip(row) {
+            *acc += v;
+        }
+    }
+}
+
 /// `C <- alpha * A * B + beta * C` for f32 matrices given as slices with element strides.
 ///
 /// Dimensions are `(m, k, n)`; each matrix is `(slice, row stride, col stride)`.

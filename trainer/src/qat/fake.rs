@@ -12,7 +12,7 @@
 use policy_core::fixed::{int8_bias_exponent, requant_record, to_q16, FixedMlp, FixedScheme, Int8};
 use policy_core::model::{ModelError, ModelView, Quantization};
 
-use crate::nn::{gemm, Grads, Head, Layer, Mlp};
+use crate::nn::{add_column_sums, gemm, Grads, Head, Layer, Mlp};
 
 /// One layer's fixed integer parameters: what fine-tuning does not change.
 #[derive(Debug, Clone)]
@@ -41,14 +41,6 @@ pub(super) struct Student {
     pub act_max: f32,
     /// Real Q-value per output unit.
     pub output_scale: f32,
-}
-
-/// Rounded parameters of one step, as the integer net holds them.
-pub(super) struct Rounded {
-    /// Per layer: integer weights as `f32`, output-major.
-    pub w: Vec<Vec<f32>>,
-    /// Per layer: biases in accumulator units.
-    pub b: Vec<Vec<f32>>,
 }
 
 /// Activations of one batch, kept for the backward pass.
@@ -149,37 +141,26 @@ impl Student {
         })
     }
 
-    /// The parameters in the units the forward pass adds (biases in accumulator units).
-    pub fn rounded(&self) -> Rounded {
-        let w = self.params.layers.iter().map(|l| l.w.clone()).collect();
-        let b = self
-            .params
-            .layers
-            .iter()
-            .zip(&self.layers)
-            .map(|(l, c)| l.b.iter().map(|&m| m * c.bias_grid).collect())
-            .collect();
-        Rounded { w, b }
-    }
-
     /// Runs `rows` integer input rows (`rows x 8`, as `f32`) through the simulated net.
-    pub fn forward(&self, p: &Rounded, x: &[f32], rows: usize, tape: &mut Tape) {
+    pub fn forward(&self, x: &[f32], rows: usize, tape: &mut Tape) {
         tape.rows = rows;
         tape.acts[0].clear();
         tape.acts[0].extend_from_slice(x);
         let mut z = Vec::new();
-        for (k, c) in self.layers.iter().enumerate() {
+        for (k, (c, p)) in self.layers.iter().zip(&self.params.layers).enumerate() {
+            // Biases in accumulator units.
+            let bias: Vec<f32> = p.b.iter().map(|&m| m * c.bias_grid).collect();
             z.clear();
             z.resize(rows * c.n_out, 0.0);
             for row in z.chunks_exact_mut(c.n_out) {
-                row.copy_from_slice(&p.b[k]);
+                row.copy_from_slice(&bias);
             }
             // z (rows x out) += acts (rows x in) * W^T, W output-major.
             gemm(
                 (rows, c.n_in, c.n_out),
                 1.0,
                 (&tape.acts[k], c.n_in, 1),
-                (&p.w[k], 1, c.n_in),
+                (&p.w, 1, c.n_in),
                 1.0,
                 (&mut z, c.n_out, 1),
             );
@@ -210,7 +191,7 @@ impl Student {
     }
 
     /// Gradients of the integer parameters (weights, bias mantissas) from `dq = dLoss / dQ` (`rows x outputs`).
-    pub fn backward(&self, p: &Rounded, tape: &Tape, dq: &[f32], grads: &mut Grads) {
+    pub fn backward(&self, tape: &Tape, dq: &[f32], grads: &mut Grads) {
         let rows = tape.rows;
         let last = &self.layers[2];
         let mut dz: Vec<f32> = dq
@@ -234,11 +215,7 @@ impl Student {
                 (&mut g.w, c.n_in, 1),
             );
             g.b.fill(0.0);
-            for row in dz.chunks_exact(c.n_out) {
-                for (gb, &d) in g.b.iter_mut().zip(row) {
-                    *gb += d;
-                }
-            }
+            add_column_sums(&mut g.b, &dz);
             g.b.iter_mut().for_each(|v| *v *= c.bias_grid);
             if k == 0 {
                 break;
@@ -249,7 +226,7 @@ impl Student {
                 (rows, c.n_out, c.n_in),
                 1.0,
                 (&dz, c.n_out, 1),
-                (&p.w[k], c.n_in, 1),
+                (&self.params.layers[k].w, c.n_in, 1),
                 0.0,
                 (&mut da, c.n_in, 1),
             );
@@ -267,7 +244,8 @@ impl Student {
     ///
     /// It is what a one-unit move costs to second order, so a move is worth trying only where
     /// the gradient's first-order gain exceeds half of it.
-    pub fn curvature(&self, p: &Rounded, tape: &Tape, d: &[f32], h: &mut Grads) {
+    pub fn curvature(&self, tape: &Tape, d: &[f32], h: &mut Grads) {
+        let w = |k: usize| -> &[f32] { &self.params.layers[k].w };
         let rows = tape.rows;
         let (l0, l1, l2) = (&self.layers[0], &self.layers[1], &self.layers[2]);
         let outs = l2.n_out;
@@ -285,7 +263,7 @@ impl Student {
         let c1: Vec<f32> = (0..l1.n_out)
             .map(|j| {
                 (0..outs)
-                    .map(|a| d[a] * (f[a] * p.w[2][a * l2.n_in + j]).powi(2))
+                    .map(|a| d[a] * (f[a] * w(2)[a * l2.n_in + j]).powi(2))
                     .sum()
             })
             .collect();
@@ -297,8 +275,8 @@ impl Student {
         // m[(row, a), j] = sum_l g[(row, a), l] W1[l, j], g[(row, a), l] = f[a] W2[a, l] slope1[row, l].
         let mut g = Vec::with_capacity(rows * outs * l1.n_out);
         for sl in tape.slopes[1].chunks_exact(l1.n_out) {
-            for (w, &fa) in p.w[2].chunks_exact(l2.n_in).zip(&f) {
-                g.extend(w.iter().zip(sl).map(|(w, s)| fa * w * s));
+            for (row, &fa) in w(2).chunks_exact(l2.n_in).zip(&f) {
+                g.extend(row.iter().zip(sl).map(|(w, s)| fa * w * s));
             }
         }
         let mut m = vec![0.0f32; rows * outs * l0.n_out];
@@ -306,7 +284,7 @@ impl Student {
             (rows * outs, l1.n_out, l1.n_in),
             1.0,
             (&g, l1.n_out, 1),
-            (&p.w[1], l1.n_in, 1),
+            (w(1), l1.n_in, 1),
             0.0,
             (&mut m, l1.n_in, 1),
         );
@@ -333,11 +311,7 @@ impl Student {
                 (&mut hl.w, c.n_in, 1),
             );
             hl.b.fill(0.0);
-            for row in s.chunks_exact(c.n_out) {
-                for (hb, &v) in hl.b.iter_mut().zip(row) {
-                    *hb += v;
-                }
-            }
+            add_column_sums(&mut hl.b, s);
             let grid2 = c.bias_grid * c.bias_grid * inv_rows;
             hl.b.iter_mut().for_each(|v| *v *= grid2);
         }
@@ -369,7 +343,7 @@ mod tests {
             let s = states(512);
             let x = integer_inputs(&net, &s);
             let mut tape = Tape::default();
-            student.forward(&student.rounded(), &x, s.len(), &mut tape);
+            student.forward(&x, s.len(), &mut tape);
             let scale = view.header().scales.output;
             // Exact while every sum stays below 2^24 in f32 (it does for these fixtures; a
             // wider one would make the odd state approximate, and the search only trusts the
@@ -396,11 +370,10 @@ mod tests {
         let s = states(256);
         let x = integer_inputs(&net, &s);
         let mut tape = Tape::default();
-        let p = student.rounded();
-        student.forward(&p, &x, s.len(), &mut tape);
+        student.forward(&x, s.len(), &mut tape);
         let d: Vec<f32> = (0..9).map(|a| 0.25 + a as f32 * 0.1).collect();
         let mut h = Grads::zeros_like(&student.params);
-        student.curvature(&p, &tape, &d, &mut h);
+        student.curvature(&tape, &d, &mut h);
         assert!(h.iter().all(|v| v >= 0.0 && v.is_finite()));
         let l2 = &student.layers[2];
         for (a, i) in [(0usize, 0usize), (3, 77), (8, 149)] {

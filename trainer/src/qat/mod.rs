@@ -356,7 +356,7 @@ pub fn fine_tune(
     // A bias step worth about one weight step: the layer's mean input activation.
     let mut tape = Tape::default();
     let rows = train.len().min(4096);
-    s.forward(&s.rounded(), &train_data.x[..rows * 8], rows, &mut tape);
+    s.forward(&train_data.x[..rows * 8], rows, &mut tape);
     let means = tape.input_means();
     let bias_steps: [f32; 3] =
         core::array::from_fn(|k| (means[k] / s.layers[k].bias_grid).round().max(1.0));
@@ -390,19 +390,18 @@ pub fn fine_tune(
             xb.extend_from_slice(&train_data.x[i * 8..i * 8 + 8]);
             tb.extend_from_slice(&train_data.t[i * 9..i * 9 + 9]);
         }
-        let p = s.rounded();
-        s.forward(&p, &xb, config.batch, &mut tape);
+        s.forward(&xb, config.batch, &mut tape);
         let before = loss(&tape.q, &tb, config, &mut dq);
-        s.backward(&p, &tape, &dq, &mut grads);
+        s.backward(&tape, &dq, &mut grads);
         if round % CURVATURE_EVERY == 1 {
-            s.curvature(&p, &tape, &curv, &mut hess);
+            s.curvature(&tape, &curv, &mut hess);
         }
         let mut moves = best_moves(&s, &grads, &hess, k, &bias_steps);
         // Back off along the ranked moves until the exact batch loss falls.
         let mut accepted = 0;
         while !moves.is_empty() {
             apply(&mut s, &moves, 1.0);
-            s.forward(&s.rounded(), &xb, config.batch, &mut tape);
+            s.forward(&xb, config.batch, &mut tape);
             if loss(&tape.q, &tb, config, &mut dq) < before {
                 accepted = moves.len();
                 break;
