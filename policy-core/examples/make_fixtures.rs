@@ -97,12 +97,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         activation_bits: 16,
     };
     let (i8a16_model, _) = quantize_with(&view, i8a16, &calib_refs, plain)?;
+    let wide = Target::Int8WideOutput {
+        activation_bits: 16,
+    };
+    let (wide_model, _) = quantize_with(&view, wide, &calib_refs, plain)?;
 
     for (name, bytes) in [
         ("placeholder-f32.wdrq", f32_bytes.clone()),
         ("placeholder-i8.wdrq", i8_model.encode()?),
         ("placeholder-i16.wdrq", i16_model.encode()?),
         ("placeholder-i8a16.wdrq", i8a16_model.encode()?),
+        ("placeholder-i8a16o16.wdrq", wide_model.encode()?),
     ] {
         ModelView::from_bytes(&bytes)?;
         std::fs::write(out_dir.join(name), &bytes)?;

@@ -313,6 +313,9 @@ pub struct FixedOutput<const O: usize> {
 }
 
 /// A validated, borrowed integer network; inference through it cannot fail or panic.
+///
+/// `S` is the hidden layers' scheme and `SO` the output layer's (the same unless the model is
+/// [`Quantization::Int8WideOutput`](crate::header::Quantization::Int8WideOutput)).
 #[derive(Debug, Clone, Copy)]
 pub struct FixedMlp<
     'a,
@@ -321,11 +324,12 @@ pub struct FixedMlp<
     const H1: usize,
     const H2: usize,
     const O: usize,
+    SO: FixedScheme = S,
 > {
     input: &'a [u8],
     layers: [FixedLayer<'a>; 3],
     act_max: i16,
-    _scheme: PhantomData<S>,
+    _scheme: PhantomData<(S, SO)>,
 }
 
 #[inline(always)]
@@ -391,8 +395,42 @@ fn check_requant(layer: usize, requant: &[u8], outputs: usize) -> Result<(), Fix
     Ok(())
 }
 
-impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const O: usize>
-    FixedMlp<'a, S, I, H1, H2, O>
+/// Checks one layer's blob lengths, requantisation records and (int8) accumulator bound.
+fn check_layer<L: FixedScheme>(
+    k: usize,
+    layer: &FixedLayer<'_>,
+    (n_in, n_out): (usize, usize),
+    act_max: i16,
+) -> Result<(), FixedError> {
+    check_len(k, "weights", layer.weights, n_in * n_out * L::WEIGHT_BYTES)?;
+    check_len(k, "bias", layer.bias, L::bias_bytes(n_out))?;
+    check_len(k, "requant", layer.requant, requant_bytes(n_out))?;
+    check_requant(k, layer.requant, n_out)?;
+    if L::WEIGHT_BYTES == 1 {
+        // Prove the i32 accumulator cannot overflow: |bias| + IN * max|w| * max|a|.
+        let worst_dot = n_in as i64 * L::WEIGHT_MAX * act_max as i64;
+        let exponent = layer.bias[layer.bias.len() - 1];
+        if exponent > MAX_BIAS_EXPONENT {
+            return Err(FixedError::BiasExponent { layer: k, exponent });
+        }
+        for channel in 0..n_out {
+            if L::bias(layer.bias, channel).abs() + worst_dot > i32::MAX as i64 {
+                return Err(FixedError::AccumulatorOverflow { layer: k, channel });
+            }
+        }
+    }
+    Ok(())
+}
+
+impl<
+        'a,
+        S: FixedScheme,
+        const I: usize,
+        const H1: usize,
+        const H2: usize,
+        const O: usize,
+        SO: FixedScheme,
+    > FixedMlp<'a, S, I, H1, H2, O, SO>
 {
     /// Validates every length, shift, multiplier and accumulator bound once.
     pub fn new(
@@ -407,26 +445,9 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         };
         check_len(usize::MAX, "records", input, I * INPUT_RECORD_BYTES)?;
         check_input_records(input)?;
-        let dims = [(I, H1), (H1, H2), (H2, O)];
-        for (k, (layer, (n_in, n_out))) in layers.iter().zip(dims).enumerate() {
-            check_len(k, "weights", layer.weights, n_in * n_out * S::WEIGHT_BYTES)?;
-            check_len(k, "bias", layer.bias, S::bias_bytes(n_out))?;
-            check_len(k, "requant", layer.requant, requant_bytes(n_out))?;
-            check_requant(k, layer.requant, n_out)?;
-            if S::WEIGHT_BYTES == 1 {
-                // Prove the i32 accumulator cannot overflow: |bias| + IN * max|w| * max|a|.
-                let worst_dot = n_in as i64 * S::WEIGHT_MAX * act_max as i64;
-                let exponent = layer.bias[layer.bias.len() - 1];
-                if exponent > MAX_BIAS_EXPONENT {
-                    return Err(FixedError::BiasExponent { layer: k, exponent });
-                }
-                for channel in 0..n_out {
-                    if S::bias(layer.bias, channel).abs() + worst_dot > i32::MAX as i64 {
-                        return Err(FixedError::AccumulatorOverflow { layer: k, channel });
-                    }
-                }
-            }
-        }
+        check_layer::<S>(0, &layers[0], (I, H1), act_max)?;
+        check_layer::<S>(1, &layers[1], (H1, H2), act_max)?;
+        check_layer::<SO>(2, &layers[2], (H2, O), act_max)?;
         Ok(Self {
             input,
             layers,
@@ -479,7 +500,7 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let h2: [i16; H2] = self.hidden_avx2::<H1, H2>(1, &h1, &mut clamps);
         let layer = &self.layers[2];
         let mut acc = [0i64; O];
-        if S::WEIGHT_BYTES == 1 {
+        if SO::WEIGHT_BYTES == 1 {
             let mut acc32 = [0i32; O];
             let mut scratch = [0u8; H2];
             dense_i8(layer.weights, layer.bias, &h2, &mut scratch, &mut acc32);
@@ -492,7 +513,7 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let mut q = [0i32; O];
         for (j, (qj, &a)) in q.iter_mut().zip(&acc).enumerate() {
             let (m, shift) = requant_record(layer.requant, j);
-            let v = S::requantize(a, m, shift);
+            let v = SO::requantize(a, m, shift);
             *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
         }
         FixedOutput {
@@ -544,9 +565,9 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let mut q = [0i32; O];
         let layer = &self.layers[2];
         for (j, qj) in q.iter_mut().enumerate() {
-            let acc = self.accumulate::<H2>(layer, j, &h2);
+            let acc = Self::accumulate::<SO, H2>(layer, j, &h2);
             let (m, shift) = requant_record(layer.requant, j);
-            let v = S::requantize(acc, m, shift);
+            let v = SO::requantize(acc, m, shift);
             *qj = clamp_count(v, i32::MIN as i64, i32::MAX as i64, &mut clamps) as i32;
         }
         FixedOutput {
@@ -557,15 +578,19 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
     }
 
     #[inline(always)]
-    fn accumulate<const IN: usize>(&self, layer: &FixedLayer<'_>, j: usize, x: &[i16; IN]) -> i64 {
-        let row_bytes = IN * S::WEIGHT_BYTES;
+    fn accumulate<L: FixedScheme, const IN: usize>(
+        layer: &FixedLayer<'_>,
+        j: usize,
+        x: &[i16; IN],
+    ) -> i64 {
+        let row_bytes = IN * L::WEIGHT_BYTES;
         let row = &layer.weights[j * row_bytes..(j + 1) * row_bytes];
-        let bias = S::bias(layer.bias, j);
+        let bias = L::bias(layer.bias, j);
         // For int8 the sum stays in i32 (proven in `new`), so wrapping here is exact.
-        if S::WEIGHT_BYTES == 1 {
-            (bias as i32).wrapping_add(S::dot(row, x) as i32) as i64
+        if L::WEIGHT_BYTES == 1 {
+            (bias as i32).wrapping_add(L::dot(row, x) as i32) as i64
         } else {
-            bias.wrapping_add(S::dot(row, x))
+            bias.wrapping_add(L::dot(row, x))
         }
     }
 
@@ -580,7 +605,7 @@ impl<'a, S: FixedScheme, const I: usize, const H1: usize, const H2: usize, const
         let mut out = [0i16; OUT];
         let max = self.act_max as i64;
         for (j, o) in out.iter_mut().enumerate() {
-            let acc = self.accumulate::<IN>(layer, j, x).max(0);
+            let acc = Self::accumulate::<S, IN>(layer, j, x).max(0);
             let (m, shift) = requant_record(layer.requant, j);
             let v = S::requantize(acc, m, shift);
             *o = clamp_count(v, 0, max, clamps) as i16;

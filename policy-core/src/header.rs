@@ -59,10 +59,20 @@ pub enum Quantization {
     },
     /// int16 per-channel weights, int16 activations, `i64` accumulators.
     Int16,
+    /// Hidden layers as [`Quantization::Int8`], output layer as [`Quantization::Int16`]
+    /// (int16 weights, `i64` biases and accumulators).
+    ///
+    /// The output rows carry the value every action shares, so one int8 step of a row is
+    /// coarse against the differences that pick the action; their 1,350 weights cost 1,350
+    /// more bytes at 16 bits, and the 23,700 hidden weights stay int8.
+    Int8WideOutput {
+        /// 8 or 16.
+        activation_bits: u8,
+    },
 }
 
 impl Quantization {
-    /// A short name: `f32`, `i8`, `i8a16` or `i16`.
+    /// A short name: `f32`, `i8`, `i8a16`, `i16`, `i8o16` or `i8a16o16`.
     pub fn name(&self) -> &'static str {
         match self {
             Self::F32 => "f32",
@@ -71,6 +81,10 @@ impl Quantization {
             } => "i8a16",
             Self::Int8 { .. } => "i8",
             Self::Int16 => "i16",
+            Self::Int8WideOutput {
+                activation_bits: 16,
+            } => "i8a16o16",
+            Self::Int8WideOutput { .. } => "i8o16",
         }
     }
 }

@@ -275,15 +275,24 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             return Err(ModelError::InvalidNormalisation { input });
         }
     }
-    let (w_bytes, bias_bytes, integer, in_bytes): (usize, fn(usize) -> usize, bool, usize) =
-        match h.quant {
-            Quantization::F32 => (4, |n| 4 * n, false, 0),
-            Quantization::Int8 { .. } => (1, Int8::bias_bytes, true, INPUT_RECORD_BYTES),
-            Quantization::Int16 => (2, Int16::bias_bytes, true, INPUT_RECORD_BYTES),
-        };
+    /// Bytes per weight and the bias blob's length for `n` outputs.
+    type Layout = (usize, fn(usize) -> usize);
+    const F32: Layout = (4, |n| 4 * n);
+    const I8: Layout = (Int8::WEIGHT_BYTES, Int8::bias_bytes);
+    const I16: Layout = (Int16::WEIGHT_BYTES, Int16::bias_bytes);
+    let (layouts, integer, in_bytes): ([Layout; 3], bool, usize) = match h.quant {
+        Quantization::F32 => ([F32; 3], false, 0),
+        Quantization::Int8 { .. } => ([I8; 3], true, INPUT_RECORD_BYTES),
+        Quantization::Int16 => ([I16; 3], true, INPUT_RECORD_BYTES),
+        Quantization::Int8WideOutput { .. } => ([I8, I8, I16], true, INPUT_RECORD_BYTES),
+    };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
-    for ((layer, (n_in, n_out)), names) in
-        body.layers.iter().zip(arch.layer_dims()).zip(LAYER_FIELDS)
+    for (((layer, (n_in, n_out)), names), (w_bytes, bias_bytes)) in body
+        .layers
+        .iter()
+        .zip(arch.layer_dims())
+        .zip(LAYER_FIELDS)
+        .zip(layouts)
     {
         expect_len(names[0], layer.weights, n_in * n_out * w_bytes)?;
         expect_len(names[1], layer.bias, bias_bytes(n_out))?;
@@ -407,6 +416,34 @@ impl<'a> ModelView<'a> {
             (_, 1) => (0, "i8"),
             (_, _) => (0, "i16"),
         };
+        self.integer_mlp(bits, wanted)
+    }
+
+    /// The int8 network with an int16 output layer, if the file is
+    /// [`Quantization::Int8WideOutput`] of exactly this shape.
+    pub fn wide_output_mlp<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        &self,
+    ) -> Result<FixedMlp<'a, Int8, I, H1, H2, O, Int16>, ModelError> {
+        let bits = match self.body.header.quant {
+            Quantization::Int8WideOutput { activation_bits } => activation_bits,
+            _ => 0,
+        };
+        self.integer_mlp(bits, "i8o16")
+    }
+
+    /// Shape check and `FixedMlp::new` over the blobs; `bits == 0` means the scheme is wrong.
+    fn integer_mlp<
+        S: FixedScheme,
+        const I: usize,
+        const H1: usize,
+        const H2: usize,
+        const O: usize,
+        SO: FixedScheme,
+    >(
+        &self,
+        bits: u8,
+        wanted: &'static str,
+    ) -> Result<FixedMlp<'a, S, I, H1, H2, O, SO>, ModelError> {
         if bits == 0 {
             return Err(ModelError::WrongQuantization {
                 expected: wanted,

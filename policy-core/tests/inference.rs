@@ -54,7 +54,15 @@ fn dueling_head_folds_exactly_into_a_plain_layer() {
 }
 
 /// The documented integer semantics, written independently in i128 from the raw blobs.
-fn spec_fixed(view: &ModelView<'_>, state: &[i32; 8], act_max: i128, wbytes: usize) -> Vec<i128> {
+///
+/// `wbytes[k]` is layer k's weight width in bytes (an int16 output layer behind int8 ones is
+/// `[1, 1, 2]`).
+fn spec_fixed(
+    view: &ModelView<'_>,
+    state: &[i32; 8],
+    act_max: i128,
+    wbytes: [usize; 3],
+) -> Vec<i128> {
     let body = view.body();
     let r = |v: i128, m: i128, s: u32| (v * m + (1i128 << (s - 1))) >> s;
     let rec = |b: &[u8], at: usize| {
@@ -71,9 +79,9 @@ fn spec_fixed(view: &ModelView<'_>, state: &[i32; 8], act_max: i128, wbytes: usi
             r(state[i] as i128 - off, m, s).clamp(-act_max, act_max)
         })
         .collect();
-    let bbytes = if wbytes == 1 { 2 } else { 8 };
     for (k, l) in body.layers.iter().enumerate() {
-        let n_out = l.bias.len() / bbytes;
+        let wbytes = wbytes[k];
+        let n_out = view.header().arch.layer_dims()[k].1;
         let n_in = x.len();
         let mut out = Vec::new();
         for j in 0..n_out {
@@ -130,12 +138,13 @@ fn fixed_point_matches_float_and_the_integer_spec() {
     let calib_refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
     let test_states = states(&mut rng, 1000);
 
-    // (scheme, act max, weight bytes, worst and mean |dQ| relative to the state's max |Q|)
+    // (scheme, act max, weight bytes per layer, worst and mean |dQ| relative to the state's
+    // max |Q|)
     for (target, act_max, wbytes, worst_tol, mean_tol) in [
         (
             Target::Int8 { activation_bits: 8 },
             127i128,
-            1usize,
+            [1usize; 3],
             0.15f64,
             0.02f64,
         ),
@@ -144,11 +153,27 @@ fn fixed_point_matches_float_and_the_integer_spec() {
                 activation_bits: 16,
             },
             32767,
-            1,
+            [1; 3],
             0.05,
             0.01,
         ),
-        (Target::Int16, 32767, 2, 2e-3, 2e-4),
+        (Target::Int16, 32767, [2; 3], 2e-3, 2e-4),
+        (
+            Target::Int8WideOutput {
+                activation_bits: 16,
+            },
+            32767,
+            [1, 1, 2],
+            0.05,
+            0.01,
+        ),
+        (
+            Target::Int8WideOutput { activation_bits: 8 },
+            127,
+            [1, 1, 2],
+            0.15,
+            0.02,
+        ),
     ] {
         let (owned, report) = quantize(&float_view, target, &calib_refs).unwrap();
         // The scale search may clip a few outlying weights on purpose, never many.
@@ -164,7 +189,10 @@ fn fixed_point_matches_float_and_the_integer_spec() {
         for s in &test_states {
             let sq: [i32; 8] = s.map(to_q16);
             // The dispatched (AVX2 on capable hosts) and portable paths must agree bit for bit.
-            let (fixed, portable) = if wbytes == 1 {
+            let (fixed, portable) = if wbytes == [1, 1, 2] {
+                let net = view.wide_output_mlp::<8, 150, 150, 9>().unwrap();
+                (net.q_values(&sq), net.q_values_portable(&sq))
+            } else if wbytes[0] == 1 {
                 let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().unwrap();
                 (net.q_values(&sq), net.q_values_portable(&sq))
             } else {

@@ -190,6 +190,7 @@ enum Kernel<'a> {
     F32(PaperF32<'a>),
     I8(PaperFixed<'a, Int8>),
     I16(PaperFixed<'a, Int16>),
+    I8WideOutput(FixedMlp<'a, Int8, 8, 150, 150, 9, Int16>),
 }
 
 /// A ready-to-serve model borrowing its weights from the model bytes.
@@ -219,6 +220,9 @@ impl<'a> Engine<'a> {
             Quantization::F32 => Kernel::F32(view.f32_mlp().map_err(LoadError::Model)?),
             Quantization::Int16 => Kernel::I16(view.fixed_mlp().map_err(LoadError::Model)?),
             Quantization::Int8 { .. } => Kernel::I8(view.fixed_mlp().map_err(LoadError::Model)?),
+            Quantization::Int8WideOutput { .. } => {
+                Kernel::I8WideOutput(view.wide_output_mlp().map_err(LoadError::Model)?)
+            }
             other => {
                 return Err(LoadError::QuantMismatch {
                     file: other.name(),
@@ -259,7 +263,7 @@ impl<'a> Engine<'a> {
         self.view.model_id()
     }
 
-    /// `f32`, `i8`, `i8a16` or `i16`.
+    /// The file's format name (`f32`, `i8`, `i8a16`, `i16`, `i8o16` or `i8a16o16`).
     pub fn quant_name(&self) -> &'static str {
         self.view.header().quant.name()
     }
@@ -313,6 +317,7 @@ impl<'a> Engine<'a> {
             }
             Kernel::I8(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
             Kernel::I16(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
+            Kernel::I8WideOutput(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
         };
         let action = action.min(NULL_ACTION);
         ActionResponse {

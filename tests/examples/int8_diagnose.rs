@@ -346,6 +346,57 @@ fn main() {
             [act8(0), act8(1), act8(2)],
         ),
     ];
+    // The output layer with its shared (value) component split off: row mean plus
+    // mean-free rows, each rounded on its own grid. The mean row's error is common to every
+    // action, so it cannot change the argmax.
+    let (n_in2, n_out2) = net.dims[2];
+    let mean_row: Vec<f64> = (0..n_in2)
+        .map(|i| (0..n_out2).map(|j| net.w[2][j * n_in2 + i]).sum::<f64>() / n_out2 as f64)
+        .collect();
+    let centred: Vec<f64> = (0..n_out2 * n_in2)
+        .map(|x| net.w[2][x] - mean_row[x % n_in2])
+        .collect();
+    let q_mean = fake_weights(&mean_row, n_in2, 127.0);
+    let q_centred = fake_weights(&centred, n_in2, 127.0);
+    let split2: Vec<f64> = (0..n_out2 * n_in2)
+        .map(|x| q_centred[x] + q_mean[x % n_in2])
+        .collect();
+    let act16 = |k: usize| Some((amax[k] / 32767.0, 32767.0));
+    configs.push((
+        "weights L2 split only".into(),
+        [float_w[0].clone(), float_w[1].clone(), split2.clone()],
+        none,
+    ));
+    configs.push((
+        "weights i8, L2 split".into(),
+        [q8(0), q8(1), split2.clone()],
+        none,
+    ));
+    configs.push((
+        "i8a16 (sim)".into(),
+        [q8(0), q8(1), q8(2)],
+        [act16(0), act16(1), act16(2)],
+    ));
+    configs.push((
+        "i8a16 L2 split (sim)".into(),
+        [q8(0), q8(1), split2.clone()],
+        [act16(0), act16(1), act16(2)],
+    ));
+    configs.push((
+        "i8a16, L2 w16 (sim)".into(),
+        [q8(0), q8(1), fake_weights(&net.w[2], n_in2, 32767.0)],
+        [act16(0), act16(1), act16(2)],
+    ));
+    configs.push((
+        "i8a16, L0 L2 w16 (sim)".into(),
+        [fake_weights(&net.w[0], net.dims[0].0, 32767.0), q8(1), fake_weights(&net.w[2], n_in2, 32767.0)],
+        [act16(0), act16(1), act16(2)],
+    ));
+    configs.push((
+        "i8 L2 split (sim)".into(),
+        [q8(0), q8(1), split2],
+        [act8(0), act8(1), act8(2)],
+    ));
     for k in 0..3 {
         let mut w = float_w.clone();
         w[k] = q8(k);

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use policy_core::header::Quantization;
 
 use crate::plot::ImageSize;
 
@@ -156,6 +157,47 @@ pub enum QuantArg {
     I8,
     /// int8 weights, int16 activations.
     I8a16,
+    /// int8 hidden weights, int16 output-layer weights, int8 activations.
+    I8o16,
+    /// int8 hidden weights, int16 output-layer weights, int16 activations.
+    I8a16o16,
+}
+
+impl QuantArg {
+    /// The weight format this choice stands for.
+    pub fn quantization(self) -> Quantization {
+        match self {
+            Self::F32 => Quantization::F32,
+            Self::I16 => Quantization::Int16,
+            Self::I8 => Quantization::Int8 { activation_bits: 8 },
+            Self::I8a16 => Quantization::Int8 {
+                activation_bits: 16,
+            },
+            Self::I8o16 => Quantization::Int8WideOutput { activation_bits: 8 },
+            Self::I8a16o16 => Quantization::Int8WideOutput {
+                activation_bits: 16,
+            },
+        }
+    }
+
+    /// The choice that stands for a file's format, if any.
+    pub fn of(quant: Quantization) -> Option<Self> {
+        [
+            Self::F32,
+            Self::I16,
+            Self::I8,
+            Self::I8a16,
+            Self::I8o16,
+            Self::I8a16o16,
+        ]
+        .into_iter()
+        .find(|q| q.quantization() == quant)
+    }
+
+    /// The format's short name (`f32`, `i8a16o16`, ...).
+    pub fn name(self) -> &'static str {
+        self.quantization().name()
+    }
 }
 
 /// Which activation tensors the quantiser scales per unit (`policy_core::quantize::ChannelScales`).

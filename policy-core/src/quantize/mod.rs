@@ -79,6 +79,11 @@ pub enum Target {
     },
     /// int16 weights and activations.
     Int16,
+    /// int8 hidden layers with int8 (8) or int16 (16) activations, int16 output layer.
+    Int8WideOutput {
+        /// Activation width in bits.
+        activation_bits: u8,
+    },
 }
 
 struct FloatLayer {
@@ -327,17 +332,23 @@ pub fn quantize_with(
         ..QuantReport::default()
     };
 
+    let act_of = |bits: u8| if bits == 16 { 32767.0 } else { 127.0 };
     let (act_max, w_max, w_bytes, quant) = match target {
-        Target::Int8 { activation_bits } => {
-            let a = if activation_bits == 16 {
-                32767.0
-            } else {
-                127.0
-            };
-            (a, 127.0, 1usize, Quantization::Int8 { activation_bits })
-        }
+        Target::Int8 { activation_bits } => (
+            act_of(activation_bits),
+            127.0,
+            1usize,
+            Quantization::Int8 { activation_bits },
+        ),
         Target::Int16 => (32767.0, 32767.0, 2usize, Quantization::Int16),
+        Target::Int8WideOutput { activation_bits } => (
+            act_of(activation_bits),
+            127.0,
+            1usize,
+            Quantization::Int8WideOutput { activation_bits },
+        ),
     };
+    let wide_output = matches!(target, Target::Int8WideOutput { .. });
     // 16-bit activations can spare one bit of range as headroom for states beyond the
     // calibration set; 8-bit ones cannot, and saturate instead (counted at inference).
     let wide = act_max > 127.0;
@@ -415,6 +426,11 @@ pub fn quantize_with(
     let mut out_layers: [[Vec<u8>; 3]; 3] = Default::default();
     for (k, layer) in layers.iter().enumerate() {
         let (n_in, n_out) = (layer.n_in, layer.n_out);
+        let (w_max, w_bytes) = if k == 2 && wide_output {
+            (32767.0, 2usize)
+        } else {
+            (w_max, w_bytes)
+        };
         let s_in = &act_scales[k];
         let s_out: Vec<f64> = match act_scales.get(k + 1) {
             Some(s) => s.clone(),

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use policy_core::actions::policy_action;
 use policy_core::dynamics::Dynamics;
-use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8};
+use policy_core::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
 use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, QuantReport, Target};
@@ -119,13 +119,13 @@ pub fn quantise_model(
     states: usize,
     seed: u64,
 ) -> CliResult<(OwnedModel, QuantReport, Vec<[f32; 8]>)> {
-    let target = match quant {
-        QuantArg::I8 => Target::Int8 { activation_bits: 8 },
-        QuantArg::I8a16 => Target::Int8 {
-            activation_bits: 16,
-        },
-        QuantArg::I16 => Target::Int16,
-        QuantArg::F32 => return Err("f32 is not a quantised format".into()),
+    let target = match quant.quantization() {
+        Quantization::Int8 { activation_bits } => Target::Int8 { activation_bits },
+        Quantization::Int8WideOutput { activation_bits } => {
+            Target::Int8WideOutput { activation_bits }
+        }
+        Quantization::Int16 => Target::Int16,
+        _ => return Err(format!("{} is not a quantised format", quant.name())),
     };
     let calib = calibration_states(generator, states.max(1), seed)?;
     let refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
@@ -146,32 +146,9 @@ pub fn with_policy<T>(
     bytes: &[u8],
     f: impl FnOnce(&(dyn Fn(&[f32; 8]) -> usize + Sync)) -> T,
 ) -> CliResult<T> {
-    let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
-    match view.header().quant {
-        Quantization::F32 => {
-            let net = view
-                .f32_mlp::<8, 150, 150, 9>()
-                .map_err(|e| e.to_string())?;
-            Ok(f(&|s: &[f32; 8]| policy_action(&net.q_values(s), false)))
-        }
-        Quantization::Int16 => {
-            let net = view
-                .fixed_mlp::<Int16, 8, 150, 150, 9>()
-                .map_err(|e| e.to_string())?;
-            Ok(f(&|s: &[f32; 8]| {
-                policy_action(&net.q_values(&s.map(to_q16)).q, false)
-            }))
-        }
-        Quantization::Int8 { .. } => {
-            let net = view
-                .fixed_mlp::<Int8, 8, 150, 150, 9>()
-                .map_err(|e| e.to_string())?;
-            Ok(f(&|s: &[f32; 8]| {
-                policy_action(&net.q_values(&s.map(to_q16)).q, false)
-            }))
-        }
-        other => Err(format!("unsupported weight format {}", other.name())),
-    }
+    let net = QNetwork::load(bytes)?;
+    // Scaling by the positive output unit keeps the integer net's greedy action.
+    Ok(f(&|s: &[f32; 8]| policy_action(&net.q_values(s), false)))
 }
 
 /// A loaded Q-network behind any of the file's inference paths, giving float Q-values.
@@ -186,6 +163,8 @@ pub enum QNetwork<'a> {
     I16(FixedMlp<'a, Int16, 8, 150, 150, 9>, f32),
     /// int8 network and its output unit.
     I8(FixedMlp<'a, Int8, 8, 150, 150, 9>, f32),
+    /// int8 network with an int16 output layer, and its output unit.
+    I8WideOutput(FixedMlp<'a, Int8, 8, 150, 150, 9, Int16>, f32),
 }
 
 impl<'a> QNetwork<'a> {
@@ -208,17 +187,41 @@ impl<'a> QNetwork<'a> {
                     .map_err(|e| e.to_string())?,
                 scale,
             )),
+            Quantization::Int8WideOutput { .. } => Ok(Self::I8WideOutput(
+                view.wide_output_mlp::<8, 150, 150, 9>()
+                    .map_err(|e| e.to_string())?,
+                scale,
+            )),
             other => Err(format!("unsupported weight format {}", other.name())),
+        }
+    }
+
+    /// The integer output and its unit (`None` for the float network).
+    fn integer(&self, s: &[f32; 8]) -> Option<(FixedOutput<9>, f32)> {
+        let q = s.map(to_q16);
+        match self {
+            Self::F32(_) => None,
+            Self::I16(net, scale) => Some((net.q_values(&q), *scale)),
+            Self::I8(net, scale) => Some((net.q_values(&q), *scale)),
+            Self::I8WideOutput(net, scale) => Some((net.q_values(&q), *scale)),
         }
     }
 
     /// Q-values of the raw state `s`.
     pub fn q_values(&self, s: &[f32; 8]) -> [f32; 9] {
+        let scaled = |out: FixedOutput<9>, scale: f32| out.q.map(|v| v as f32 * scale);
+        let q = s.map(to_q16);
         match self {
             Self::F32(net) => net.q_values(s),
-            Self::I16(net, scale) => net.q_values(&s.map(to_q16)).q.map(|v| v as f32 * scale),
-            Self::I8(net, scale) => net.q_values(&s.map(to_q16)).q.map(|v| v as f32 * scale),
+            Self::I16(net, scale) => scaled(net.q_values(&q), *scale),
+            Self::I8(net, scale) => scaled(net.q_values(&q), *scale),
+            Self::I8WideOutput(net, scale) => scaled(net.q_values(&q), *scale),
         }
+    }
+
+    /// Values clamped by the integer inference of `s` (0 for the float network).
+    pub fn clamps(&self, s: &[f32; 8]) -> u32 {
+        self.integer(s).map_or(0, |(out, _)| out.clamps)
     }
 }
 

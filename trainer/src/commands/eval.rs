@@ -44,26 +44,17 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
     let dynamics = scene_dynamics.unwrap_or(header.dynamics);
     let noise = eval_noise(&a.noise)?;
     let file_quant = header.quant;
-    let wanted = a.quant.unwrap_or(match file_quant {
-        Quantization::F32 => QuantArg::F32,
-        Quantization::Int16 => QuantArg::I16,
-        Quantization::Int8 {
-            activation_bits: 16,
-        } => QuantArg::I8a16,
-        _ => QuantArg::I8,
-    });
-    let matches_file = matches!(
-        (wanted, file_quant),
-        (QuantArg::F32, Quantization::F32)
-            | (QuantArg::I16, Quantization::Int16)
-            | (QuantArg::I8, Quantization::Int8 { activation_bits: 8 })
-            | (
-                QuantArg::I8a16,
-                Quantization::Int8 {
-                    activation_bits: 16
-                }
-            )
-    );
+    let wanted = match a.quant.or(QuantArg::of(file_quant)) {
+        Some(q) => q,
+        None => {
+            return Err(format!(
+                "{}: unsupported weight format {}",
+                a.model.display(),
+                file_quant.name()
+            ))
+        }
+    };
+    let matches_file = wanted.quantization() == file_quant;
     let bytes = if matches_file {
         file.clone()
     } else if file_quant == Quantization::F32 {
@@ -98,12 +89,7 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
         })
     })??
     .map_err(|e| e.to_string())?;
-    let quant = match wanted {
-        QuantArg::F32 => "f32",
-        QuantArg::I16 => "i16",
-        QuantArg::I8 => "i8",
-        QuantArg::I8a16 => "i8a16",
-    };
+    let quant = wanted.name();
     if a.json {
         let out = EvalOutput {
             model: a.model.display().to_string(),

@@ -1,11 +1,12 @@
 //! `wdrq export`, `wdrq inspect` and `wdrq lipschitz`: working with model files.
 
-use policy_core::fixed::{to_q16, Int16, Int8};
 use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use super::common::{calibration_states, quantise_model, read_model, scene_generator, CliResult};
+use super::common::{
+    calibration_states, quantise_model, read_model, scene_generator, CliResult, QNetwork,
+};
 use super::train::write_atomic;
 use crate::cli::{ExportArgs, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
 use crate::env::SceneGenerator;
@@ -48,7 +49,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         ));
     }
     if a.fine_tune_rounds > 0 && !matches!(a.quant, QuantArg::I8 | QuantArg::I8a16) {
-        return Err("--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights)".into());
+        return Err("--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights in every layer)".into());
     }
     let (generator, _) = scene_generator(&a.scenes)?;
     let (bytes, report) = if a.quant == QuantArg::F32 {
@@ -81,34 +82,11 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         } else {
             None
         };
-        let qview = ModelView::from_bytes(&bytes).map_err(|e| e.to_string())?;
-        let clamps: Vec<u32> = match a.quant {
-            QuantArg::I8 | QuantArg::I8a16 => {
-                let net = qview
-                    .fixed_mlp::<Int8, 8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?;
-                calib
-                    .iter()
-                    .map(|s| net.q_values(&s.map(to_q16)).clamps)
-                    .collect()
-            }
-            _ => {
-                let net = qview
-                    .fixed_mlp::<Int16, 8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?;
-                calib
-                    .iter()
-                    .map(|s| net.q_values(&s.map(to_q16)).clamps)
-                    .collect()
-            }
-        };
+        let net = QNetwork::load(&bytes)?;
+        let clamps: Vec<u32> = calib.iter().map(|s| net.clamps(s)).collect();
         let report = ExportReport {
             out: a.out.display().to_string(),
-            quant: match a.quant {
-                QuantArg::I8 => "i8",
-                QuantArg::I8a16 => "i8a16",
-                _ => "i16",
-            },
+            quant: a.quant.name(),
             bytes: bytes.len(),
             calibration_states: q.calibration_states,
             weight_clamps: q.weight_clamps,
@@ -190,36 +168,56 @@ fn fine_tune_export(
     Ok((model.encode().map_err(|e| e.to_string())?, report))
 }
 
-fn blob_values(quant: Quantization, bytes: &[u8], kind: &str) -> serde_json::Value {
-    let words4 = |b: &[u8]| {
-        b.chunks_exact(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
+/// How one layer's blobs are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LayerStorage {
+    F32,
+    /// int8 weights, `i16` bias mantissas and the layer's exponent.
+    Int8,
+    /// int16 weights, `i64` biases.
+    Int16,
+}
+
+fn layer_storage(quant: Quantization, layer: usize) -> LayerStorage {
+    match quant {
+        Quantization::F32 => LayerStorage::F32,
+        Quantization::Int16 => LayerStorage::Int16,
+        Quantization::Int8WideOutput { .. } if layer == 2 => LayerStorage::Int16,
+        _ => LayerStorage::Int8,
+    }
+}
+
+fn blob_values(storage: LayerStorage, bytes: &[u8], kind: &str) -> serde_json::Value {
+    let i16s = |b: &[u8]| {
+        b.chunks_exact(2)
+            .map(|c| i16::from_le_bytes([c[0], c[1]]))
             .collect::<Vec<_>>()
     };
-    match (quant, kind) {
-        (Quantization::F32, _) => json!(words4(bytes)
-            .into_iter()
-            .map(f32::from_le_bytes)
+    match (storage, kind) {
+        (LayerStorage::F32, _) => json!(bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect::<Vec<_>>()),
-        (Quantization::Int8 { .. }, "weights") => {
+        (LayerStorage::Int8, "weights") => {
             json!(bytes.iter().map(|&b| b as i8).collect::<Vec<_>>())
         }
-        (Quantization::Int16, "weights") => json!(bytes
-            .chunks_exact(2)
-            .map(|c| i16::from_le_bytes([c[0], c[1]]))
-            .collect::<Vec<_>>()),
-        (Quantization::Int16, "bias") => json!(bytes
+        (LayerStorage::Int16, "weights") => json!(i16s(bytes)),
+        (LayerStorage::Int16, "bias") => json!(bytes
             .chunks_exact(8)
             .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect::<Vec<_>>()),
-        (_, "bias") => json!(bytes
-            .chunks_exact(2)
-            .map(|c| i16::from_le_bytes([c[0], c[1]]))
-            .collect::<Vec<_>>()),
-        // One multiplier per channel, then the layer's shift (format version 2).
+        // `bias = mantissa << exponent`.
+        (LayerStorage::Int8, "bias") => match bytes.split_last() {
+            Some((&exponent, mantissas)) => json!({
+                "mantissas": i16s(mantissas),
+                "exponent": exponent,
+            }),
+            None => json!(null),
+        },
+        // One 15-bit multiplier per channel, then the layer's shift (format version 2).
         _ => match bytes.split_last() {
             Some((&shift, multipliers)) => json!({
-                "multipliers": words4(multipliers).into_iter().map(i32::from_le_bytes).collect::<Vec<_>>(),
+                "multipliers": i16s(multipliers),
                 "shift": shift,
             }),
             None => json!(null),
@@ -245,14 +243,16 @@ pub fn inspect(a: &InspectArgs) -> CliResult<()> {
             .layers
             .iter()
             .zip(h.arch.layer_dims())
-            .map(|(l, (n_in, n_out))| {
+            .enumerate()
+            .map(|(k, (l, (n_in, n_out)))| {
+                let storage = layer_storage(h.quant, k);
                 json!({
                     "inputs": n_in,
                     "outputs": n_out,
                     "layout": if h.quant == Quantization::F32 { "input-major" } else { "output-major" },
-                    "weights": blob_values(h.quant, l.weights, "weights"),
-                    "bias": blob_values(h.quant, l.bias, "bias"),
-                    "requant": blob_values(h.quant, l.requant, "requant"),
+                    "weights": blob_values(storage, l.weights, "weights"),
+                    "bias": blob_values(storage, l.bias, "bias"),
+                    "requant": blob_values(storage, l.requant, "requant"),
                 })
             })
             .collect();
