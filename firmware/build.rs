@@ -1,7 +1,8 @@
 //! Build script: validates the models the firmware embeds and generates their constants.
 //!
-//! * Models come from `WDRQ_MODEL_F32`, `WDRQ_MODEL_I8` and `WDRQ_MODEL_I16` (paths, relative
-//!   to `firmware/` if not absolute), defaulting to `fixtures/placeholder-*.wdrq`. Each is parsed
+//! * Models come from `WDRQ_MODEL_F32`, `WDRQ_MODEL_I8`, `WDRQ_MODEL_I8A16`, `WDRQ_MODEL_I16`
+//!   and `WDRQ_MODEL_I8A16O16` (paths, relative to `firmware/` if not absolute), defaulting to
+//!   `fixtures/placeholder-*.wdrq`. Each is parsed
 //!   with policy-core's checked reader and turned into the network the firmware instantiates;
 //!   a corrupt or mismatched blob fails the build here, naming the variable, the file and the
 //!   reason. The validated bytes are copied to `OUT_DIR`, from where the binaries
@@ -28,6 +29,8 @@ enum Kind {
     F32,
     I8,
     I16,
+    /// int8 hidden layers, int16 output layer.
+    I8WideOutput,
 }
 
 struct ModelSpec {
@@ -39,7 +42,7 @@ struct ModelSpec {
     len_const: &'static str,
 }
 
-const MODELS: [ModelSpec; 4] = [
+const MODELS: [ModelSpec; 5] = [
     ModelSpec {
         var: "WDRQ_MODEL_F32",
         default: "../fixtures/placeholder-f32.wdrq",
@@ -68,6 +71,13 @@ const MODELS: [ModelSpec; 4] = [
         kind: Kind::I16,
         len_const: "I16_LEN",
     },
+    ModelSpec {
+        var: "WDRQ_MODEL_I8A16O16",
+        default: "../fixtures/placeholder-i8a16o16.wdrq",
+        out: "model-i8a16o16.wdrq",
+        kind: Kind::I8WideOutput,
+        len_const: "I8A16O16_LEN",
+    },
 ];
 
 fn fail(msg: &str) -> ! {
@@ -87,6 +97,9 @@ fn validate(kind: Kind, bytes: &[u8]) -> Result<String, ModelError> {
         }
         Kind::I16 => {
             view.fixed_mlp::<Int16, 8, 150, 150, 9>()?;
+        }
+        Kind::I8WideOutput => {
+            view.wide_output_mlp::<8, 150, 150, 9>()?;
         }
     }
     Ok(format!(

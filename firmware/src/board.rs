@@ -291,6 +291,27 @@ impl XorShift {
     }
 }
 
+/// How many of the golden states and `random` pseudo-random states (from `seed`) give equal
+/// outputs from the two paths `f` returns, and how many were tried.
+pub fn identical_on<T: PartialEq>(
+    random: u32,
+    seed: u32,
+    mut f: impl FnMut(&[i32; 8]) -> (T, T),
+) -> (u32, u32) {
+    let total = crate::golden::COUNT as u32 + random;
+    let mut rng = XorShift(seed);
+    let mut same = 0;
+    for k in 0..total {
+        let s = match crate::golden::Q16.get(k as usize) {
+            Some(s) => *s,
+            None => rng.state_q16(),
+        };
+        let (a, b) = f(&s);
+        same += u32::from(a == b);
+    }
+    (same, total)
+}
+
 /// Reports the stack one inference needs, what a semihosting print needs, and the whole run's
 /// high-water mark: the `stack_*` metrics `cargo xtask firmware` checks.
 pub fn report_stacks<R>(paint: &StackPaint, infer_once: impl FnOnce() -> R) {

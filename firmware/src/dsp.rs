@@ -35,7 +35,7 @@ use core::arch::global_asm;
 
 use policy_core::fixed::{
     requant_bytes, requant_record, FixedError, FixedLayer, FixedMlp, FixedOutput, FixedScheme,
-    Int8, INPUT_RECORD_BYTES,
+    Int16, Int8, INPUT_RECORD_BYTES,
 };
 
 /// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
@@ -308,9 +308,10 @@ global_asm!(
     .endm
 
     @ AAPCS: wdrq_hidden_i150_a<bits>(ctx): the 150x150 hidden layer, 25 blocks of six rows.
-    @ A block starting at row 0 mod 4 stores to slots +0 +2 +1 +3 +4 +6, one at 2 mod 4 to
-    @ -1 +1 +2 +4 +3 +5 (times 2 bytes).
-    .macro WDRQ_HIDDEN150 name, ab
+    @ In slot order (for the int8 layer after it) a block starting at row 0 mod 4 stores to
+    @ slots +0 +2 +1 +3 +4 +6, one at 2 mod 4 to -1 +1 +2 +4 +3 +5 (times 2 bytes); in natural
+    @ order (`_nat`, for an int16 output layer) every block stores to +0 .. +5.
+    .macro WDRQ_HIDDEN150 name, ab, natural
         WDRQ_FUNC \name
         push    {{r3-r11, lr}}
         mov     r2, r0
@@ -319,19 +320,30 @@ global_asm!(
         movs    r3, #12
         str     r3, [r2, #28]
     7:
+        .if \natural
+        WDRQ_BLOCK150 \ab, 0, 2, 4, 6, 8, 10
+        WDRQ_BLOCK150 \ab, 0, 2, 4, 6, 8, 10
+        .else
         WDRQ_BLOCK150 \ab, 0, 4, 2, 6, 8, 12
         WDRQ_BLOCK150 \ab, -2, 2, 4, 8, 6, 10
+        .endif
         ldr     r3, [r2, #28]
         subs    r3, r3, #1
         str     r3, [r2, #28]
         bne     7b
+        .if \natural
+        WDRQ_BLOCK150 \ab, 0, 2, 4, 6, 8, 10
+        .else
         WDRQ_BLOCK150 \ab, 0, 4, 2, 6, 8, 12
+        .endif
         pop     {{r3-r11, pc}}
         .size \name, . - \name
     .endm
 
-    WDRQ_HIDDEN150 wdrq_hidden_i150_a8, 7
-    WDRQ_HIDDEN150 wdrq_hidden_i150_a16, 15
+    WDRQ_HIDDEN150 wdrq_hidden_i150_a8, 7, 0
+    WDRQ_HIDDEN150 wdrq_hidden_i150_a16, 15, 0
+    WDRQ_HIDDEN150 wdrq_hidden_i150_a8_nat, 7, 1
+    WDRQ_HIDDEN150 wdrq_hidden_i150_a16_nat, 15, 1
 
     @ One row of the 8-input layer: weights at r0 + 8k, bias mantissa r2 + 2k (exponent at
     @ [sp, #12]), multiplier k at r3; activations in r4..r7; result stored at [r9, #\off].
@@ -418,6 +430,8 @@ extern "C" {
     fn wdrq_hidden_i8(ctx: *mut Ctx);
     fn wdrq_hidden_i150_a8(ctx: *mut Ctx);
     fn wdrq_hidden_i150_a16(ctx: *mut Ctx);
+    fn wdrq_hidden_i150_a8_nat(ctx: *mut Ctx);
+    fn wdrq_hidden_i150_a16_nat(ctx: *mut Ctx);
 }
 
 /// Activations in SXTB16 pair order ([`slot`]), zero-padded to `N` (a multiple of 4).
@@ -464,8 +478,11 @@ pub fn quantise_input(
 
 /// The paper's 8-150-150-9 int8 network run by the DSP kernel, with policy-core's validated
 /// network over the same bytes alongside (the reference of the on-chip cross-check).
-pub struct DspInt8<'a> {
-    portable: FixedMlp<'a, Int8, 8, 150, 150, 9>,
+///
+/// `SO` is the output layer's scheme: `Int8`, or `Int16` for an `i8o16`/`i8a16o16` model (its
+/// output layer runs in [`crate::dsp_wide`]).
+pub struct DspInt8<'a, SO: FixedScheme = Int8> {
+    portable: FixedMlp<'a, Int8, 8, 150, 150, 9, SO>,
     input: &'a [u8],
     layers: [FixedLayer<'a>; 3],
     act_max: i32,
@@ -475,7 +492,17 @@ pub struct DspInt8<'a> {
 /// The paper's network (the only shape the kernel is assembled for).
 pub type PaperDsp<'a> = DspInt8<'a>;
 
-impl<'a> DspInt8<'a> {
+/// The paper's network with an int16 output layer.
+pub type PaperDspWide<'a> = DspInt8<'a, Int16>;
+
+impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
+    /// Whether the output layer is int16 (run by [`crate::dsp_wide`]).
+    const WIDE_OUTPUT: bool = SO::WEIGHT_BYTES == Int16::WEIGHT_BYTES;
+
+    /// Where a 150-unit layer's kernel leaves the two padding entries of its 152 outputs: slot
+    /// order puts rows 150 and 151 at 149 and 151, natural order at 150 and 151.
+    const PADDING: [[usize; 2]; 2] = [[slot(150), slot(151)], [150, 151]];
+
     /// Validates exactly as `FixedMlp::new` does (it is called), then borrows the same bytes.
     pub fn new(
         input: &'a [u8],
@@ -489,17 +516,19 @@ impl<'a> DspInt8<'a> {
             input,
             layers,
             act_max,
-            // USAT saturates to 2^bits - 1: 127 or 32767, the only activation ranges.
-            hidden150: if act_max == 127 {
-                wdrq_hidden_i150_a8
-            } else {
-                wdrq_hidden_i150_a16
+            // USAT saturates to 2^bits - 1: 127 or 32767, the only activation ranges. An int16
+            // output layer reads its activations in natural order.
+            hidden150: match (act_max == 127, Self::WIDE_OUTPUT) {
+                (true, false) => wdrq_hidden_i150_a8,
+                (false, false) => wdrq_hidden_i150_a16,
+                (true, true) => wdrq_hidden_i150_a8_nat,
+                (false, true) => wdrq_hidden_i150_a16_nat,
             },
         })
     }
 
     /// policy-core's portable network over the same bytes.
-    pub fn portable(&self) -> &FixedMlp<'a, Int8, 8, 150, 150, 9> {
+    pub fn portable(&self) -> &FixedMlp<'a, Int8, 8, 150, 150, 9, SO> {
         &self.portable
     }
 
@@ -512,8 +541,9 @@ impl<'a> DspInt8<'a> {
         for (i, &v) in x.iter().enumerate() {
             a0.0[slot(i)] = v;
         }
-        let a1 = self.hidden::<8>(0, wdrq_hidden_i8, &a0, &mut clamps);
-        let a2 = self.hidden::<152>(1, self.hidden150, &a1, &mut clamps);
+        let a1 = self.hidden::<8>(0, wdrq_hidden_i8, Self::PADDING[0], &a0, &mut clamps);
+        let padding = Self::PADDING[usize::from(Self::WIDE_OUTPUT)];
+        let a2 = self.hidden::<152>(1, self.hidden150, padding, &a1, &mut clamps);
         let q = self.output(&a2, &mut clamps);
         FixedOutput {
             q,
@@ -527,6 +557,7 @@ impl<'a> DspInt8<'a> {
         &self,
         k: usize,
         kernel: unsafe extern "C" fn(*mut Ctx),
+        padding: [usize; 2],
         x: &Acts<INP>,
         clamps: &mut u32,
     ) -> Acts<152> {
@@ -537,15 +568,16 @@ impl<'a> DspInt8<'a> {
                 && layer.weights.len() == 150 * n_in
                 && layer.bias.len() == Int8::bias_bytes(150)
                 && layer.requant.len() == requant_bytes(150)
+                && padding.iter().all(|&p| p < 152)
         );
-        // The kernel writes the slots of rows 0..150, i.e. every slot but 149 and 151 (rows
-        // 150 and 151), which are the zero padding.
+        // The kernel writes the entries of rows 0..150, i.e. every entry but `padding` (rows
+        // 150 and 151 in the kernel's order), which are the zero padding.
         let mut out = core::mem::MaybeUninit::<Acts<152>>::uninit();
         let base: *mut i16 = out.as_mut_ptr().cast();
-        // SAFETY: both indices are inside the 152-entry array.
+        // SAFETY: both indices are inside the 152-entry array (asserted).
         unsafe {
-            base.add(149).write(0);
-            base.add(151).write(0);
+            base.add(padding[0]).write(0);
+            base.add(padding[1]).write(0);
         }
         let mut ctx = Ctx {
             w: layer.weights.as_ptr(),
@@ -560,10 +592,11 @@ impl<'a> DspInt8<'a> {
             bias_exp: u32::from(layer.bias[layer.bias.len() - 1]),
         };
         // SAFETY: the assertion above gives the kernel the 150 rows of `n_in` weights, biases
-        // and records it reads and the padded activations; it writes the slots of rows
-        // 0..150 (all below 152) of `out` and the fields of `ctx`. `kernel` is the routine for
-        // `n_in` inputs (`wdrq_hidden_i8` for layer 0, `wdrq_hidden_i150_a*` for layer 1, whose
-        // USAT width matches `act_max`).
+        // and records it reads and the padded activations; it writes the entries of rows
+        // 0..150 (all below 152, none of them `padding`) of `out` and the fields of `ctx`.
+        // `kernel` is the routine for `n_in` inputs (`wdrq_hidden_i8` for layer 0,
+        // `wdrq_hidden_i150_a*` for layer 1, whose USAT width matches `act_max` and whose
+        // order, slot or natural, is the one `padding` was chosen for).
         unsafe { kernel(&mut ctx) };
         *clamps = ctx.clamps;
         // SAFETY: every entry is now written (see above).
@@ -573,6 +606,15 @@ impl<'a> DspInt8<'a> {
     /// The nine Q-values: rows 0..6 and 6..9 of the last layer.
     fn output(&self, x: &Acts<152>, clamps: &mut u32) -> [i32; 9] {
         let layer = &self.layers[2];
+        if SO::WEIGHT_BYTES == Int16::WEIGHT_BYTES {
+            return crate::dsp_wide::output_q(
+                layer.weights,
+                layer.bias,
+                layer.requant,
+                &x.0,
+                clamps,
+            );
+        }
         assert!(
             layer.weights.len() == 9 * 150
                 && layer.bias.len() == Int8::bias_bytes(9)

@@ -12,6 +12,8 @@
 pub mod board;
 #[cfg(wdrq_dsp)]
 pub mod dsp;
+#[cfg(wdrq_dsp)]
+pub mod dsp_wide;
 #[cfg(wdrq_fpu)]
 pub mod fpu;
 pub mod load;

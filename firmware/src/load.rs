@@ -11,6 +11,8 @@ pub type F32Net = F32Mlp<'static, 8, 150, 150, 9>;
 pub type Int8Net = FixedMlp<'static, Int8, 8, 150, 150, 9>;
 /// The int16 network.
 pub type Int16Net = FixedMlp<'static, Int16, 8, 150, 150, 9>;
+/// The int8 network with an int16 output layer.
+pub type Int8WideNet = FixedMlp<'static, Int8, 8, 150, 150, 9, Int16>;
 
 /// A validated network with its model id (payload CRC-32) and quantisation name.
 pub struct Loaded<N> {
@@ -18,7 +20,7 @@ pub struct Loaded<N> {
     pub net: N,
     /// Payload CRC-32.
     pub id: u32,
-    /// `f32`, `i8`, `i8a16` or `i16`.
+    /// The format's name (`f32`, `i8`, `i8a16`, `i16`, `i8o16` or `i8a16o16`).
     pub quant: &'static str,
 }
 
@@ -44,19 +46,54 @@ pub fn int_model<S: FixedScheme>(
     })
 }
 
+/// Validates an int8 model with an int16 output layer (`i8o16` or `i8a16o16`).
+pub fn wide_model(bytes: &'static [u8]) -> Result<Loaded<Int8WideNet>, ModelError> {
+    let view = ModelView::from_bytes(bytes)?;
+    Ok(Loaded {
+        net: view.wide_output_mlp()?,
+        id: view.model_id(),
+        quant: view.header().quant.name(),
+    })
+}
+
+/// Prints why the embedded model was refused and exits with [`status::MODEL_REJECTED`].
+pub fn reject(e: ModelError) -> ! {
+    cortex_m_semihosting::hprintln!("model rejected: {}", e);
+    crate::board::exit(crate::status::MODEL_REJECTED)
+}
+
 /// Validates an int8 model and wraps it for the DSP kernel (same bytes, same checks).
 #[cfg(wdrq_dsp)]
 pub fn dsp_int8_model(
     bytes: &'static [u8],
 ) -> Result<Loaded<crate::dsp::PaperDsp<'static>>, ModelError> {
-    use policy_core::fixed::FixedLayer;
-    use policy_core::model::Quantization;
-
     let view = ModelView::from_bytes(bytes)?;
     // The shape and scheme checks with policy-core's own errors.
     view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
+    dsp_loaded(&view)
+}
+
+/// Validates an int8 model with an int16 output layer and wraps it for the DSP kernels.
+#[cfg(wdrq_dsp)]
+pub fn dsp_wide_model(
+    bytes: &'static [u8],
+) -> Result<Loaded<crate::dsp::PaperDspWide<'static>>, ModelError> {
+    let view = ModelView::from_bytes(bytes)?;
+    view.wide_output_mlp::<8, 150, 150, 9>()?;
+    dsp_loaded(&view)
+}
+
+/// The DSP network over a checked view's blobs.
+#[cfg(wdrq_dsp)]
+fn dsp_loaded<SO: FixedScheme>(
+    view: &ModelView<'static>,
+) -> Result<Loaded<crate::dsp::DspInt8<'static, SO>>, ModelError> {
+    use policy_core::fixed::FixedLayer;
+    use policy_core::model::Quantization;
+
     let act_bits = match view.header().quant {
-        Quantization::Int8 { activation_bits } => activation_bits,
+        Quantization::Int8 { activation_bits }
+        | Quantization::Int8WideOutput { activation_bits } => activation_bits,
         _ => 0,
     };
     let body = view.body();
@@ -66,7 +103,7 @@ pub fn dsp_int8_model(
         requant: l.requant,
     });
     Ok(Loaded {
-        net: crate::dsp::PaperDsp::new(body.input_quant, layers, act_bits)?,
+        net: crate::dsp::DspInt8::new(body.input_quant, layers, act_bits)?,
         id: view.model_id(),
         quant: view.header().quant.name(),
     })

@@ -2,6 +2,21 @@
 
 use core::fmt;
 
+use policy_core::actions::policy_action;
+use policy_core::fixed::FixedOutput;
+
+/// Prints `<name> action=<a> clamps=<c> q=<ints>` on the semihosting stdout (the line
+/// `fixtures/golden/policy-i8*.txt` and `policy-i16.txt` hold).
+pub fn print_fixed(name: &str, out: &FixedOutput<9>) {
+    cortex_m_semihosting::hprintln!(
+        "{} action={} clamps={} q={}",
+        name,
+        policy_action(&out.q, false),
+        out.clamps,
+        Ints(&out.q)
+    );
+}
+
 /// Comma-separated integers.
 pub struct Ints<'a>(pub &'a [i32]);
 

@@ -389,7 +389,11 @@ fn main() {
     ));
     configs.push((
         "i8a16, L0 L2 w16 (sim)".into(),
-        [fake_weights(&net.w[0], net.dims[0].0, 32767.0), q8(1), fake_weights(&net.w[2], n_in2, 32767.0)],
+        [
+            fake_weights(&net.w[0], net.dims[0].0, 32767.0),
+            q8(1),
+            fake_weights(&net.w[2], n_in2, 32767.0),
+        ],
         [act16(0), act16(1), act16(2)],
     ));
     configs.push((

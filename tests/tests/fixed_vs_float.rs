@@ -193,7 +193,13 @@ impl FixedRef {
             } else {
                 S::WEIGHT_BYTES
             };
-            let bias = |j: usize| if k == 2 { SO::bias(l.bias, j) } else { S::bias(l.bias, j) };
+            let bias = |j: usize| {
+                if k == 2 {
+                    SO::bias(l.bias, j)
+                } else {
+                    S::bias(l.bias, j)
+                }
+            };
             let mut next = Vec::with_capacity(n_out);
             for j in 0..n_out {
                 let (m, shift) = requant_record(l.requant, j);

@@ -11,7 +11,8 @@
 //! the fixtures were regenerated). Rewrite them all with
 //! `WDRQ_BLESS=1 cargo test -p tests --test fixed_vs_float_golden`; blessing also redraws the
 //! states from the scene generator. The models are the fixtures unless `WDRQ_MODEL_F32`,
-//! `WDRQ_MODEL_I8` or `WDRQ_MODEL_I16` name others (the firmware build reads the same variables).
+//! `WDRQ_MODEL_I8`, `WDRQ_MODEL_I16` or `WDRQ_MODEL_I8A16O16` name others (the firmware build
+//! reads the same variables).
 
 use std::env;
 use std::fmt::Write as _;
@@ -19,7 +20,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::policy_action;
-use policy_core::fixed::{to_q16, FixedScheme, Int16, Int8};
+use policy_core::fixed::{to_q16, FixedMlp, FixedScheme, Int16, Int8};
 use policy_core::model::{ModelView, ENVELOPE_HEAD};
 use policy_core::scene::Point;
 use policy_core::state::assemble;
@@ -201,7 +202,25 @@ fn render_fixed<S: FixedScheme>(bin: &str, bytes: &[u8], states: &[Golden]) -> S
     let net = view
         .fixed_mlp::<S, 8, 150, 150, 9>()
         .expect("8-150-150-9 integer model");
-    let mut s = header(bin, &view, states.len());
+    render_net(bin, &view, &net, states)
+}
+
+/// Exactly what `policy-i8o16` prints.
+fn render_wide(bytes: &[u8], states: &[Golden]) -> String {
+    let view = ModelView::from_bytes(bytes).expect("integer model");
+    let net = view
+        .wide_output_mlp::<8, 150, 150, 9>()
+        .expect("8-150-150-9 int8 model with an int16 output layer");
+    render_net("policy-i8o16", &view, &net, states)
+}
+
+fn render_net<S: FixedScheme, SO: FixedScheme>(
+    bin: &str,
+    view: &ModelView<'_>,
+    net: &FixedMlp<'_, S, 8, 150, 150, 9, SO>,
+    states: &[Golden],
+) -> String {
+    let mut s = header(bin, view, states.len());
     for g in states {
         let out = net.q_values_portable(&g.q16);
         // The dispatched host path (AVX2 where available) must agree bit for bit too.
@@ -299,6 +318,7 @@ fn golden_states_and_expected_firmware_output() {
     let f32_model = read_model("WDRQ_MODEL_F32", "placeholder-f32.wdrq");
     let i8_model = read_model("WDRQ_MODEL_I8", "placeholder-i8.wdrq");
     let i16_model = read_model("WDRQ_MODEL_I16", "placeholder-i16.wdrq");
+    let wide_model = read_model("WDRQ_MODEL_I8A16O16", "placeholder-i8a16o16.wdrq");
     let files = [
         ("states.txt", states_text.clone()),
         ("policy-f32.txt", render_f32(&f32_model, &states)),
@@ -310,6 +330,7 @@ fn golden_states_and_expected_firmware_output() {
             "policy-i16.txt",
             render_fixed::<Int16>("policy-i16", &i16_model, &states),
         ),
+        ("policy-i8o16.txt", render_wide(&wide_model, &states)),
         ("corrupt-model.txt", render_corrupt(&i8_model)),
     ];
     check_or_bless(&files);

@@ -22,11 +22,6 @@ static WDRQ_MODEL_F32: [u8; models::F32_LEN] =
 /// Repetitions per state when counting instructions.
 const REPS: u32 = 16;
 
-fn reject(e: policy_core::model::ModelError) -> ! {
-    hprintln!("model rejected: {}", e);
-    board::exit(status::MODEL_REJECTED)
-}
-
 /// policy-core's network itself on targets without the FPU kernel (soft float; not run).
 #[cfg(not(wdrq_fpu))]
 trait Portable {
@@ -50,7 +45,7 @@ fn main() -> ! {
     let (model, load_stack) = board::stack_probe(|| load::fast_f32_model(&WDRQ_MODEL_F32));
     #[cfg(not(wdrq_fpu))]
     let (model, load_stack) = board::stack_probe(|| load::f32_model(&WDRQ_MODEL_F32));
-    let model = model.unwrap_or_else(|e| reject(e));
+    let model = model.unwrap_or_else(|e| load::reject(e));
     metric("stack_model_load", load_stack);
     hprintln!(
         "wdrq policy-f32 model={:08x} quant={} arch={} states={}",

@@ -5,10 +5,9 @@
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hprintln;
-use policy_core::actions::policy_action;
 use policy_core::fixed::Int16;
 use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
-use wdrq_firmware::report::Ints;
+use wdrq_firmware::report::print_fixed;
 use wdrq_firmware::{golden, load, models, status, ARCH};
 
 /// The int16 model, in flash (`.rodata`).
@@ -26,10 +25,7 @@ fn main() -> ! {
     let counter = InsnCounter::new(cp.SYST);
     metric("insn_per_tick_x1000", counter.milli_insns_per_tick());
     let (model, load_stack) = board::stack_probe(|| load::int_model::<Int16>(&WDRQ_MODEL_I16));
-    let model = model.unwrap_or_else(|e| {
-        hprintln!("model rejected: {}", e);
-        board::exit(status::MODEL_REJECTED)
-    });
+    let model = model.unwrap_or_else(|e| load::reject(e));
     metric("stack_model_load", load_stack);
     hprintln!(
         "wdrq policy-i16 model={:08x} quant={} arch={} states={}",
@@ -39,14 +35,7 @@ fn main() -> ! {
         golden::COUNT
     );
     for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
-        let out = model.net.q_values_portable(s);
-        hprintln!(
-            "{} action={} clamps={} q={}",
-            name,
-            policy_action(&out.q, false),
-            out.clamps,
-            Ints(&out.q)
-        );
+        print_fixed(name, &model.net.q_values_portable(s));
     }
     hprintln!("end");
     metric("kernel", "policy-core-portable-i16");

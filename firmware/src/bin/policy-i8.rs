@@ -12,12 +12,10 @@
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hprintln;
-use policy_core::actions::policy_action;
-use policy_core::fixed::FixedOutput;
 #[cfg(not(wdrq_dsp))]
 use policy_core::fixed::Int8;
 use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
-use wdrq_firmware::report::Ints;
+use wdrq_firmware::report::print_fixed;
 use wdrq_firmware::{golden, load, models, status, ARCH};
 
 /// The int8 model, in flash (`.rodata`).
@@ -35,21 +33,6 @@ static WDRQ_MODEL_I8A16: [u8; models::I8A16_LEN] =
 /// Repetitions per state when counting instructions.
 const REPS: u32 = 16;
 
-fn print(name: &str, out: &FixedOutput<9>) {
-    hprintln!(
-        "{} action={} clamps={} q={}",
-        name,
-        policy_action(&out.q, false),
-        out.clamps,
-        Ints(&out.q)
-    );
-}
-
-fn reject(e: policy_core::model::ModelError) -> ! {
-    hprintln!("model rejected: {}", e);
-    board::exit(status::MODEL_REJECTED)
-}
-
 #[entry]
 fn main() -> ! {
     let paint = StackPaint::paint();
@@ -61,7 +44,7 @@ fn main() -> ! {
     let (model, load_stack) = board::stack_probe(|| load::dsp_int8_model(&WDRQ_MODEL_I8));
     #[cfg(not(wdrq_dsp))]
     let (model, load_stack) = board::stack_probe(|| load::int_model::<Int8>(&WDRQ_MODEL_I8));
-    let model = model.unwrap_or_else(|e| reject(e));
+    let model = model.unwrap_or_else(|e| load::reject(e));
     metric("stack_model_load", load_stack);
 
     hprintln!(
@@ -85,7 +68,7 @@ fn main() -> ! {
                 );
                 ok = false;
             }
-            print(name, &out);
+            print_fixed(name, &out);
         }
         hprintln!("end");
         let mut rng = board::XorShift(0x2545_f491);
@@ -109,19 +92,13 @@ fn main() -> ! {
         metric("selfcheck_dsp_random_total", RANDOM);
         metric("selfcheck_dsp_random_with_layer_clamps", hidden_clamped);
         // The 16-bit-activation kernel on the same golden and pseudo-random states.
-        let wide = load::dsp_int8_model(&WDRQ_MODEL_I8A16).unwrap_or_else(|e| reject(e));
-        let mut wide_same = 0;
-        let wide_total = golden::COUNT as u32 + RANDOM;
-        let mut wide_rng = board::XorShift(0x9e37_79b9);
-        for k in 0..wide_total {
-            let s = match golden::Q16.get(k as usize) {
-                Some(s) => *s,
-                None => wide_rng.state_q16(),
-            };
-            if wide.net.q_values(&s) == wide.net.portable().q_values_portable(&s) {
-                wide_same += 1;
-            }
-        }
+        let wide = load::dsp_int8_model(&WDRQ_MODEL_I8A16).unwrap_or_else(|e| load::reject(e));
+        let (wide_same, wide_total) = board::identical_on(RANDOM, 0x9e37_79b9, |s| {
+            (
+                wide.net.q_values(s),
+                wide.net.portable().q_values_portable(s),
+            )
+        });
         metric("selfcheck_dsp_a16_quant", wide.quant);
         metric("selfcheck_dsp_a16_identical", wide_same);
         metric("selfcheck_dsp_a16_total", wide_total);
@@ -199,7 +176,7 @@ fn main() -> ! {
     {
         metric("kernel", "portable");
         for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
-            print(name, &model.net.q_values_portable(s));
+            print_fixed(name, &model.net.q_values_portable(s));
         }
         hprintln!("end");
         let spread = counter.over(REPS, &golden::Q16, |s| {

@@ -49,7 +49,9 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         ));
     }
     if a.fine_tune_rounds > 0 && !matches!(a.quant, QuantArg::I8 | QuantArg::I8a16) {
-        return Err("--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights in every layer)".into());
+        return Err(
+            "--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights in every layer)".into(),
+        );
     }
     let (generator, _) = scene_generator(&a.scenes)?;
     let (bytes, report) = if a.quant == QuantArg::F32 {
