@@ -3,20 +3,20 @@
 mod common;
 
 use policy_core::actions::policy_action;
-use policy_core::fixed::{to_q16, Int8};
+use policy_core::fixed::Int8;
 use policy_core::model::{ModelView, OwnedModel};
 use trainer::cli::{ChannelScalesArg, QuantArg};
-use trainer::commands::common::{calibration_states, quantise_model};
+use trainer::commands::common::{calibration_states, quantise_model, QNetwork};
 use trainer::env::SceneGenerator;
 use trainer::qat::{fine_tune, QatConfig, QatError};
 
-/// The trained DQN, quantised as `wdrq export --quant i8` does.
-fn dqn_pair() -> (Vec<u8>, Vec<u8>) {
+/// The trained DQN, quantised as `wdrq export --quant <quant>` does.
+fn dqn_pair(quant: QuantArg) -> (Vec<u8>, Vec<u8>) {
     let teacher = std::fs::read(common::fixture("dqn-f32.wdrq")).expect("dqn-f32 fixture");
     let view = ModelView::from_bytes(&teacher).expect("f32 model");
     let (student, _, _) = quantise_model(
         &view,
-        QuantArg::I8,
+        quant,
         ChannelScalesArg::Wide,
         &SceneGenerator::Authors,
         4096,
@@ -26,18 +26,14 @@ fn dqn_pair() -> (Vec<u8>, Vec<u8>) {
     (teacher, student.encode().expect("encode"))
 }
 
-/// Fraction of `states` where the int8 `student` picks the float `teacher`'s move.
+/// Fraction of `states` where the integer `student` picks the float `teacher`'s move.
 fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
     let t = ModelView::from_bytes(teacher).expect("teacher");
     let t = t.f32_mlp::<8, 150, 150, 9>().expect("f32");
-    let s = ModelView::from_bytes(student).expect("student");
-    let s = s.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("int8");
+    let s = QNetwork::load(student).expect("student");
     let same = states
         .iter()
-        .filter(|st| {
-            policy_action(&t.q_values(st), false)
-                == policy_action(&s.q_values(&st.map(to_q16)).q, false)
-        })
+        .filter(|st| policy_action(&t.q_values(st), false) == policy_action(&s.q_values(st), false))
         .count();
     same as f64 / states.len() as f64
 }
@@ -46,7 +42,25 @@ fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
 /// measures, and returns a model at least as good as the quantiser's on validation states.
 #[test]
 fn fine_tuning_keeps_the_format_and_never_loses_agreement() {
-    let (teacher, student) = dqn_pair();
+    fine_tune_checks(QuantArg::I8);
+}
+
+/// The same with an int16 output layer, which stays byte for byte as the quantiser wrote it.
+#[test]
+fn fine_tuning_a_wide_output_model_leaves_its_output_layer() {
+    let tuned = fine_tune_checks(QuantArg::I8a16o16);
+    let (_, student) = dqn_pair(QuantArg::I8a16o16);
+    let (a, b) = (
+        ModelView::from_bytes(&student).unwrap(),
+        ModelView::from_bytes(&tuned).unwrap(),
+    );
+    assert_eq!(a.body().layers[2], b.body().layers[2]);
+    assert_ne!(a.body().layers[1].weights, b.body().layers[1].weights);
+}
+
+/// Runs a short fine-tuning of the DQN quantised as `quant`, checks it, returns the file.
+fn fine_tune_checks(quant: QuantArg) -> Vec<u8> {
+    let (teacher, student) = dqn_pair(quant);
     let generator = SceneGenerator::Authors;
     let train = calibration_states(&generator, 8192, 11).expect("train states");
     let validation = calibration_states(&generator, 4000, 12).expect("validation states");
@@ -103,16 +117,18 @@ fn fine_tuning_keeps_the_format_and_never_loses_agreement() {
         assert!(changed > 0 && after > before);
     }
     println!(
-        "validation agreement {:.3}% -> {:.3}% (best round {}, {changed} weights changed)",
+        "{quant:?}: validation agreement {:.3}% -> {:.3}% (best round {}, {changed} weights \
+         changed)",
         100.0 * before,
         100.0 * after,
         report.best_round
     );
+    tuned
 }
 
 #[test]
 fn fine_tuning_refuses_what_it_cannot_tune() {
-    let (teacher, student) = dqn_pair();
+    let (teacher, student) = dqn_pair(QuantArg::I8);
     let (t, s) = (
         ModelView::from_bytes(&teacher).unwrap(),
         ModelView::from_bytes(&student).unwrap(),
@@ -162,7 +178,10 @@ fn export_fine_tune_rejects_non_int8_targets() {
         out.to_str().unwrap(),
     ]));
     assert!(!ok);
-    assert!(err.contains("--fine-tune-rounds needs --quant i8"), "{err}");
+    assert!(
+        err.contains("--fine-tune-rounds needs int8 hidden weights"),
+        "{err}"
+    );
     assert!(!out.exists(), "nothing is written on error");
 }
 

@@ -48,10 +48,10 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             view.header().quant.name()
         ));
     }
-    if a.fine_tune_rounds > 0 && !matches!(a.quant, QuantArg::I8 | QuantArg::I8a16) {
-        return Err(
-            "--fine-tune-rounds needs --quant i8 or i8a16 (int8 weights in every layer)".into(),
-        );
+    if a.fine_tune_rounds > 0 && matches!(a.quant, QuantArg::F32 | QuantArg::I16) {
+        return Err("--fine-tune-rounds needs int8 hidden weights \
+             (--quant i8, i8a16, i8o16 or i8a16o16)"
+            .into());
     }
     let (generator, _) = scene_generator(&a.scenes)?;
     let (bytes, report) = if a.quant == QuantArg::F32 {

@@ -8,8 +8,13 @@
 //! biases) may round, so the search only trusts the real integer inference for its
 //! checkpoints. The backward pass treats rounding as the identity and clamping as a cut-off
 //! (the straight-through estimator).
+//!
+//! An int16 output layer (`Quantization::Int8WideOutput`) is simulated exactly in `f64` and
+//! left as it is: one step of a 16-bit weight is too small to be worth a move.
 
-use policy_core::fixed::{int8_bias_exponent, requant_record, to_q16, FixedMlp, FixedScheme, Int8};
+use policy_core::fixed::{
+    int8_bias_exponent, requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8,
+};
 use policy_core::model::{ModelError, ModelView, Quantization};
 
 use crate::nn::{add_column_sums, gemm, Grads, Head, Layer, Mlp};
@@ -28,6 +33,9 @@ pub(super) struct LayerConst {
     pub bias_grid: f32,
     /// Largest bias mantissa magnitude the `i16` and the accumulator bound allow.
     pub bias_mantissa_max: f32,
+    /// For an int16 layer, which fine-tuning leaves unchanged: its biases in accumulator
+    /// units (the forward pass computes it in `f64`, exactly).
+    pub frozen_bias: Option<Vec<f64>>,
 }
 
 /// The integer student: its integers (held in an [`Mlp`] as `f32`) and fixed constants.
@@ -57,8 +65,8 @@ pub(super) struct Tape {
 
 /// The integer input activations of `states` (`n x 8`, as `f32`), exactly as `net` quantises
 /// them: the simulation's first-layer input.
-pub(super) fn integer_inputs(
-    net: &FixedMlp<'_, Int8, 8, 150, 150, 9>,
+pub(super) fn integer_inputs<SO: FixedScheme>(
+    net: &FixedMlp<'_, Int8, 8, 150, 150, 9, SO>,
     states: &[[f32; 8]],
 ) -> Vec<f32> {
     states
@@ -82,14 +90,12 @@ impl Tape {
 }
 
 impl Student {
-    /// Decodes an int8-weight model.
+    /// Decodes an int8-weight model (with an int8 or int16 output layer).
     pub fn from_view(view: &ModelView<'_>) -> Result<Self, ModelError> {
         let header = view.header();
-        let act_max = match header.quant {
-            Quantization::Int8 { activation_bits: 8 } => 127.0,
-            Quantization::Int8 {
-                activation_bits: 16,
-            } => 32767.0,
+        let (bits, wide_output) = match header.quant {
+            Quantization::Int8 { activation_bits } => (activation_bits, false),
+            Quantization::Int8WideOutput { activation_bits } => (activation_bits, true),
             other => {
                 return Err(ModelError::WrongQuantization {
                     expected: "int8",
@@ -97,20 +103,46 @@ impl Student {
                 })
             }
         };
+        let act_max = if bits == 16 { 32767.0 } else { 127.0 };
         let dims = header.arch.layer_dims();
         let mut params = Vec::with_capacity(3);
         let mut layers = Vec::with_capacity(3);
-        for (blobs, (n_in, n_out)) in view.body().layers.iter().zip(dims) {
-            let exponent = int8_bias_exponent(blobs.bias);
-            let bias_grid = (1u64 << exponent) as f32;
-            let worst_dot = n_in as f64 * Int8::WEIGHT_MAX as f64 * f64::from(act_max);
-            let bias_max = (Int8::BIAS_MAX as f64).min(f64::from(i32::MAX) - worst_dot);
-            let factor = (0..n_out)
+        for (k, (blobs, (n_in, n_out))) in view.body().layers.iter().zip(dims).enumerate() {
+            let factor: Vec<f64> = (0..n_out)
                 .map(|j| {
                     let (m, shift) = requant_record(blobs.requant, j);
                     f64::from(m) / (1u64 << shift) as f64
                 })
                 .collect();
+            if wide_output && k == 2 {
+                params.push(Layer {
+                    w: blobs
+                        .weights
+                        .chunks_exact(2)
+                        .map(|c| f32::from(i16::from_le_bytes([c[0], c[1]])))
+                        .collect(),
+                    b: vec![0.0; n_out],
+                    inputs: n_in,
+                    outputs: n_out,
+                });
+                layers.push(LayerConst {
+                    n_in,
+                    n_out,
+                    factor,
+                    bias_grid: 1.0,
+                    bias_mantissa_max: 0.0,
+                    frozen_bias: Some(
+                        (0..n_out)
+                            .map(|j| Int16::bias(blobs.bias, j) as f64)
+                            .collect(),
+                    ),
+                });
+                continue;
+            }
+            let exponent = int8_bias_exponent(blobs.bias);
+            let bias_grid = (1u64 << exponent) as f32;
+            let worst_dot = n_in as f64 * Int8::WEIGHT_MAX as f64 * f64::from(act_max);
+            let bias_max = (Int8::BIAS_MAX as f64).min(f64::from(i32::MAX) - worst_dot);
             params.push(Layer {
                 w: blobs.weights.iter().map(|&b| f32::from(b as i8)).collect(),
                 b: (0..n_out)
@@ -128,6 +160,7 @@ impl Student {
                 bias_mantissa_max: (bias_max / f64::from(bias_grid))
                     .floor()
                     .min(f64::from(i16::MAX)) as f32,
+                frozen_bias: None,
             });
         }
         Ok(Self {
@@ -148,6 +181,22 @@ impl Student {
         tape.acts[0].extend_from_slice(x);
         let mut z = Vec::new();
         for (k, (c, p)) in self.layers.iter().zip(&self.params.layers).enumerate() {
+            if let Some(bias) = &c.frozen_bias {
+                // The int16 output layer: 16 x 16-bit products exceed f32's exact range.
+                tape.q.clear();
+                for a in tape.acts[k].chunks_exact(c.n_in) {
+                    for ((row, &b), &f) in p.w.chunks_exact(c.n_in).zip(bias).zip(&c.factor) {
+                        let acc = b + row
+                            .iter()
+                            .zip(a)
+                            .map(|(&w, &x)| f64::from(w) * f64::from(x))
+                            .sum::<f64>();
+                        tape.q
+                            .push((acc * f + 0.5).floor() as f32 * self.output_scale);
+                    }
+                }
+                continue;
+            }
             // Biases in accumulator units.
             let bias: Vec<f32> = p.b.iter().map(|&m| m * c.bias_grid).collect();
             z.clear();
@@ -335,22 +384,28 @@ mod tests {
     /// The simulation is the integer inference: the same Q-values, bit for bit.
     #[test]
     fn simulated_net_is_the_integer_net() {
-        for name in ["placeholder-i8.wdrq", "placeholder-i8a16.wdrq"] {
+        for name in [
+            "placeholder-i8.wdrq",
+            "placeholder-i8a16.wdrq",
+            "placeholder-i8a16o16.wdrq",
+        ] {
             let bytes = fixture(name);
             let view = ModelView::from_bytes(&bytes).expect("model");
-            let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("int8");
+            let net = crate::commands::common::QNetwork::load(&bytes).expect("int8");
             let student = Student::from_view(&view).expect("student");
             let s = states(512);
-            let x = integer_inputs(&net, &s);
+            let x = match view.wide_output_mlp::<8, 150, 150, 9>() {
+                Ok(wide) => integer_inputs(&wide, &s),
+                Err(_) => integer_inputs(&view.fixed_mlp::<Int8, 8, 150, 150, 9>().unwrap(), &s),
+            };
             let mut tape = Tape::default();
             student.forward(&x, s.len(), &mut tape);
-            let scale = view.header().scales.output;
             // Exact while every sum stays below 2^24 in f32 (it does for these fixtures; a
             // wider one would make the odd state approximate, and the search only trusts the
             // real inference for its checkpoints anyway).
             let (mut exact, mut same) = (0, 0);
             for (st, sim) in s.iter().zip(tape.q.chunks_exact(9)) {
-                let q = net.q_values(&st.map(to_q16)).q.map(|v| v as f32 * scale);
+                let q = net.q_values(st);
                 exact += usize::from(q.iter().zip(sim).all(|(a, b)| a == b));
                 same += usize::from(policy_core::mlp::argmax(&q) == policy_core::mlp::argmax(sim));
             }

@@ -3,7 +3,8 @@
 //! Post-training quantisation (`policy_core::quantize`) fits each layer's integers to that
 //! layer's float outputs. On a trained DQN that is not enough for the argmax: many states have
 //! near-tied Q-values, and errors of a few output units flip them (`fixtures/README.md`). This
-//! module starts from the quantiser's int8 model and keeps every scale, multiplier and shift,
+//! module starts from the quantiser's int8 model (an int16 output layer, if it has one, stays
+//! as it is) and keeps every scale, multiplier and shift,
 //! so the file format, the firmware kernels and the inference code are unchanged. Only the
 //! integer weights and bias mantissas move, by a descent on the whole network's squared error
 //! of the move Q-values *relative to their mean* (the argmax and the regret only see
@@ -26,8 +27,8 @@
 mod fake;
 
 use policy_core::actions::{policy_action, MOVE_ACTIONS};
-use policy_core::fixed::{to_q16, FixedScheme, Int8};
-use policy_core::model::{ModelError, ModelView, OwnedModel};
+use policy_core::fixed::{to_q16, FixedMlp, FixedScheme, Int8};
+use policy_core::model::{ModelError, ModelView, OwnedModel, Quantization};
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use std::fmt;
@@ -149,14 +150,24 @@ fn data(
     let f = teacher
         .f32_mlp::<8, 150, 150, 9>()
         .map_err(QatError::Teacher)?;
-    let s = student
-        .fixed_mlp::<Int8, 8, 150, 150, 9>()
-        .map_err(QatError::Student)?;
+    let x = match student.header().quant {
+        Quantization::Int8WideOutput { .. } => integer_inputs(
+            &student
+                .wide_output_mlp::<8, 150, 150, 9>()
+                .map_err(QatError::Student)?,
+            states,
+        ),
+        _ => integer_inputs(
+            &student
+                .fixed_mlp::<Int8, 8, 150, 150, 9>()
+                .map_err(QatError::Student)?,
+            states,
+        ),
+    };
     let t: Vec<f32> = states
         .par_iter()
         .flat_map_iter(|st| f.q_values(st))
         .collect();
-    let x = integer_inputs(&s, states);
     Ok(Data {
         x,
         t,
@@ -167,10 +178,26 @@ fn data(
 /// Scores `bytes` (an int8 model) with the real integer inference.
 fn score(bytes: &[u8], d: &Data) -> Result<Agreement, QatError> {
     let view = ModelView::from_bytes(bytes).map_err(QatError::Encode)?;
-    let net = view
-        .fixed_mlp::<Int8, 8, 150, 150, 9>()
-        .map_err(QatError::Encode)?;
     let scale = view.header().scales.output;
+    match view.header().quant {
+        Quantization::Int8WideOutput { .. } => Ok(score_net(
+            &view.wide_output_mlp().map_err(QatError::Encode)?,
+            scale,
+            d,
+        )),
+        _ => Ok(score_net(
+            &view.fixed_mlp().map_err(QatError::Encode)?,
+            scale,
+            d,
+        )),
+    }
+}
+
+fn score_net<SO: FixedScheme + Sync>(
+    net: &FixedMlp<'_, Int8, 8, 150, 150, 9, SO>,
+    scale: f32,
+    d: &Data,
+) -> Agreement {
     let per_state: Vec<(bool, f64, f64)> = d
         .raw
         .par_iter()
@@ -185,17 +212,20 @@ fn score(bytes: &[u8], d: &Data) -> Result<Agreement, QatError> {
     // Summed in order, so the score (and the checkpoint choice) is the same on every run.
     let n = per_state.len().max(1) as f64;
     let agree = per_state.iter().filter(|p| p.0).count() as f64;
-    Ok(Agreement {
+    Agreement {
         agreement: agree / n,
         mean_regret: per_state.iter().map(|p| p.1).sum::<f64>() / n,
         mean_abs_dq: per_state.iter().map(|p| p.2).sum::<f64>() / n,
-    })
+    }
 }
 
 /// `student` with the integers of `s` in place of its weights and bias mantissas.
 fn write_model(student: &ModelView<'_>, s: &Student) -> OwnedModel {
     let mut model = OwnedModel::from_view(student);
-    for (blobs, p) in model.layers.iter_mut().zip(&s.params.layers) {
+    for ((blobs, p), c) in model.layers.iter_mut().zip(&s.params.layers).zip(&s.layers) {
+        if c.frozen_bias.is_some() {
+            continue;
+        }
         blobs[0] = p.w.iter().map(|&v| v as i8 as u8).collect();
         // The mantissas change, the layer's exponent byte (last) stays.
         let exponent = blobs[1][blobs[1].len() - 1];
@@ -264,6 +294,9 @@ fn best_moves(s: &Student, g: &Grads, h: &Grads, k: usize, bias_steps: &[f32; 3]
         .zip(&h.layers)
         .zip(&s.layers);
     for (layer, (((p, gl), hl), c)) in layers.enumerate() {
+        if c.frozen_bias.is_some() {
+            continue;
+        }
         for (index, ((&w, &gw), &hw)) in p.w.iter().zip(&gl.w).zip(&hl.w).enumerate() {
             let step = -gw.signum();
             let gain = gw.abs() - 0.5 * hw;
