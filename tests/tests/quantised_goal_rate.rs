@@ -8,7 +8,8 @@
 //! quantised here exactly as `wdrq export --quant i8a16` does (4096 calibration states,
 //! calibration seed 7, so none of them is an evaluation episode), and on the fine-tuned i8a16
 //! fixture `dqn-i8a16` (`WDRQ_MODEL_I8A16`; `wdrq export --fine-tune-rounds`, `fixtures/README.md`).
-//! `dqn-i8` is fine-tuned too.
+//! `dqn-i8` is fine-tuned too. `dqn-i8a16o16` (`WDRQ_MODEL_I8A16O16`) keeps int8 hidden layers
+//! and an int16 output layer.
 //!
 //! Release only (`cargo test --release -p tests --test quantised_goal_rate -- --nocapture`,
 //! a few seconds); `WDRQ_GOAL_RATE_EPISODES` overrides the episode count.
@@ -71,6 +72,10 @@ fn quantised_goal_rates_match_float() {
         ("i8", model("WDRQ_MODEL_I8", "dqn-i8.wdrq")),
         ("i8a16", i8a16.encode().expect("encode")),
         ("i8a16-tuned", model("WDRQ_MODEL_I8A16", "dqn-i8a16.wdrq")),
+        (
+            "i8a16o16",
+            model("WDRQ_MODEL_I8A16O16", "dqn-i8a16o16.wdrq"),
+        ),
     ];
     let noise = eval_noise_cov(0.15).expect("noise");
     let mut rates = Vec::new();

@@ -17,6 +17,8 @@ use policy_core::fixed::{
 };
 use policy_core::model::{ModelError, ModelView, Quantization};
 
+use rayon::prelude::*;
+
 use crate::nn::{add_column_sums, gemm, Grads, Head, Layer, Mlp};
 
 /// One layer's fixed integer parameters: what fine-tuning does not change.
@@ -184,17 +186,21 @@ impl Student {
             if let Some(bias) = &c.frozen_bias {
                 // The int16 output layer: 16 x 16-bit products exceed f32's exact range.
                 tape.q.clear();
-                for a in tape.acts[k].chunks_exact(c.n_in) {
-                    for ((row, &b), &f) in p.w.chunks_exact(c.n_in).zip(bias).zip(&c.factor) {
-                        let acc = b + row
-                            .iter()
-                            .zip(a)
-                            .map(|(&w, &x)| f64::from(w) * f64::from(x))
-                            .sum::<f64>();
-                        tape.q
-                            .push((acc * f + 0.5).floor() as f32 * self.output_scale);
-                    }
-                }
+                tape.q.resize(rows * c.n_out, 0.0);
+                tape.q
+                    .par_chunks_mut(c.n_out)
+                    .zip(tape.acts[k].par_chunks(c.n_in))
+                    .for_each(|(q, a)| {
+                        let weights = p.w.chunks_exact(c.n_in).zip(bias).zip(&c.factor);
+                        for (qj, ((row, &b), &f)) in q.iter_mut().zip(weights) {
+                            let acc = b + row
+                                .iter()
+                                .zip(a)
+                                .map(|(&w, &x)| f64::from(w) * f64::from(x))
+                                .sum::<f64>();
+                            *qj = (acc * f + 0.5).floor() as f32 * self.output_scale;
+                        }
+                    });
                 continue;
             }
             // Biases in accumulator units.
