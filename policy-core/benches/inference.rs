@@ -72,6 +72,24 @@ fn bench(c: &mut Criterion) {
     let calib: Vec<&[f32]> = states.iter().map(|s| s.as_slice()).collect();
     let (i8_model, _) = quantize(&view, Target::Int8 { activation_bits: 8 }, &calib).expect("i8");
     let (i16_model, _) = quantize(&view, Target::Int16, &calib).expect("i16");
+    let a16_target = Target::Int8 {
+        activation_bits: 16,
+    };
+    let (a16_model, _) = quantize(&view, a16_target, &calib).expect("i8a16");
+    let a16_bytes = a16_model.encode().expect("encode");
+    let a16_view = ModelView::from_bytes(&a16_bytes).expect("valid");
+    let int8_a16 = a16_view
+        .fixed_mlp::<Int8, 8, 150, 150, 9>()
+        .expect("i8a16 net");
+    let wide_target = Target::Int8WideOutput {
+        activation_bits: 16,
+    };
+    let (wide_model, _) = quantize(&view, wide_target, &calib).expect("i8a16o16");
+    let wide_bytes = wide_model.encode().expect("encode");
+    let wide_view = ModelView::from_bytes(&wide_bytes).expect("valid");
+    let wide = wide_view
+        .wide_output_mlp::<8, 150, 150, 9>()
+        .expect("i8a16o16 net");
     let i8_bytes = i8_model.encode().expect("encode");
     let i16_bytes = i16_model.encode().expect("encode");
     let i8_view = ModelView::from_bytes(&i8_bytes).expect("valid");
@@ -100,6 +118,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) & 255;
             black_box(int8.q_values(black_box(&q16[k])))
+        })
+    });
+    group.bench_function("int8, 16-bit activations (i8a16)", |b| {
+        b.iter(|| {
+            k = (k + 1) & 255;
+            black_box(int8_a16.q_values(black_box(&q16[k])))
+        })
+    });
+    group.bench_function("int8, int16 output layer (i8a16o16)", |b| {
+        b.iter(|| {
+            k = (k + 1) & 255;
+            black_box(wide.q_values(black_box(&q16[k])))
         })
     });
     group.bench_function("int16", |b| {

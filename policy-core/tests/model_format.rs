@@ -236,6 +236,7 @@ fn an_owned_copy_of_a_file_encodes_to_the_same_bytes() {
         "placeholder-f32.wdrq",
         "placeholder-i8.wdrq",
         "placeholder-i16.wdrq",
+        "placeholder-i8a16o16.wdrq",
     ] {
         let bytes = std::fs::read(root.join(name)).unwrap();
         let view = ModelView::from_bytes(&bytes).unwrap();
@@ -243,4 +244,58 @@ fn an_owned_copy_of_a_file_encodes_to_the_same_bytes() {
         assert_eq!(&owned.body(), view.body(), "{name}");
         assert_eq!(owned.encode().unwrap(), bytes, "{name}");
     }
+}
+
+/// An int16 output layer behind int8 hidden layers: only its own accessor opens it, and its
+/// layer-2 blobs must have the int16 layout.
+#[test]
+fn wide_output_files_have_their_own_accessor_and_layout() {
+    use policy_core::fixed::{Int16, Int8};
+    use policy_core::header::Quantization;
+
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures");
+    let bytes = std::fs::read(root.join("placeholder-i8a16o16.wdrq")).unwrap();
+    let view = ModelView::from_bytes(&bytes).unwrap();
+    assert_eq!(
+        view.header().quant,
+        Quantization::Int8WideOutput {
+            activation_bits: 16
+        }
+    );
+    assert_eq!(view.header().quant.name(), "i8a16o16");
+    assert_eq!(view.body().layers[2].weights.len(), 2 * 150 * 9);
+    assert!(view.wide_output_mlp::<8, 150, 150, 9>().is_ok());
+    assert!(matches!(
+        view.fixed_mlp::<Int8, 8, 150, 150, 9>(),
+        Err(ModelError::WrongQuantization {
+            expected: "i8",
+            found: "i8a16o16"
+        })
+    ));
+    assert!(matches!(
+        view.fixed_mlp::<Int16, 8, 150, 150, 9>(),
+        Err(ModelError::WrongQuantization { expected: "i16", .. })
+    ));
+    let i8_bytes = std::fs::read(root.join("placeholder-i8a16.wdrq")).unwrap();
+    let i8_view = ModelView::from_bytes(&i8_bytes).unwrap();
+    assert!(matches!(
+        i8_view.wide_output_mlp::<8, 150, 150, 9>(),
+        Err(ModelError::WrongQuantization {
+            expected: "i8o16",
+            found: "i8a16"
+        })
+    ));
+    // An all-int8 body under a wide-output header: layer 2 is half the size it must be.
+    let mut relabelled = OwnedModel::from_view(&i8_view);
+    relabelled.header.quant = Quantization::Int8WideOutput {
+        activation_bits: 16,
+    };
+    assert!(matches!(
+        relabelled.encode(),
+        Err(ModelError::ShapeMismatch {
+            field: "layer 2 weights",
+            expected: 2700,
+            found: 1350
+        })
+    ));
 }

@@ -409,6 +409,25 @@ mod tests {
         assert_eq!(r.action_vector, ACTION_VECTORS[r.action as usize]);
     }
 
+    /// An int8 model with an int16 output layer is served through its own kernel.
+    #[test]
+    fn wide_output_model_matches_direct_inference() {
+        const WIDE: &[u8] = include_bytes!("../../fixtures/placeholder-i8a16o16.wdrq");
+        let e = engine(WIDE);
+        assert_eq!(e.quant_name(), "i8a16o16");
+        let state = [1.0, 2.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+        let r = e.evaluate(&ActionRequest::new(9, state));
+        let view = ModelView::from_bytes(WIDE).unwrap_or_else(|err| panic!("{err}"));
+        let net = view
+            .wide_output_mlp::<8, 150, 150, 9>()
+            .unwrap_or_else(|err| panic!("{err}"));
+        let out = net.q_values_portable(&state.map(to_q16));
+        let scale = view.header().scales.output;
+        assert_eq!(r.status, status::OK);
+        assert_eq!(r.q, out.q.map(|v| v as f32 * scale));
+        assert_eq!(r.action as usize, policy_action(&out.q, false));
+    }
+
     #[test]
     fn bad_requests_get_status_codes() {
         let e = engine(I8);
