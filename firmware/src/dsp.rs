@@ -18,80 +18,33 @@
 //! * **Requantisation.** `R(v; m, shift) = floor((v * m + 2^(shift-1)) / 2^shift)` is computed
 //!   as `((P >> (shift - 1)) + 1) >> 1` with `P = v * m`, and for `shift >= 17` from
 //!   `P >> 16` alone, which is what one `SMULWB` (32 x 16-bit signed multiply, top 32 bits of
-//!   the 48-bit product) gives for a multiplier below 2^15 (see [`requantize`]).
+//!   the 48-bit product) gives for a multiplier below 2^15 (see [`crate::requant`]).
 //! * **Biases** are `mantissa << exponent` (`LDRSH`, then `LSL` by the layer's exponent).
 //! * **Input quantisation** uses the same identity in `i64` instead of policy-core's `i128`
-//!   (see [`quantise_input`]).
+//!   (see [`crate::requant::quantise_input`]).
 //! * **Clamps** are counted exactly as in the portable path.
 //!
 //! The kernel is assembled for the 8-150-150-9 network; [`DspInt8::new`] goes through
 //! policy-core's validation, which rejects other shapes.
 //!
 //! `policy-i8` checks on the chip that `q_values` equals `FixedMlp::q_values_portable` on
-//! every golden state and on 512 pseudo-random states, and that [`requantize`] and
-//! [`quantise_input`]'s rule equal policy-core's on random operands.
+//! every golden state and on 512 pseudo-random states, and that the rules of
+//! [`crate::requant`] equal policy-core's on random operands.
 
 use core::arch::global_asm;
 
 use policy_core::fixed::{
     requant_bytes, requant_record, FixedError, FixedLayer, FixedMlp, FixedOutput, FixedScheme,
-    Int16, Int8, INPUT_RECORD_BYTES,
+    Int16, Int8,
 };
 
-/// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
-const FAST_SHIFT_MIN: i32 = 17;
+use crate::requant::{quantise_input, requantize, FAST_SHIFT_MIN};
 
 /// Where activation `i` is stored: bits 0 and 1 of the index swapped, so that the 32-bit
 /// words of the buffer hold `(x[4k], x[4k+2])` and `(x[4k+1], x[4k+3])`.
 #[inline(always)]
 pub const fn slot(i: usize) -> usize {
     (i & !3) | ((i & 1) << 1) | ((i >> 1) & 1)
-}
-
-/// `floor((p + 2^(shift-1)) / 2^shift)` without forming `p + 2^(shift-1)`, for
-/// `1 <= shift <= 63` and `p < i64::MAX`.
-///
-/// With `q = p >> (shift - 1)` (floor) and `p = q * 2^(shift-1) + r`, `0 <= r < 2^(shift-1)`:
-/// `(p + 2^(shift-1)) / 2^shift = (q + 1) / 2 + r / 2^shift` and `r / 2^shift < 1/2`, so the
-/// floor is `floor((q + 1) / 2) = (q + 1) >> 1`.
-#[inline(always)]
-pub fn round_shift(p: i64, shift: u8) -> i64 {
-    ((p >> (shift - 1)) + 1) >> 1
-}
-
-/// `R(v; m, shift)` of policy-core, equal to `requantize_i64(v, m, shift)` for `|v| <= 2^31`,
-/// `0 < m < 2^31`, `1 <= shift <= 62` (the ranges policy-core validates; its model format keeps
-/// `m < 2^15`).
-///
-/// For `shift >= 17`, `floor(P / 2^(shift-1)) = floor(floor(P / 2^16) / 2^(shift-17))` (floors
-/// of floors), so the result is [`round_shift`]`(P >> 16, shift - 16)`. With `m < 2^15`,
-/// `P >> 16` is exactly `SMULWB v, m`, so the assembly is `SMULWB`, `ASR #(shift - 17)`,
-/// `ADDS #1`, `ASRS #1`. `|P| < 2^62` keeps every step in range.
-#[inline(always)]
-pub fn requantize(v: i32, m: i32, shift: u8) -> i64 {
-    let p = i64::from(v) * i64::from(m);
-    if i32::from(shift) >= FAST_SHIFT_MIN {
-        round_shift(p >> 16, shift - 16)
-    } else {
-        round_shift(p, shift)
-    }
-}
-
-/// policy-core's input step `clamp(R(s - offset; m, shift), -max, max)` (computed there in
-/// `i128`) in `i64`: `|s - offset| < 2^32` and `m < 2^31` give `|P| < 2^63 - 2^32`, so
-/// [`round_shift`] applies, and the exact result always fits `i64`, so policy-core's clamp to
-/// the `i64` range never acts.
-#[inline(always)]
-pub fn quantise_one(s: i32, offset: i32, m: i32, shift: u8) -> i64 {
-    round_shift((i64::from(s) - i64::from(offset)) * i64::from(m), shift)
-}
-
-/// The assembly's out-of-line path for hidden layers whose shift is below 17 (not produced by
-/// policy-core's quantiser for hidden layers, but valid): `min(R(acc; m, shift), i32::MAX)` for
-/// `acc >= 0`; the caller clamps to the activation range and counts the clamp.
-#[no_mangle]
-extern "C" fn wdrq_requant_slow(acc: i32, m: i32, shift: u32) -> i32 {
-    requantize(acc, m, shift as u8).min(i64::from(i32::MAX)) as i32
 }
 
 // The kernels, assembled for the 8-150-150-9 network.
@@ -446,34 +399,6 @@ impl<const N: usize> Acts<N> {
     fn words(&self) -> *const u32 {
         self.0.as_ptr().cast()
     }
-}
-
-#[inline(always)]
-fn le_i32(b: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
-
-/// Quantises a Q16.16 state like `FixedMlp::quantise_input` (same records, same clamps).
-pub fn quantise_input(
-    records: &[u8],
-    state_q16: &[i32; 8],
-    act_max: i32,
-    clamps: &mut u32,
-) -> [i16; 8] {
-    let max = i64::from(act_max);
-    core::array::from_fn(|i| {
-        let rec = &records[i * INPUT_RECORD_BYTES..(i + 1) * INPUT_RECORD_BYTES];
-        let v = quantise_one(state_q16[i], le_i32(rec, 0), le_i32(rec, 4), rec[8]);
-        if v > max {
-            *clamps = clamps.saturating_add(1);
-            max as i16
-        } else if v < -max {
-            *clamps = clamps.saturating_add(1);
-            -max as i16
-        } else {
-            v as i16
-        }
-    })
 }
 
 /// The paper's 8-150-150-9 int8 network run by the DSP kernel, with policy-core's validated

@@ -19,7 +19,9 @@
 
 use core::arch::global_asm;
 
-use policy_core::fixed::{requant_record, requantize_i128, requantize_i64, FixedScheme, Int16};
+use policy_core::fixed::{requant_record, FixedScheme, Int16};
+
+use crate::requant::requantize_wide;
 
 // AAPCS: `wdrq_dot16_r3_i150(w, x, bias, acc)` stores to the three i64 at `acc` (8-byte
 // aligned) the `i64` biases at `bias` (any alignment) plus rows w[0..3) (150 int16 weights
@@ -85,17 +87,6 @@ wdrq_dot16_r3_i150:
 
 extern "C" {
     fn wdrq_dot16_r3_i150(w: *const u8, x: *const u32, bias: *const u8, acc: *mut i64);
-}
-
-/// policy-core's rounding rule for an `i64` accumulator: the `i64` product where it is exact.
-#[inline(always)]
-pub fn requantize_wide(acc: i64, m: i32, shift: u8) -> i64 {
-    // |acc| < 2^47 and 0 < m < 2^15 keep |acc * m| + 2^(shift-1) below 2^63 for shift <= 62.
-    if acc.unsigned_abs() < 1 << 47 && (0..1 << 15).contains(&m) {
-        requantize_i64(acc, m, shift)
-    } else {
-        requantize_i128(acc, m, shift)
-    }
 }
 
 /// The nine Q-values of an int16 output layer (`weights`, `bias`, `requant` blobs of a

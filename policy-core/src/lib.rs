@@ -13,6 +13,7 @@ pub mod actions;
 mod dot_x86;
 pub mod dynamics;
 pub mod fixed;
+mod fixed_error;
 pub mod header;
 pub mod hull;
 pub mod mlp;

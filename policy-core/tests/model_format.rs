@@ -274,7 +274,10 @@ fn wide_output_files_have_their_own_accessor_and_layout() {
     ));
     assert!(matches!(
         view.fixed_mlp::<Int16, 8, 150, 150, 9>(),
-        Err(ModelError::WrongQuantization { expected: "i16", .. })
+        Err(ModelError::WrongQuantization {
+            expected: "i16",
+            ..
+        })
     ));
     let i8_bytes = std::fs::read(root.join("placeholder-i8a16.wdrq")).unwrap();
     let i8_view = ModelView::from_bytes(&i8_bytes).unwrap();
