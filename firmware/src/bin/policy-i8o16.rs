@@ -5,7 +5,8 @@
 //! for bit.
 //!
 //! On DSP cores the image also checks, on the chip, that the DSP kernels equal the portable
-//! path on every golden state and on 512 pseudo-random states (exit status 3 otherwise).
+//! path on every golden state and on 512 pseudo-random states, and that the output layer's
+//! requantisation equals policy-core's on 100000 random operands (exit status 3 otherwise).
 #![no_std]
 #![no_main]
 
@@ -59,6 +60,27 @@ fn main() -> ! {
         });
         metric("selfcheck_dsp_identical", same);
         metric("selfcheck_dsp_total", total);
+        // The output layer's i64 requantisation (with its i128 fallback) against policy-core's
+        // i128 rule, over accumulators of every magnitude.
+        let mut rng = board::XorShift(0x0bad_5eed);
+        let mut rq_same = 0;
+        const RQ: u32 = 100_000;
+        for n in 0..RQ {
+            let wide = (u64::from(rng.next_u32()) << 32 | u64::from(rng.next_u32())) as i64;
+            let acc = match n {
+                0 => i64::MIN,
+                1 => i64::MAX,
+                _ => wide >> (rng.next_u32() % 64),
+            };
+            let m = (rng.next_u32() % 32767 + 1) as i32;
+            let shift = 1 + (n % 62) as u8;
+            let fast = wdrq_firmware::requant::requantize_wide(acc, m, shift);
+            if fast == policy_core::fixed::requantize_i128(acc, m, shift) {
+                rq_same += 1;
+            }
+        }
+        metric("selfcheck_requant_wide_identical", rq_same);
+        metric("selfcheck_requant_wide_total", RQ);
         let dsp = counter.over(REPS, &golden::Q16, |s| {
             core::hint::black_box(model.net.q_values(s));
         });
@@ -70,7 +92,7 @@ fn main() -> ! {
         board::report_stacks(&paint, || {
             core::hint::black_box(model.net.q_values(core::hint::black_box(&golden::Q16[0])))
         });
-        board::exit(if same == total {
+        board::exit(if same == total && rq_same == RQ {
             status::OK
         } else {
             status::SELF_CHECK_FAILED
