@@ -14,8 +14,8 @@ pub fn steps() -> Vec<Step> {
     vec![
         Step {
             name: "ensure-tools",
-            about: "install missing rustup targets/components and qemu-system-arm",
-            run: |_| tools::ensure_all(),
+            about: "install missing rustup targets/components and qemu-system-arm; report free disk",
+            run: |ctx| tools::ensure_all(&ctx.root),
         },
         Step {
             name: "fmt",

@@ -13,8 +13,14 @@ pub const TARGETS: [&str; 3] = [
     "thumbv7m-none-eabi",
 ];
 
-/// Installs whatever is missing of [`TARGETS`], rustfmt, clippy and `qemu-system-arm`.
-pub fn ensure_all() -> StepResult {
+/// Free space a clean `cargo xtask ci` needs, with margin: one wrote 2.8 GB on 2026-12-14
+/// (2.3 GB in `target/`, 0.5 GB in `firmware/target/`).
+pub const DISK_NEEDED_BYTES: u64 = 4 << 30;
+
+/// Installs whatever is missing of [`TARGETS`], rustfmt, clippy and `qemu-system-arm`, and
+/// reports the free disk space under `root`.
+pub fn ensure_all(root: &Path) -> StepResult {
+    report_disk(root);
     ensure_targets()?;
     ensure_component("rustfmt", "fmt")?;
     ensure_component("clippy", "clippy")?;
@@ -46,6 +52,36 @@ pub fn ensure_targets() -> StepResult {
     let mut args = vec!["target", "add"];
     args.extend(missing);
     steps::run(Path::new("."), "rustup", &args)
+}
+
+/// Prints the free space where the build goes, with a warning below [`DISK_NEEDED_BYTES`]: a
+/// CI run once failed half-way with "No space left on device". Never fails the step (`df` may
+/// be missing, and the need is an estimate).
+fn report_disk(root: &Path) {
+    let text = Command::new("df")
+        .arg("-Pk")
+        .arg(root)
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).into_owned());
+    let gib = |b: u64| b as f64 / f64::from(1u32 << 30);
+    match text.as_deref().and_then(df_available_bytes) {
+        Some(free) if free < DISK_NEEDED_BYTES => println!(
+            "disk: WARNING: {:.1} GiB free under {}, a clean run needs about {:.1} GiB",
+            gib(free),
+            root.display(),
+            gib(DISK_NEEDED_BYTES)
+        ),
+        Some(free) => println!("disk: {:.1} GiB free under {}", gib(free), root.display()),
+        None => println!("disk: free space unknown (`df -Pk` gave nothing readable)"),
+    }
+}
+
+/// Available bytes from `df -Pk` output: the data line's fourth column, in KiB.
+pub fn df_available_bytes(text: &str) -> Option<u64> {
+    let line = text.lines().nth(1)?;
+    let kib: u64 = line.split_whitespace().nth(3)?.parse().ok()?;
+    kib.checked_mul(1024)
 }
 
 /// Returns the entries of `wanted` that do not appear as a line of `installed`.
@@ -165,6 +201,16 @@ mod tests {
         );
         assert!(missing_targets(&TARGETS.join("\n"), &TARGETS).is_empty());
         assert_eq!(missing_targets("", &TARGETS), TARGETS.to_vec());
+    }
+
+    #[test]
+    fn df_output_is_read() {
+        let text = "Filesystem     1024-blocks      Used Available Capacity Mounted on\n\
+                    /dev/vda         263174212  89000000 5872025      94% /\n";
+        assert_eq!(df_available_bytes(text), Some(5_872_025 * 1024));
+        assert_eq!(df_available_bytes("Filesystem\n"), None);
+        assert_eq!(df_available_bytes(""), None);
+        assert_eq!(df_available_bytes("h\n/dev/x 1 2 lots 3% /\n"), None);
     }
 
     #[test]
