@@ -40,6 +40,9 @@ pub enum QuantChoice {
     I16,
     /// int8 weights (an `f32` file is quantised at load time).
     I8,
+    /// int8 hidden layers, int16 output layer, 16-bit activations (an `f32` file is quantised
+    /// at load time): the int8 format that keeps the float policy's actions best.
+    I8a16o16,
 }
 
 impl std::str::FromStr for QuantChoice {
@@ -51,8 +54,9 @@ impl std::str::FromStr for QuantChoice {
             "f32" => Ok(Self::F32),
             "i16" => Ok(Self::I16),
             "i8" => Ok(Self::I8),
+            "i8a16o16" => Ok(Self::I8a16o16),
             other => Err(format!(
-                "unknown quantisation {other:?} (use f32, i16 or i8)"
+                "unknown quantisation {other:?} (use file, f32, i16, i8 or i8a16o16)"
             )),
         }
     }
@@ -65,6 +69,7 @@ impl fmt::Display for QuantChoice {
             Self::F32 => "f32",
             Self::I16 => "i16",
             Self::I8 => "i8",
+            Self::I8a16o16 => "i8a16o16",
         })
     }
 }
@@ -135,9 +140,18 @@ pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError
         (_, QuantChoice::File)
         | (Quantization::F32, QuantChoice::F32)
         | (Quantization::Int16, QuantChoice::I16)
-        | (Quantization::Int8 { .. }, QuantChoice::I8) => None,
+        | (Quantization::Int8 { .. }, QuantChoice::I8)
+        | (
+            Quantization::Int8WideOutput {
+                activation_bits: 16,
+            },
+            QuantChoice::I8a16o16,
+        ) => None,
         (Quantization::F32, QuantChoice::I16) => Some(Target::Int16),
         (Quantization::F32, QuantChoice::I8) => Some(Target::Int8 { activation_bits: 8 }),
+        (Quantization::F32, QuantChoice::I8a16o16) => Some(Target::Int8WideOutput {
+            activation_bits: 16,
+        }),
         (file, requested) => {
             return Err(LoadError::QuantMismatch {
                 file: file.name(),
@@ -500,6 +514,14 @@ mod tests {
             Err(LoadError::Model(_))
         ));
         assert_eq!("i16".parse(), Ok(QuantChoice::I16));
+        let wide = prepare(F32.to_vec(), QuantChoice::I8a16o16);
+        let wide = wide.as_deref().map(Engine::new);
+        assert!(matches!(
+            wide.as_ref().map(|e| e.as_ref().map(|e| e.quant_name())),
+            Ok(Ok("i8a16o16"))
+        ));
+        assert_eq!("i8a16o16".parse(), Ok(QuantChoice::I8a16o16));
+        assert_eq!(QuantChoice::I8a16o16.to_string(), "i8a16o16");
         assert!("i4".parse::<QuantChoice>().is_err());
     }
 }

@@ -36,7 +36,8 @@ enum Command {
         /// Request-response service name.
         #[arg(long, default_value = DEFAULT_SERVICE)]
         service: String,
-        /// Kernel: f32, i16 or i8 (an f32 file is quantised at load); default: the file's own.
+        /// Kernel: f32, i16, i8 or i8a16o16 (an f32 file is quantised at load); default: the
+        /// file's own.
         #[arg(long, default_value = "file")]
         quant: QuantChoice,
         /// Idle strategy: spin, yield, hybrid (spin, then block) or event (always block).
