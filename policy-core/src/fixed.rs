@@ -513,6 +513,44 @@ impl<
     }
 }
 
+/// A validated network with int8 hidden layers, whichever output layer it has: what a caller
+/// that serves any int8 file holds (`ModelView::int8_network`).
+#[derive(Debug, Clone, Copy)]
+pub enum Int8Network<'a, const I: usize, const H1: usize, const H2: usize, const O: usize> {
+    /// Every layer int8 (`Quantization::Int8`).
+    Int8(FixedMlp<'a, Int8, I, H1, H2, O>),
+    /// An int16 output layer (`Quantization::Int8WideOutput`).
+    WideOutput(FixedMlp<'a, Int8, I, H1, H2, O, Int16>),
+}
+
+impl<const I: usize, const H1: usize, const H2: usize, const O: usize>
+    Int8Network<'_, I, H1, H2, O>
+{
+    /// [`FixedMlp::q_values`] of the network.
+    pub fn q_values(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
+        match self {
+            Self::Int8(net) => net.q_values(state_q16),
+            Self::WideOutput(net) => net.q_values(state_q16),
+        }
+    }
+
+    /// [`FixedMlp::q_values_portable`] of the network.
+    pub fn q_values_portable(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
+        match self {
+            Self::Int8(net) => net.q_values_portable(state_q16),
+            Self::WideOutput(net) => net.q_values_portable(state_q16),
+        }
+    }
+
+    /// [`FixedMlp::quantise_input`] of the network.
+    pub fn quantise_input(&self, state_q16: &[i32; I], clamps: &mut u32) -> [i16; I] {
+        match self {
+            Self::Int8(net) => net.quantise_input(state_q16, clamps),
+            Self::WideOutput(net) => net.quantise_input(state_q16, clamps),
+        }
+    }
+}
+
 /// `clamp_count(requantize_i128(v, m, shift), 0, max, clamps)` for `v >= 0`, `max >= 0` and a
 /// validated record (`m > 0`, `shift` in `1..=62`), with one 64 x 64 -> 128-bit multiply and a
 /// shift below 64: for `p = v * m >= 0`, `(p + 2^(s-1)) >> s == ((p >> (s-1)) + 1) >> 1`.

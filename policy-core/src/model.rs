@@ -21,7 +21,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::fixed::{
-    requant_bytes, FixedError, FixedLayer, FixedMlp, FixedScheme, Int16, Int8, INPUT_RECORD_BYTES,
+    requant_bytes, FixedError, FixedLayer, FixedMlp, FixedScheme, Int16, Int8, Int8Network,
+    INPUT_RECORD_BYTES,
 };
 use crate::mlp::{F32Layer, F32Mlp, ShapeError};
 
@@ -429,6 +430,19 @@ impl<'a> ModelView<'a> {
             _ => 0,
         };
         self.integer_mlp(bits, "i8o16")
+    }
+
+    /// The int8 network, all-int8 or with an int16 output layer, if the file holds one of
+    /// exactly this shape.
+    pub fn int8_network<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        &self,
+    ) -> Result<Int8Network<'a, I, H1, H2, O>, ModelError> {
+        match self.body.header.quant {
+            Quantization::Int8WideOutput { .. } => {
+                Ok(Int8Network::WideOutput(self.wide_output_mlp()?))
+            }
+            _ => Ok(Int8Network::Int8(self.fixed_mlp()?)),
+        }
     }
 
     /// Shape check and `FixedMlp::new` over the blobs; `bits == 0` means the scheme is wrong.

@@ -264,7 +264,16 @@ fn wide_output_files_have_their_own_accessor_and_layout() {
     );
     assert_eq!(view.header().quant.name(), "i8a16o16");
     assert_eq!(view.body().layers[2].weights.len(), 2 * 150 * 9);
-    assert!(view.wide_output_mlp::<8, 150, 150, 9>().is_ok());
+    let wide = view.wide_output_mlp::<8, 150, 150, 9>().unwrap();
+    // The either-output accessor picks the same network.
+    let any = view.int8_network::<8, 150, 150, 9>().unwrap();
+    assert!(matches!(
+        any,
+        policy_core::fixed::Int8Network::WideOutput(_)
+    ));
+    let s = [1 << 16, -2 << 16, 6 << 16, 5 << 16, -3 << 16, 0, 3 << 16, 0];
+    assert_eq!(any.q_values(&s), wide.q_values(&s));
+    assert_eq!(any.q_values_portable(&s), wide.q_values_portable(&s));
     assert!(matches!(
         view.fixed_mlp::<Int8, 8, 150, 150, 9>(),
         Err(ModelError::WrongQuantization {
@@ -281,6 +290,10 @@ fn wide_output_files_have_their_own_accessor_and_layout() {
     ));
     let i8_bytes = std::fs::read(root.join("placeholder-i8a16.wdrq")).unwrap();
     let i8_view = ModelView::from_bytes(&i8_bytes).unwrap();
+    assert!(matches!(
+        i8_view.int8_network::<8, 150, 150, 9>(),
+        Ok(policy_core::fixed::Int8Network::Int8(_))
+    ));
     assert!(matches!(
         i8_view.wide_output_mlp::<8, 150, 150, 9>(),
         Err(ModelError::WrongQuantization {

@@ -13,7 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::{policy_action, ACTION_VECTORS, NULL_ACTION};
-use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8};
+use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8Network};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelError, ModelView, Quantization};
 use policy_core::quantize::{quantize, Target};
@@ -202,9 +202,8 @@ fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
 
 enum Kernel<'a> {
     F32(PaperF32<'a>),
-    I8(PaperFixed<'a, Int8>),
+    I8(Int8Network<'a, 8, 150, 150, 9>),
     I16(PaperFixed<'a, Int16>),
-    I8WideOutput(FixedMlp<'a, Int8, 8, 150, 150, 9, Int16>),
 }
 
 /// A ready-to-serve model borrowing its weights from the model bytes.
@@ -233,9 +232,8 @@ impl<'a> Engine<'a> {
         let kernel = match header.quant {
             Quantization::F32 => Kernel::F32(view.f32_mlp().map_err(LoadError::Model)?),
             Quantization::Int16 => Kernel::I16(view.fixed_mlp().map_err(LoadError::Model)?),
-            Quantization::Int8 { .. } => Kernel::I8(view.fixed_mlp().map_err(LoadError::Model)?),
-            Quantization::Int8WideOutput { .. } => {
-                Kernel::I8WideOutput(view.wide_output_mlp().map_err(LoadError::Model)?)
+            Quantization::Int8 { .. } | Quantization::Int8WideOutput { .. } => {
+                Kernel::I8(view.int8_network().map_err(LoadError::Model)?)
             }
             other => {
                 return Err(LoadError::QuantMismatch {
@@ -331,7 +329,6 @@ impl<'a> Engine<'a> {
             }
             Kernel::I8(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
             Kernel::I16(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
-            Kernel::I8WideOutput(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
         };
         let action = action.min(NULL_ACTION);
         ActionResponse {

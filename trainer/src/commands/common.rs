@@ -4,7 +4,7 @@ use std::path::Path;
 
 use policy_core::actions::policy_action;
 use policy_core::dynamics::Dynamics;
-use policy_core::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8};
+use policy_core::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8Network};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
 use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, QuantReport, Target};
@@ -161,10 +161,8 @@ pub enum QNetwork<'a> {
     F32(F32Mlp<'a, 8, 150, 150, 9>),
     /// int16 network and its output unit.
     I16(FixedMlp<'a, Int16, 8, 150, 150, 9>, f32),
-    /// int8 network and its output unit.
-    I8(FixedMlp<'a, Int8, 8, 150, 150, 9>, f32),
-    /// int8 network with an int16 output layer, and its output unit.
-    I8WideOutput(FixedMlp<'a, Int8, 8, 150, 150, 9, Int16>, f32),
+    /// int8 network (all-int8 or with an int16 output layer) and its output unit.
+    I8(Int8Network<'a, 8, 150, 150, 9>, f32),
 }
 
 impl<'a> QNetwork<'a> {
@@ -182,14 +180,8 @@ impl<'a> QNetwork<'a> {
                     .map_err(|e| e.to_string())?,
                 scale,
             )),
-            Quantization::Int8 { .. } => Ok(Self::I8(
-                view.fixed_mlp::<Int8, 8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?,
-                scale,
-            )),
-            Quantization::Int8WideOutput { .. } => Ok(Self::I8WideOutput(
-                view.wide_output_mlp::<8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?,
+            Quantization::Int8 { .. } | Quantization::Int8WideOutput { .. } => Ok(Self::I8(
+                view.int8_network().map_err(|e| e.to_string())?,
                 scale,
             )),
             other => Err(format!("unsupported weight format {}", other.name())),
@@ -203,7 +195,6 @@ impl<'a> QNetwork<'a> {
             Self::F32(_) => None,
             Self::I16(net, scale) => Some((net.q_values(&q), *scale)),
             Self::I8(net, scale) => Some((net.q_values(&q), *scale)),
-            Self::I8WideOutput(net, scale) => Some((net.q_values(&q), *scale)),
         }
     }
 
@@ -215,7 +206,6 @@ impl<'a> QNetwork<'a> {
             Self::F32(net) => net.q_values(s),
             Self::I16(net, scale) => scaled(net.q_values(&q), *scale),
             Self::I8(net, scale) => scaled(net.q_values(&q), *scale),
-            Self::I8WideOutput(net, scale) => scaled(net.q_values(&q), *scale),
         }
     }
 

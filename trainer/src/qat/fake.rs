@@ -13,7 +13,7 @@
 //! left as it is: one step of a 16-bit weight is too small to be worth a move.
 
 use policy_core::fixed::{
-    int8_bias_exponent, requant_record, to_q16, FixedMlp, FixedScheme, Int16, Int8,
+    int8_bias_exponent, requant_record, to_q16, FixedScheme, Int16, Int8, Int8Network,
 };
 use policy_core::model::{ModelError, ModelView, Quantization};
 
@@ -67,8 +67,8 @@ pub(super) struct Tape {
 
 /// The integer input activations of `states` (`n x 8`, as `f32`), exactly as `net` quantises
 /// them: the simulation's first-layer input.
-pub(super) fn integer_inputs<SO: FixedScheme>(
-    net: &FixedMlp<'_, Int8, 8, 150, 150, 9, SO>,
+pub(super) fn integer_inputs(
+    net: &Int8Network<'_, 8, 150, 150, 9>,
     states: &[[f32; 8]],
 ) -> Vec<f32> {
     states
@@ -400,10 +400,7 @@ mod tests {
             let net = crate::commands::common::QNetwork::load(&bytes).expect("int8");
             let student = Student::from_view(&view).expect("student");
             let s = states(512);
-            let x = match view.wide_output_mlp::<8, 150, 150, 9>() {
-                Ok(wide) => integer_inputs(&wide, &s),
-                Err(_) => integer_inputs(&view.fixed_mlp::<Int8, 8, 150, 150, 9>().unwrap(), &s),
-            };
+            let x = integer_inputs(&view.int8_network().expect("int8"), &s);
             let mut tape = Tape::default();
             student.forward(&x, s.len(), &mut tape);
             // Exact while every sum stays below 2^24 in f32 (it does for these fixtures; a
@@ -427,7 +424,7 @@ mod tests {
         let bytes = fixture("placeholder-i8.wdrq");
         let view = ModelView::from_bytes(&bytes).expect("model");
         let student = Student::from_view(&view).expect("student");
-        let net = view.fixed_mlp::<Int8, 8, 150, 150, 9>().expect("int8");
+        let net = view.int8_network().expect("int8");
         let s = states(256);
         let x = integer_inputs(&net, &s);
         let mut tape = Tape::default();

@@ -27,8 +27,8 @@
 mod fake;
 
 use policy_core::actions::{policy_action, MOVE_ACTIONS};
-use policy_core::fixed::{to_q16, FixedMlp, FixedScheme, Int8};
-use policy_core::model::{ModelError, ModelView, OwnedModel, Quantization};
+use policy_core::fixed::{to_q16, FixedScheme, Int8};
+use policy_core::model::{ModelError, ModelView, OwnedModel};
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use std::fmt;
@@ -150,20 +150,7 @@ fn data(
     let f = teacher
         .f32_mlp::<8, 150, 150, 9>()
         .map_err(QatError::Teacher)?;
-    let x = match student.header().quant {
-        Quantization::Int8WideOutput { .. } => integer_inputs(
-            &student
-                .wide_output_mlp::<8, 150, 150, 9>()
-                .map_err(QatError::Student)?,
-            states,
-        ),
-        _ => integer_inputs(
-            &student
-                .fixed_mlp::<Int8, 8, 150, 150, 9>()
-                .map_err(QatError::Student)?,
-            states,
-        ),
-    };
+    let x = integer_inputs(&student.int8_network().map_err(QatError::Student)?, states);
     let t: Vec<f32> = states
         .par_iter()
         .flat_map_iter(|st| f.q_values(st))
@@ -178,26 +165,10 @@ fn data(
 /// Scores `bytes` (an int8 model) with the real integer inference.
 fn score(bytes: &[u8], d: &Data) -> Result<Agreement, QatError> {
     let view = ModelView::from_bytes(bytes).map_err(QatError::Encode)?;
+    let net = view
+        .int8_network::<8, 150, 150, 9>()
+        .map_err(QatError::Encode)?;
     let scale = view.header().scales.output;
-    match view.header().quant {
-        Quantization::Int8WideOutput { .. } => Ok(score_net(
-            &view.wide_output_mlp().map_err(QatError::Encode)?,
-            scale,
-            d,
-        )),
-        _ => Ok(score_net(
-            &view.fixed_mlp().map_err(QatError::Encode)?,
-            scale,
-            d,
-        )),
-    }
-}
-
-fn score_net<SO: FixedScheme + Sync>(
-    net: &FixedMlp<'_, Int8, 8, 150, 150, 9, SO>,
-    scale: f32,
-    d: &Data,
-) -> Agreement {
     let per_state: Vec<(bool, f64, f64)> = d
         .raw
         .par_iter()
@@ -212,11 +183,11 @@ fn score_net<SO: FixedScheme + Sync>(
     // Summed in order, so the score (and the checkpoint choice) is the same on every run.
     let n = per_state.len().max(1) as f64;
     let agree = per_state.iter().filter(|p| p.0).count() as f64;
-    Agreement {
+    Ok(Agreement {
         agreement: agree / n,
         mean_regret: per_state.iter().map(|p| p.1).sum::<f64>() / n,
         mean_abs_dq: per_state.iter().map(|p| p.2).sum::<f64>() / n,
-    }
+    })
 }
 
 /// `student` with the integers of `s` in place of its weights and bias mantissas.
