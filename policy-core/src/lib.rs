@@ -20,6 +20,7 @@ pub mod mlp;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod mlp_x86;
 pub mod model;
+mod model_error;
 #[cfg(feature = "alloc")]
 pub mod quantize;
 pub mod radius;

@@ -1,0 +1,137 @@
+//! Why bytes are not a usable model ([`crate::model::ModelView::from_bytes`] and the writers).
+
+use crate::fixed::FixedError;
+use crate::mlp::ShapeError;
+use crate::model::FORMAT_VERSION;
+
+/// Why bytes are not a usable model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// An integer model in a format version whose integer layout this build no longer reads.
+    ObsoleteIntegerLayout {
+        /// The version in the file.
+        found: u16,
+    },
+    /// The input ends before the envelope says it should.
+    Truncated {
+        /// Bytes the envelope needs.
+        needed: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The first four bytes are not `WDRQ`.
+    BadMagic,
+    /// A format version this build cannot read.
+    UnsupportedVersion {
+        /// The version in the file.
+        found: u16,
+    },
+    /// Bytes follow the checksum.
+    TrailingBytes {
+        /// How many.
+        extra: usize,
+    },
+    /// The payload does not match its CRC-32 (a flipped bit or a damaged copy).
+    ChecksumMismatch {
+        /// CRC stored in the file.
+        stored: u32,
+        /// CRC of the payload as read.
+        computed: u32,
+    },
+    /// The checksum matched but the payload is not a valid postcard model body.
+    Malformed,
+    /// A dimension differs from what the file or the caller requires.
+    ShapeMismatch {
+        /// Which dimension or blob.
+        field: &'static str,
+        /// Required value.
+        expected: usize,
+        /// Value found.
+        found: usize,
+    },
+    /// The weights are in another format than the one requested.
+    WrongQuantization {
+        /// Scheme requested.
+        expected: &'static str,
+        /// Scheme in the file.
+        found: &'static str,
+    },
+    /// A normalisation value is NaN, infinite, or a zero scale.
+    InvalidNormalisation {
+        /// Input index.
+        input: usize,
+    },
+    /// A float layer is invalid.
+    Float(ShapeError),
+    /// An integer layer is invalid.
+    Fixed(FixedError),
+    /// The output buffer is too small or the body could not be encoded.
+    Encode {
+        /// Bytes the encoding needs, when known.
+        needed: usize,
+    },
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Truncated { needed, found } => {
+                write!(f, "model file truncated: needs {needed} bytes, has {found}")
+            }
+            Self::BadMagic => write!(f, "not a wdrq model file (bad magic number)"),
+            Self::ObsoleteIntegerLayout { found } => write!(
+                f,
+                "integer model in format version {found}, whose requantisation layout this build \
+                 no longer reads (it reads {FORMAT_VERSION}); re-export it from its f32 model \
+                 with `wdrq export`"
+            ),
+            Self::UnsupportedVersion { found } => write!(
+                f,
+                "model format version {found} is not supported (this build reads {FORMAT_VERSION})"
+            ),
+            Self::TrailingBytes { extra } => write!(f, "{extra} unexpected bytes after the checksum"),
+            Self::ChecksumMismatch { stored, computed } => write!(
+                f,
+                "checksum mismatch: stored {stored:#010x}, computed {computed:#010x} (file is damaged)"
+            ),
+            Self::Malformed => write!(f, "payload is not a valid model body"),
+            Self::ShapeMismatch {
+                field,
+                expected,
+                found,
+            } => write!(f, "{field}: expected {expected}, found {found}"),
+            Self::WrongQuantization { expected, found } => {
+                write!(f, "model holds {found} weights, {expected} requested")
+            }
+            Self::InvalidNormalisation { input } => {
+                write!(f, "input normalisation of input {input} is not finite or has zero scale")
+            }
+            Self::Float(e) => write!(f, "float layers: {e}"),
+            Self::Fixed(e) => write!(f, "integer layers: {e}"),
+            Self::Encode { needed } => write!(f, "cannot encode model ({needed} bytes needed)"),
+        }
+    }
+}
+
+impl core::error::Error for ModelError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Float(e) => Some(e),
+            Self::Fixed(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ShapeError> for ModelError {
+    fn from(e: ShapeError) -> Self {
+        Self::Float(e)
+    }
+}
+
+impl From<FixedError> for ModelError {
+    fn from(e: FixedError) -> Self {
+        Self::Fixed(e)
+    }
+}
