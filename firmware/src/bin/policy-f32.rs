@@ -10,17 +10,14 @@
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hprintln;
 use policy_core::actions::policy_action;
-use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
+use wdrq_firmware::board::{self, metric};
 use wdrq_firmware::report::Floats;
-use wdrq_firmware::{golden, load, models, status, ARCH};
+use wdrq_firmware::{golden, load, models, run, status};
 
 /// The f32 model, in flash (`.rodata`).
 #[no_mangle]
 static WDRQ_MODEL_F32: [u8; models::F32_LEN] =
     *include_bytes!(concat!(env!("OUT_DIR"), "/model-f32.wdrq"));
-
-/// Repetitions per state when counting instructions.
-const REPS: u32 = 16;
 
 /// policy-core's network itself on targets without the FPU kernel (soft float; not run).
 #[cfg(not(wdrq_fpu))]
@@ -37,23 +34,12 @@ impl Portable for load::F32Net {
 
 #[entry]
 fn main() -> ! {
-    let paint = StackPaint::paint();
-    let cp = cortex_m::Peripherals::take().unwrap();
-    let counter = InsnCounter::new(cp.SYST);
-    metric("insn_per_tick_x1000", counter.milli_insns_per_tick());
+    let (paint, counter) = run::start();
     #[cfg(wdrq_fpu)]
-    let (model, load_stack) = board::stack_probe(|| load::fast_f32_model(&WDRQ_MODEL_F32));
+    let model = run::load_or_reject(|| load::fast_f32_model(&WDRQ_MODEL_F32));
     #[cfg(not(wdrq_fpu))]
-    let (model, load_stack) = board::stack_probe(|| load::f32_model(&WDRQ_MODEL_F32));
-    let model = model.unwrap_or_else(|e| load::reject(e));
-    metric("stack_model_load", load_stack);
-    hprintln!(
-        "wdrq policy-f32 model={:08x} quant={} arch={} states={}",
-        model.id,
-        model.quant,
-        ARCH,
-        golden::COUNT
-    );
+    let model = run::load_or_reject(|| load::f32_model(&WDRQ_MODEL_F32));
+    run::print_header("policy-f32", &model);
     let states: [[f32; 8]; golden::COUNT] =
         core::array::from_fn(|k| golden::F32_BITS[k].map(f32::from_bits));
     let mut ok = true;
@@ -97,14 +83,10 @@ fn main() -> ! {
     metric("selfcheck_f32_random_identical", same);
     metric("selfcheck_f32_random_total", RANDOM);
     ok &= same == RANDOM;
-    let spread = counter.over(REPS, &states, |s| {
-        core::hint::black_box(model.net.q_values(s));
+    run::count(&counter, "insns", &states, |s| model.net.q_values(s));
+    run::count(&counter, "insns_portable", &states, |s| {
+        model.net.portable().q_values_portable(s)
     });
-    report_spread("insns", spread);
-    let portable = counter.over(REPS, &states, |s| {
-        core::hint::black_box(model.net.portable().q_values_portable(s));
-    });
-    report_spread("insns_portable", portable);
     board::report_stacks(&paint, || {
         core::hint::black_box(model.net.q_values(core::hint::black_box(&states[0])))
     });

@@ -11,12 +11,17 @@
 #![no_main]
 
 use cortex_m_rt::entry;
+#[cfg(wdrq_dsp)]
 use cortex_m_semihosting::hprintln;
 #[cfg(not(wdrq_dsp))]
 use policy_core::fixed::Int8;
-use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
+#[cfg(wdrq_dsp)]
+use wdrq_firmware::board::{self, metric};
+#[cfg(wdrq_dsp)]
 use wdrq_firmware::report::print_fixed;
-use wdrq_firmware::{golden, load, models, status, ARCH};
+#[cfg(wdrq_dsp)]
+use wdrq_firmware::{golden, status};
+use wdrq_firmware::{load, models, run};
 
 /// The int8 model, in flash (`.rodata`).
 #[no_mangle]
@@ -30,30 +35,14 @@ static WDRQ_MODEL_I8: [u8; models::I8_LEN] =
 static WDRQ_MODEL_I8A16: [u8; models::I8A16_LEN] =
     *include_bytes!(concat!(env!("OUT_DIR"), "/model-i8a16.wdrq"));
 
-/// Repetitions per state when counting instructions.
-const REPS: u32 = 16;
-
 #[entry]
 fn main() -> ! {
-    let paint = StackPaint::paint();
-    let cp = cortex_m::Peripherals::take().unwrap();
-    let counter = InsnCounter::new(cp.SYST);
-    metric("insn_per_tick_x1000", counter.milli_insns_per_tick());
-
+    let (paint, counter) = run::start();
     #[cfg(wdrq_dsp)]
-    let (model, load_stack) = board::stack_probe(|| load::dsp_int8_model(&WDRQ_MODEL_I8));
+    let model = run::load_or_reject(|| load::dsp_int8_model(&WDRQ_MODEL_I8));
     #[cfg(not(wdrq_dsp))]
-    let (model, load_stack) = board::stack_probe(|| load::int_model::<Int8>(&WDRQ_MODEL_I8));
-    let model = model.unwrap_or_else(|e| load::reject(e));
-    metric("stack_model_load", load_stack);
-
-    hprintln!(
-        "wdrq policy-i8 model={:08x} quant={} arch={} states={}",
-        model.id,
-        model.quant,
-        ARCH,
-        golden::COUNT
-    );
+    let model = run::load_or_reject(|| load::int_model::<Int8>(&WDRQ_MODEL_I8));
+    run::print_header("policy-i8", &model);
 
     #[cfg(wdrq_dsp)]
     {
@@ -148,20 +137,14 @@ fn main() -> ! {
         metric("selfcheck_input_total", RQ);
         ok &= same == RANDOM && rq_same == RQ && in_same == RQ;
 
-        let dsp = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.q_values(s));
-        });
-        report_spread("insns", dsp);
+        run::count(&counter, "insns", &golden::Q16, |s| model.net.q_values(s));
         // The 16-bit-activation path (int8 weights), for users who flash an i8a16 model.
-        let dsp_a16 = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(wide.net.q_values(s));
+        run::count(&counter, "insns_a16", &golden::Q16, |s| {
+            wide.net.q_values(s)
         });
-        report_spread("insns_a16", dsp_a16);
-
-        let portable = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.portable().q_values_portable(s));
+        run::count(&counter, "insns_portable", &golden::Q16, |s| {
+            model.net.portable().q_values_portable(s)
         });
-        report_spread("insns_portable", portable);
         board::report_stacks(&paint, || {
             core::hint::black_box(model.net.q_values(core::hint::black_box(&golden::Q16[0])))
         });
@@ -173,23 +156,7 @@ fn main() -> ! {
     }
 
     #[cfg(not(wdrq_dsp))]
-    {
-        metric("kernel", "portable");
-        for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
-            print_fixed(name, &model.net.q_values_portable(s));
-        }
-        hprintln!("end");
-        let spread = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.q_values_portable(s));
-        });
-        report_spread("insns", spread);
-        board::report_stacks(&paint, || {
-            core::hint::black_box(
-                model
-                    .net
-                    .q_values_portable(core::hint::black_box(&golden::Q16[0])),
-            )
-        });
-        board::exit(status::OK)
-    }
+    run::single_path("portable", &paint, &counter, |s| {
+        model.net.q_values_portable(s)
+    })
 }

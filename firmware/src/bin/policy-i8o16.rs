@@ -11,47 +11,29 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use cortex_m_semihosting::hprintln;
-use wdrq_firmware::board::{self, metric, report_spread, InsnCounter, StackPaint};
-use wdrq_firmware::report::print_fixed;
-use wdrq_firmware::{golden, load, models, status, ARCH};
+use wdrq_firmware::{load, models, run};
 
 /// The model, in flash (`.rodata`).
 #[no_mangle]
 static WDRQ_MODEL_I8A16O16: [u8; models::I8A16O16_LEN] =
     *include_bytes!(concat!(env!("OUT_DIR"), "/model-i8a16o16.wdrq"));
 
-/// Repetitions per state when counting instructions.
-const REPS: u32 = 16;
-
 #[entry]
 fn main() -> ! {
-    let paint = StackPaint::paint();
-    let cp = cortex_m::Peripherals::take().unwrap();
-    let counter = InsnCounter::new(cp.SYST);
-    metric("insn_per_tick_x1000", counter.milli_insns_per_tick());
-
+    let (paint, counter) = run::start();
     #[cfg(wdrq_dsp)]
-    let (model, load_stack) = board::stack_probe(|| load::dsp_wide_model(&WDRQ_MODEL_I8A16O16));
+    let model = run::load_or_reject(|| load::dsp_wide_model(&WDRQ_MODEL_I8A16O16));
     #[cfg(not(wdrq_dsp))]
-    let (model, load_stack) = board::stack_probe(|| load::wide_model(&WDRQ_MODEL_I8A16O16));
-    let model = model.unwrap_or_else(|e| load::reject(e));
-    metric("stack_model_load", load_stack);
-    hprintln!(
-        "wdrq policy-i8o16 model={:08x} quant={} arch={} states={}",
-        model.id,
-        model.quant,
-        ARCH,
-        golden::COUNT
-    );
+    let model = run::load_or_reject(|| load::wide_model(&WDRQ_MODEL_I8A16O16));
+    run::print_header("policy-i8o16", &model);
 
     #[cfg(wdrq_dsp)]
     {
+        use wdrq_firmware::board::{self, metric};
+        use wdrq_firmware::{golden, status};
+
         metric("kernel", "smlad+smlald");
-        for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
-            print_fixed(name, &model.net.q_values(s));
-        }
-        hprintln!("end");
+        run::print_golden_fixed(|s| model.net.q_values(s));
         let (same, total) = board::identical_on(512, 0x5bd1_e995, |s| {
             (
                 model.net.q_values(s),
@@ -81,14 +63,10 @@ fn main() -> ! {
         }
         metric("selfcheck_requant_wide_identical", rq_same);
         metric("selfcheck_requant_wide_total", RQ);
-        let dsp = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.q_values(s));
+        run::count(&counter, "insns", &golden::Q16, |s| model.net.q_values(s));
+        run::count(&counter, "insns_portable", &golden::Q16, |s| {
+            model.net.portable().q_values_portable(s)
         });
-        report_spread("insns", dsp);
-        let portable = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.portable().q_values_portable(s));
-        });
-        report_spread("insns_portable", portable);
         board::report_stacks(&paint, || {
             core::hint::black_box(model.net.q_values(core::hint::black_box(&golden::Q16[0])))
         });
@@ -100,23 +78,7 @@ fn main() -> ! {
     }
 
     #[cfg(not(wdrq_dsp))]
-    {
-        metric("kernel", "portable");
-        for (name, s) in golden::NAMES.iter().zip(&golden::Q16) {
-            print_fixed(name, &model.net.q_values_portable(s));
-        }
-        hprintln!("end");
-        let spread = counter.over(REPS, &golden::Q16, |s| {
-            core::hint::black_box(model.net.q_values_portable(s));
-        });
-        report_spread("insns", spread);
-        board::report_stacks(&paint, || {
-            core::hint::black_box(
-                model
-                    .net
-                    .q_values_portable(core::hint::black_box(&golden::Q16[0])),
-            )
-        });
-        board::exit(status::OK)
-    }
+    run::single_path("portable", &paint, &counter, |s| {
+        model.net.q_values_portable(s)
+    })
 }
