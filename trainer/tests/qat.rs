@@ -33,7 +33,7 @@ fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
     let s = QNetwork::load(student).expect("student");
     let same = states
         .iter()
-        .filter(|st| policy_action(&t.q_values(st), false) == policy_action(&s.q_values(st), false))
+        .filter(|st| policy_action(&t.q_values(st), false) == s.action(st))
         .count();
     same as f64 / states.len() as f64
 }

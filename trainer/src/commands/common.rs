@@ -147,8 +147,7 @@ pub fn with_policy<T>(
     f: impl FnOnce(&(dyn Fn(&[f32; 8]) -> usize + Sync)) -> T,
 ) -> CliResult<T> {
     let net = QNetwork::load(bytes)?;
-    // Scaling by the positive output unit keeps the integer net's greedy action.
-    Ok(f(&|s: &[f32; 8]| policy_action(&net.q_values(s), false)))
+    Ok(f(&|s: &[f32; 8]| net.action(s)))
 }
 
 /// A loaded Q-network behind any of the file's inference paths, giving float Q-values.
@@ -206,6 +205,15 @@ impl<'a> QNetwork<'a> {
             Self::F32(net) => net.q_values(s),
             Self::I16(net, scale) => scaled(net.q_values(&q), *scale),
             Self::I8(net, scale) => scaled(net.q_values(&q), *scale),
+        }
+    }
+
+    /// The greedy move of the raw state `s`, taken on the integer Q-values themselves for
+    /// integer networks: scaled to `f32`, two close integers may round to one float and tie.
+    pub fn action(&self, s: &[f32; 8]) -> usize {
+        match self.integer(s) {
+            Some((out, _)) => policy_action(&out.q, false),
+            None => policy_action(&self.q_values(s), false),
         }
     }
 
