@@ -72,6 +72,17 @@ pub enum Quantization {
 }
 
 impl Quantization {
+    /// Bytes per weight of layer `layer` (0, 1 or 2 for the paper's three layers): 4 for
+    /// `f32`, 1 for an int8 layer, 2 for an int16 one.
+    pub fn weight_bytes(&self, layer: usize) -> usize {
+        match self {
+            Self::F32 => 4,
+            Self::Int16 => 2,
+            Self::Int8WideOutput { .. } if layer == 2 => 2,
+            Self::Int8 { .. } | Self::Int8WideOutput { .. } => 1,
+        }
+    }
+
     /// A short name: `f32`, `i8`, `i8a16`, `i16`, `i8o16` or `i8a16o16`.
     pub fn name(&self) -> &'static str {
         match self {

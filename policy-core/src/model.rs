@@ -144,27 +144,24 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             return Err(ModelError::InvalidNormalisation { input });
         }
     }
-    /// Bytes per weight and the bias blob's length for `n` outputs.
-    type Layout = (usize, fn(usize) -> usize);
-    const F32: Layout = (4, |n| 4 * n);
-    const I8: Layout = (Int8::WEIGHT_BYTES, Int8::bias_bytes);
-    const I16: Layout = (Int16::WEIGHT_BYTES, Int16::bias_bytes);
-    let (layouts, integer, in_bytes): ([Layout; 3], bool, usize) = match h.quant {
-        Quantization::F32 => ([F32; 3], false, 0),
-        Quantization::Int8 { .. } => ([I8; 3], true, INPUT_RECORD_BYTES),
-        Quantization::Int16 => ([I16; 3], true, INPUT_RECORD_BYTES),
-        Quantization::Int8WideOutput { .. } => ([I8, I8, I16], true, INPUT_RECORD_BYTES),
-    };
+    let integer = h.quant != Quantization::F32;
+    let in_bytes = if integer { INPUT_RECORD_BYTES } else { 0 };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
-    for (((layer, (n_in, n_out)), names), (w_bytes, bias_bytes)) in body
+    for (k, ((layer, (n_in, n_out)), names)) in body
         .layers
         .iter()
         .zip(arch.layer_dims())
         .zip(LAYER_FIELDS)
-        .zip(layouts)
+        .enumerate()
     {
+        let w_bytes = h.quant.weight_bytes(k);
+        let bias_bytes = match w_bytes {
+            4 => 4 * n_out,
+            1 => Int8::bias_bytes(n_out),
+            _ => Int16::bias_bytes(n_out),
+        };
         expect_len(names[0], layer.weights, n_in * n_out * w_bytes)?;
-        expect_len(names[1], layer.bias, bias_bytes(n_out))?;
+        expect_len(names[1], layer.bias, bias_bytes)?;
         let r_bytes = if integer { requant_bytes(n_out) } else { 0 };
         expect_len(names[2], layer.requant, r_bytes)?;
     }

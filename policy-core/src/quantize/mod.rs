@@ -41,7 +41,7 @@ use alloc::vec;
 use alloc::vec::Vec;
 
 use crate::fixed::{
-    requant_bytes, requantize_i128, to_q16, FixedScheme, Int8, INPUT_RECORD_BYTES,
+    requant_bytes, requantize_i128, to_q16, FixedScheme, Int16, Int8, INPUT_RECORD_BYTES,
     MAX_BIAS_EXPONENT,
 };
 use crate::model::{ModelError, ModelView, OwnedModel, QuantScales, Quantization};
@@ -278,23 +278,17 @@ pub fn quantize_with(
         ..QuantReport::default()
     };
 
-    let act_of = |bits: u8| if bits == 16 { 32767.0 } else { 127.0 };
-    let (act_max, w_max, w_bytes, quant) = match target {
-        Target::Int8 { activation_bits } => (
-            act_of(activation_bits),
-            127.0,
-            1usize,
-            Quantization::Int8 { activation_bits },
-        ),
-        Target::Int16 => (32767.0, 32767.0, 2usize, Quantization::Int16),
+    let (act_bits, quant) = match target {
+        Target::Int8 { activation_bits } => {
+            (activation_bits, Quantization::Int8 { activation_bits })
+        }
+        Target::Int16 => (16, Quantization::Int16),
         Target::Int8WideOutput { activation_bits } => (
-            act_of(activation_bits),
-            127.0,
-            1usize,
+            activation_bits,
             Quantization::Int8WideOutput { activation_bits },
         ),
     };
-    let wide_output = matches!(target, Target::Int8WideOutput { .. });
+    let act_max: f64 = if act_bits == 16 { 32767.0 } else { 127.0 };
     // 16-bit activations can spare one bit of range as headroom for states beyond the
     // calibration set; 8-bit ones cannot, and saturate instead (counted at inference).
     let wide = act_max > 127.0;
@@ -372,10 +366,11 @@ pub fn quantize_with(
     let mut out_layers: [[Vec<u8>; 3]; 3] = Default::default();
     for (k, layer) in layers.iter().enumerate() {
         let (n_in, n_out) = (layer.n_in, layer.n_out);
-        let (w_max, w_bytes) = if k == 2 && wide_output {
-            (32767.0, 2usize)
+        let w_bytes = quant.weight_bytes(k);
+        let w_max = if w_bytes == 1 {
+            Int8::WEIGHT_MAX as f64
         } else {
-            (w_max, w_bytes)
+            Int16::WEIGHT_MAX as f64
         };
         let s_in = &act_scales[k];
         let s_out: Vec<f64> = match act_scales.get(k + 1) {

@@ -181,11 +181,10 @@ enum LayerStorage {
 }
 
 fn layer_storage(quant: Quantization, layer: usize) -> LayerStorage {
-    match quant {
-        Quantization::F32 => LayerStorage::F32,
-        Quantization::Int16 => LayerStorage::Int16,
-        Quantization::Int8WideOutput { .. } if layer == 2 => LayerStorage::Int16,
-        _ => LayerStorage::Int8,
+    match quant.weight_bytes(layer) {
+        4 => LayerStorage::F32,
+        1 => LayerStorage::Int8,
+        _ => LayerStorage::Int16,
     }
 }
 

@@ -95,9 +95,9 @@ impl Student {
     /// Decodes an int8-weight model (with an int8 or int16 output layer).
     pub fn from_view(view: &ModelView<'_>) -> Result<Self, ModelError> {
         let header = view.header();
-        let (bits, wide_output) = match header.quant {
-            Quantization::Int8 { activation_bits } => (activation_bits, false),
-            Quantization::Int8WideOutput { activation_bits } => (activation_bits, true),
+        let bits = match header.quant {
+            Quantization::Int8 { activation_bits }
+            | Quantization::Int8WideOutput { activation_bits } => activation_bits,
             other => {
                 return Err(ModelError::WrongQuantization {
                     expected: "int8",
@@ -116,7 +116,7 @@ impl Student {
                     f64::from(m) / (1u64 << shift) as f64
                 })
                 .collect();
-            if wide_output && k == 2 {
+            if header.quant.weight_bytes(k) == Int16::WEIGHT_BYTES {
                 params.push(Layer {
                     w: blobs
                         .weights
