@@ -134,10 +134,15 @@ fn clients_killed_mid_stream_do_not_disturb_the_server() {
         }
         assert!(server.is_alive(), "server died in round {round}");
     }
-    // A brand-new client still gets a slot, and the server cleaned up after the dead ones.
+    // Five clients died holding slots of three. Two brand-new clients beside the survivor
+    // fill all three slots, which is possible only if every dead client's slot was reclaimed.
+    // Who reclaimed it is not asserted: iceoryx2's dead-node cleanup is machine-wide, and the
+    // server, a connecting client or another test's process may each get there first.
     let mut late = connect_when_ready(&service, Duration::from_secs(30));
+    let mut later = connect_when_ready(&service, Duration::from_secs(30));
     assert_eq!(late.act(STATE).expect("answer").q, expected.q);
-    assert!(server.wait_for_log("removed dead iceoryx2 nodes", Duration::from_secs(10)));
+    assert_eq!(later.act(STATE).expect("answer").q, expected.q);
+    assert_eq!(survivor.act(STATE).expect("answer").q, expected.q);
     assert!(server.is_alive());
 }
 
@@ -153,7 +158,8 @@ fn a_new_server_replaces_a_killed_one_without_manual_cleanup() {
     // (otherwise `max_servers = 1` would refuse its server port).
     let mut second = ServerProcess::start(&model, &service, &["--wait", "event"]);
     let mut client = connect_when_ready(&service, Duration::from_secs(60));
+    // The property is that the second server serves; whether its own start-up cleanup or
+    // another process removed the dead server's node first is a race, so it is not asserted.
     assert!(client.act(STATE).is_ok());
     assert!(second.is_alive());
-    assert!(second.log_text().contains("cleaned up dead iceoryx2 nodes"));
 }

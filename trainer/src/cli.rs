@@ -20,7 +20,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Train a DQN or DRDQN policy, evaluate it and export the float model.
-    Train(TrainArgs),
+    Train(Box<TrainArgs>),
     /// Evaluate a model: reached / collided / wandered and total reward.
     Eval(EvalArgs),
     /// Quantise a float model to int8 or int16 (or re-export f32).
@@ -88,6 +88,36 @@ pub struct ReportArgs {
     /// The page to write; figures are copied to `results-figures/` beside it.
     #[arg(long, default_value = "docs/RESULTS.md")]
     pub out: PathBuf,
+}
+
+/// Training recipe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RecipeArg {
+    /// Fitted Q: model-based targets for all moves of fresh states, shaping, double-Q,
+    /// validation-selected (docs/LEARNING.md).
+    Fitted,
+    /// The paper's stated recipe: epsilon-greedy transitions, prioritised replay, target syncs.
+    Paper,
+}
+
+/// Shaping potential of the fitted recipe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ShapingArg {
+    /// No shaping.
+    Off,
+    /// Straight-line distance to the goal.
+    Straight,
+    /// Shortest route around the obstacles grown by `--shaping-margin`.
+    Geodesic,
+}
+
+/// Input features of the fitted recipe (folded into the first layer at export).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FeaturesArg {
+    /// Goal and obstacles relative to the robot, plus the robot's position.
+    Relative,
+    /// The normalised state as is.
+    Absolute,
 }
 
 /// Learner choice.
@@ -232,6 +262,9 @@ pub struct NoiseArgs {
 /// `wdrq train`.
 #[derive(Debug, Clone, Args)]
 pub struct TrainArgs {
+    /// Training recipe: `fitted` (default) or the paper's stated recipe.
+    #[arg(long, value_enum, default_value_t = RecipeArg::Fitted)]
+    pub recipe: RecipeArg,
     /// Learner.
     #[arg(long, value_enum, default_value_t = AlgoArg::Drdqn)]
     pub algo: AlgoArg,
@@ -318,6 +351,59 @@ pub struct TrainArgs {
     /// Uniform replay instead of prioritised.
     #[arg(long)]
     pub uniform_replay: bool,
+    /// Fitted recipe: final learning rate (linear decay from `--lr`, default 1e-3).
+    #[arg(long)]
+    pub lr_end: Option<f32>,
+    /// Fitted recipe: greedy walkers whose states fill that many rows of each batch.
+    #[arg(long)]
+    pub walkers: Option<usize>,
+    /// Fitted recipe: probability of a random move for the walkers.
+    #[arg(long)]
+    pub walker_epsilon: Option<f32>,
+    /// Fitted recipe: share of the fresh rows drawn within 3 m of an obstacle.
+    #[arg(long)]
+    pub near_obstacle_fraction: Option<f32>,
+    /// Fitted recipe: goal-distance bound of the freshly generated states.
+    #[arg(long)]
+    pub fresh_lambda: Option<f32>,
+    /// Fitted recipe: Polyak rate of the target network per step.
+    #[arg(long)]
+    pub tau: Option<f32>,
+    /// Fitted recipe: grow the radius by the noise atoms' transport cost to the samples, so
+    /// the ball around the atoms contains the ball around the samples (default: the ball is
+    /// centred on the atoms).
+    #[arg(long)]
+    pub transport_radius: bool,
+    /// Fitted recipe: shaping potential (off, straight, geodesic).
+    #[arg(long, value_enum)]
+    pub shaping: Option<ShapingArg>,
+    /// Fitted recipe: learn `(Q - Phi(s)) / max(Phi(s), F)` (default: `Q - Phi(s)`, unscaled).
+    #[arg(long, value_name = "F")]
+    pub scale_floor: Option<f32>,
+    /// Fitted recipe: clearance in metres the geodesic potential adds to obstacle radii.
+    #[arg(long)]
+    pub shaping_margin: Option<f32>,
+    /// Fitted recipe: cap on the bootstrapped shaped value (default 0).
+    #[arg(long, conflicts_with = "no_bootstrap_cap")]
+    pub bootstrap_cap: Option<f32>,
+    /// Fitted recipe: no cap on the bootstrapped shaped value.
+    #[arg(long)]
+    pub no_bootstrap_cap: bool,
+    /// Fitted recipe: extra loss weight on the action gaps (0: plain squared error).
+    #[arg(long)]
+    pub gap_weight: Option<f32>,
+    /// Fitted recipe: input features.
+    #[arg(long, value_enum)]
+    pub features: Option<FeaturesArg>,
+    /// Fitted recipe: steps between validations (0: keep the last network).
+    #[arg(long)]
+    pub validate_every: Option<u64>,
+    /// Fitted recipe: episodes per validation (validation seeds, never the evaluation's).
+    #[arg(long)]
+    pub validate_episodes: Option<usize>,
+    /// Fitted recipe: collision weight of the validation score `reached - w * collided`.
+    #[arg(long)]
+    pub collision_weight: Option<f64>,
     /// Output model file.
     #[arg(long, default_value = "wdrq-out/drdqn.wdrq")]
     pub out: PathBuf,

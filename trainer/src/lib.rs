@@ -7,6 +7,7 @@ pub mod cli;
 pub mod commands;
 pub mod env;
 pub mod export;
+pub mod fitted;
 pub mod lipschitz;
 pub mod nn;
 pub mod noise;

@@ -52,6 +52,72 @@ fn conflicting_flags_get_a_clap_error() {
 }
 
 #[test]
+fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
+    let dir = temp_dir("fitted");
+    let model = dir.join("f.wdrq");
+    let (ok, out, err) = run(wdrq()
+        .args(["train", "--steps", "6", "--batch", "32", "--walkers", "8"])
+        .args([
+            "--noise-atoms",
+            "4",
+            "--validate-every",
+            "3",
+            "--validate-episodes",
+            "40",
+        ])
+        .args(["--eval-episodes", "100", "--json", "--out"])
+        .arg(&model));
+    assert!(ok, "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(summary["recipe"], "fitted");
+    assert_eq!(summary["steps"], 6);
+    assert!(summary["selected"]["score"].is_number());
+    assert!(summary["config"]["shaping"].is_object() || summary["config"]["shaping"].is_string());
+    assert!(model.exists() && model.with_extension("json").exists());
+    assert!(model
+        .with_extension("curves")
+        .join("validation.csv")
+        .exists());
+    // The exported file is an ordinary f32 model.
+    let (ok, _, err) = run(wdrq().arg("inspect").arg(&model));
+    assert!(ok, "{err}");
+
+    // Flags of the paper recipe are refused by name, before any work.
+    let (ok, _, err) = run(wdrq()
+        .args(["train", "--warmup", "100", "--eval-episodes", "0", "--out"])
+        .arg(dir.join("g.wdrq")));
+    assert!(!ok);
+    assert!(
+        err.contains("--warmup") && err.contains("--recipe paper"),
+        "{err}"
+    );
+    assert!(!dir.join("g.wdrq").exists());
+    // Out-of-range values name the field; nothing is written.
+    for (flag, value, field) in [
+        ("--tau", "0", "tau"),
+        ("--gap-weight", "nan", "gap_weight"),
+        ("--walkers", "999", "walkers"),
+        ("--checkpoint-minutes", "inf", "checkpoint-minutes"),
+    ] {
+        let (ok, _, err) = run(wdrq()
+            .args(["train", flag, value, "--eval-episodes", "0", "--out"])
+            .arg(dir.join("h.wdrq")));
+        assert!(!ok, "{flag} {value}");
+        assert!(err.contains(field), "{flag} {value}: {err}");
+        assert!(!dir.join("h.wdrq").exists());
+    }
+    // A model name a side file would overwrite is refused up front.
+    for name in ["m.json", "m.ckpt", "m.tmp", "m.curves"] {
+        let (ok, _, err) = run(wdrq()
+            .args(["train", "--steps", "1", "--eval-episodes", "0", "--out"])
+            .arg(dir.join(name)));
+        assert!(!ok, "{name}");
+        assert!(err.contains(name), "{name}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn damaged_model_file_is_named_in_the_error() {
     let dir = temp_dir("model");
     let mut bytes = std::fs::read(fixture("placeholder-f32.wdrq")).unwrap();
@@ -97,6 +163,8 @@ fn train_export_eval_inspect_and_lipschitz_compose() {
     let (ok, out, err) = run(wdrq()
         .args([
             "train",
+            "--recipe",
+            "paper",
             "--algo",
             "drdqn",
             "--steps",

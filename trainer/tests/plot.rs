@@ -458,5 +458,40 @@ fn wdrq_plot_writes_png_and_svg_and_names_bad_files() {
         .arg(dir.join("curves.png")));
     assert!(ok, "{stderr}");
     assert_eq!(check_png(&dir.join("curves.png")).1, 900);
+
+    // A fitted-recipe run's `.curves` (validation.csv) gets the validation figure.
+    let fitted = dir.join("fitted.curves");
+    std::fs::create_dir_all(&fitted).unwrap();
+    let mut log = trainer::fitted::FittedLog::default();
+    for (k, net) in [
+        (250u64, "online"),
+        (250, "target"),
+        (500, "online"),
+        (500, "target"),
+    ] {
+        log.validations.push(trainer::fitted::ValidationRecord {
+            step: k,
+            seconds: k as f64 / 12.0,
+            net: net.into(),
+            reached: 0.5 + k as f64 / 2000.0,
+            collided: 0.05 - k as f64 / 20000.0,
+            wandered: 0.45 - k as f64 / 2000.0 + k as f64 / 20000.0,
+            score: 0.0,
+        });
+    }
+    for (name, text) in log.to_csv() {
+        std::fs::write(fitted.join(name), text).unwrap();
+    }
+    let back = trainer::plot::read_validation_dir(&fitted).unwrap();
+    assert_eq!(back.len(), 4);
+    assert_eq!(back[2].net, "online");
+    let (ok, _, stderr) = run(wdrq()
+        .arg("plot-curves")
+        .arg("--curves")
+        .arg(&fitted)
+        .args(["--size", "700x600", "--out"])
+        .arg(dir.join("validation.png")));
+    assert!(ok, "{stderr}");
+    assert_eq!(check_png(&dir.join("validation.png")).1, 600);
     let _ = std::fs::remove_dir_all(&dir);
 }

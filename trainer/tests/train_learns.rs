@@ -155,7 +155,9 @@ fn exported_model_takes_the_trainers_actions() {
 
 #[test]
 fn resume_from_a_checkpoint_matches_the_uninterrupted_run() {
-    let config = small_config(Algo::Dqn, 1400, 14);
+    // Past the first loss record (step 1000) and two target syncs: a checkpoint made there
+    // once failed to decode, because the loss was read back through an Option.
+    let config = small_config(Algo::Dqn, 1600, 14);
     let mut straight = trainer(config.clone());
     straight.run(|_, _| Ok(())).unwrap();
 
@@ -163,13 +165,14 @@ fn resume_from_a_checkpoint_matches_the_uninterrupted_run() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("run.ckpt");
     let mut first = trainer(config.clone());
-    // Stop at the first episode boundary after step 700, as a kill followed by --resume would.
+    // Stop at the first episode boundary after step 1100, as a kill followed by --resume would.
     loop {
         let outcome = first.step().unwrap();
-        if outcome.at_boundary && first.state().step >= 700 {
+        if outcome.at_boundary && first.state().step >= 1100 {
             break;
         }
     }
+    assert!(!first.state().log.losses.is_empty());
     checkpoint::save(&path, first.state()).unwrap();
     drop(first);
     let state = checkpoint::load(&path).unwrap();
@@ -191,13 +194,28 @@ fn damaged_checkpoint_is_refused() {
     let dir = std::env::temp_dir().join(format!("wdrq-badckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bad.ckpt");
-    std::fs::write(&path, b"WDRQCKP1garbage").unwrap();
+    std::fs::write(&path, b"WDRQCKP2garbage").unwrap();
     let err = checkpoint::load(&path).unwrap_err().to_string();
-    assert!(err.contains("bad.ckpt"), "{err}");
+    assert!(
+        err.contains("bad.ckpt") && err.contains("checksum"),
+        "{err}"
+    );
     std::fs::write(&path, b"nope").unwrap();
     assert!(checkpoint::load(&path)
         .unwrap_err()
         .to_string()
-        .contains("not a wdrq checkpoint"));
+        .contains("not a checkpoint of this recipe"));
+    // Any flipped bit of a real checkpoint is caught by the checksum, wherever it is.
+    let mut t = trainer(small_config(Algo::Dqn, 600, 3));
+    t.run(|_, _| Ok(())).unwrap();
+    checkpoint::save(&path, t.state()).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    for at in [12, good.len() / 2, good.len() - 1] {
+        let mut bad = good.clone();
+        bad[at] ^= 0x10;
+        std::fs::write(&path, &bad).unwrap();
+        let err = checkpoint::load(&path).unwrap_err().to_string();
+        assert!(err.contains("checksum"), "byte {at}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

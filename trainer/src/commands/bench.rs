@@ -34,8 +34,42 @@ pub struct BenchReport {
     pub eval_policy_steps: f64,
     /// Seconds 1e5 full 50-step episodes (5e6 policy steps) take at the measured rate.
     pub eval_seconds_full_episodes: f64,
+    /// Fitted recipe (the `wdrq train` default): milliseconds per gradient step, all cores.
+    pub fitted_ms_per_step: f64,
+    /// Fitted recipe: gradient steps per second, all cores.
+    pub fitted_steps_per_second: f64,
+    /// Fitted recipe: next states valued per second (states x 8 moves x atoms, per network).
+    pub fitted_next_states_per_second: f64,
     /// Worker threads available.
     pub threads: usize,
+}
+
+/// The default fitted recipe's cost a step: `(ms per step, steps/s, next states/s)`.
+fn fitted_throughput(scale: f64) -> CliResult<(f64, f64, f64)> {
+    let steps = (60.0 * scale).max(10.0) as u64;
+    let mut config = crate::fitted::FittedConfig::recipe(steps + 5);
+    config.validate_every = 0;
+    let samples = NoiseDist::Gaussian { cov: 0.15 }
+        .generate(10_000, 1)
+        .map_err(|e| e.to_string())?;
+    let rows = (config.batch * policy_core::actions::MOVE_ACTIONS * config.atoms) as f64;
+    let mut trainer = crate::fitted::FittedTrainer::new(
+        config,
+        SceneGenerator::Authors,
+        samples,
+        NoiseSource::Dist(NoiseDist::Gaussian { cov: 0.15 }),
+    )
+    .map_err(|e| e.to_string())?;
+    for _ in 0..5 {
+        trainer.step().map_err(|e| e.to_string())?;
+    }
+    let started = Instant::now();
+    for _ in 0..steps {
+        trainer.step().map_err(|e| e.to_string())?;
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let per_second = steps as f64 / seconds;
+    Ok((1e3 / per_second, per_second, per_second * rows))
 }
 
 fn dqn_steps_per_second(scale: f64) -> CliResult<f64> {
@@ -205,7 +239,11 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
     let (dr, dr_ms) = dr_target_throughput(a.scale)?;
     let (eval, episodes, policy_steps) = eval_seconds(a.scale)?;
     let full = eval / policy_steps.max(1.0) * 5e6;
+    let (fitted_ms, fitted_rate, fitted_rows) = fitted_throughput(a.scale)?;
     let report = BenchReport {
+        fitted_ms_per_step: fitted_ms,
+        fitted_steps_per_second: fitted_rate,
+        fitted_next_states_per_second: fitted_rows,
         dqn_steps_per_second: dqn,
         dr_target_evals_per_second: dr,
         dr_target_ms_per_step: dr_ms,
@@ -229,6 +267,12 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
         println!(
             "eval ({episodes} episodes, {policy_steps:.0} policy steps, f32, {} threads): {eval:.2} s; \
              1e5 full 50-step episodes at this rate: {full:.2} s (target <= 5 s)",
+            report.threads
+        );
+        println!(
+            "fitted recipe (wdrq train default, {} threads): {fitted_ms:.1} ms a step, \
+             {fitted_rate:.1} steps/s, {fitted_rows:.3e} next states valued/s (double-Q: twice \
+             that many network rows)",
             report.threads
         );
     }

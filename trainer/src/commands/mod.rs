@@ -10,6 +10,7 @@ pub mod plot;
 pub mod reproduce;
 mod reproduce_extras;
 pub mod train;
+pub mod train_fitted;
 
 use crate::cli::{Cli, Command};
 

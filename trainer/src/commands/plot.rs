@@ -116,6 +116,23 @@ fn curves_dir(path: &Path) -> PathBuf {
 /// Runs `wdrq plot-curves`.
 pub fn run_curves(a: &PlotCurvesArgs) -> CliResult<()> {
     let names = labels(&a.labels, &a.runs, "--curves")?;
+    // Fitted-recipe runs log validations instead of training episodes.
+    let dirs: Vec<_> = a.runs.iter().map(|p| curves_dir(p)).collect();
+    if dirs.iter().all(|d| d.join("validation.csv").exists()) {
+        let records = dirs
+            .iter()
+            .map(|d| crate::plot::read_validation_dir(d).map_err(|e| e.to_string()))
+            .collect::<CliResult<Vec<_>>>()?;
+        let runs: Vec<_> = records
+            .iter()
+            .zip(&names)
+            .map(|(records, label)| crate::plot::NamedValidations { label, records })
+            .collect();
+        let written =
+            crate::plot::validation_curves(&runs, a.size, &a.out).map_err(|e| e.to_string())?;
+        report(&written);
+        return Ok(());
+    }
     let logs = a
         .runs
         .iter()

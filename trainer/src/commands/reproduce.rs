@@ -8,6 +8,8 @@ use policy_core::model::ModelView;
 
 use super::common::{in_pool, read_model, with_policy, CliResult};
 use super::train::{write_atomic, TrainSummary};
+use super::train_fitted::FittedSummary;
+use crate::cli::RecipeArg;
 use crate::cli::{Cli, Command, PresetArg, ReportArgs, ReproduceArgs};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
@@ -74,12 +76,27 @@ fn train_argv(m: &ModelSpec, model_path: &Path, a: &ReproduceArgs) -> Vec<String
     argv
 }
 
+/// What a study row's training left: the paper recipe's summary or the fitted one's.
+enum Trained {
+    Paper(TrainSummary),
+    Fitted(FittedSummary),
+}
+
+impl Trained {
+    fn train_seconds(&self) -> f64 {
+        match self {
+            Self::Paper(s) => s.train_seconds,
+            Self::Fitted(s) => s.train_seconds,
+        }
+    }
+}
+
 /// Trains one model unless a finished model and its summary are already there.
 fn train_model(
     m: &ModelSpec,
     dir: &Path,
     a: &ReproduceArgs,
-) -> CliResult<(TrainSummary, String, PathBuf)> {
+) -> CliResult<(Trained, String, PathBuf)> {
     let model_path = dir.join("models").join(format!("{}.wdrq", m.id));
     let summary_path = model_path.with_extension("json");
     let argv = train_argv(m, &model_path, a);
@@ -99,21 +116,39 @@ fn train_model(
     }
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
-    let summary: TrainSummary =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
-    // A model left by another preset or seed in the same directory must not pass as this one.
-    let mut expected = super::train::config_from_args(args);
-    if let (_, Some(d)) = super::common::scene_generator(&args.scenes)? {
-        expected.dynamics = d;
-    }
-    if summary.config != expected {
-        return Err(format!(
+    let other = || {
+        format!(
             "{}: was trained with other settings than `{command}` (another preset or seed?); \
              use another --out or delete the model and its .json",
             summary_path.display()
-        ));
-    }
-    Ok((summary, command, model_path))
+        )
+    };
+    let dynamics = super::common::scene_generator(&args.scenes)?.1;
+    let trained = if args.recipe == RecipeArg::Fitted {
+        let summary: FittedSummary =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
+        let mut expected = super::train_fitted::fitted_config_from_args(args)?;
+        if let Some(d) = dynamics {
+            expected.dynamics = d;
+        }
+        if summary.config != expected {
+            return Err(other());
+        }
+        Trained::Fitted(summary)
+    } else {
+        let summary: TrainSummary =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
+        // A model left by another preset or seed in the same directory must not pass as this one.
+        let mut expected = super::train::config_from_args(args);
+        if let Some(d) = dynamics {
+            expected.dynamics = d;
+        }
+        if summary.config != expected {
+            return Err(other());
+        }
+        Trained::Paper(summary)
+    };
+    Ok((trained, command, model_path))
 }
 
 fn noise_source(n: &EvalNoise) -> CliResult<NoiseSource> {
@@ -202,11 +237,15 @@ fn late_mean(s: &TrainSummary, f: impl Fn(&crate::train::log::DrRecord) -> f64) 
 
 fn model_result(
     m: &ModelSpec,
-    s: &TrainSummary,
+    trained: &Trained,
     command: String,
     model_file: String,
     evals: Vec<EvalRow>,
 ) -> ModelResult {
+    let s = match trained {
+        Trained::Paper(s) => s,
+        Trained::Fitted(f) => return fitted_result(m, f, command, model_file, evals),
+    };
     let dr = s.algo == "drdqn";
     let c = &s.config;
     ModelResult {
@@ -242,6 +281,53 @@ fn model_result(
     }
 }
 
+fn fitted_result(
+    m: &ModelSpec,
+    s: &FittedSummary,
+    command: String,
+    model_file: String,
+    evals: Vec<EvalRow>,
+) -> ModelResult {
+    let from = s.steps * 3 / 4;
+    let late: Vec<f64> = s
+        .log
+        .steps
+        .iter()
+        .filter(|r| r.step > from)
+        .map(|r| r.robust_gap)
+        .collect();
+    ModelResult {
+        id: m.id.clone(),
+        label: m.label.clone(),
+        short: m.short.clone(),
+        paper_row: m.paper_row.clone(),
+        train_command: command,
+        algo: "fitted".into(),
+        dr_target: Some(
+            if s.target_radius > 0.0 {
+                "fitted dual"
+            } else {
+                "fitted mean"
+            }
+            .into(),
+        ),
+        lipschitz_method: None,
+        radius_rule: Some(match s.config.radius {
+            crate::train::RadiusChoice::Given(e) => format!("given {e}"),
+            crate::train::RadiusChoice::Beta { beta, rule } => format!("beta {beta} ({rule:?})"),
+        }),
+        epsilon: s.epsilon as f64,
+        final_l_h: None,
+        final_penalty: None,
+        late_robust_gap: (!late.is_empty()).then(|| late.iter().sum::<f64>() / late.len() as f64),
+        late_lambda: None,
+        steps: s.steps,
+        train_seconds: s.train_seconds,
+        model_file,
+        evals,
+    }
+}
+
 /// Runs `wdrq reproduce`.
 pub fn run(a: &ReproduceArgs) -> CliResult<()> {
     let started = Instant::now();
@@ -263,7 +349,7 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
     let mut train_total = 0.0;
     for m in &spec.models {
         let (summary, command, path) = train_model(m, dir, a)?;
-        train_total += summary.train_seconds;
+        train_total += summary.train_seconds();
         let bytes = read_model(&path)?;
         eprintln!("reproduce: evaluating {}", m.id);
         let evals = evaluate_model(&bytes, &spec, a.threads)?;

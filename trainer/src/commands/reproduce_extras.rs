@@ -205,6 +205,9 @@ pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResu
         "figures/policy.svg".into(),
     ]);
 
+    // The fitted recipe logs validations, not training episodes; its curves are in
+    // docs/LEARNING.md.
+    let models: Vec<&ModelResult> = models.iter().filter(|m| m.algo != "fitted").collect();
     let logs: Vec<TrainLog> = models
         .iter()
         .map(|m| {

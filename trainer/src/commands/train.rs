@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
 use crate::cli::{
-    AlgoArg, DiameterArg, DrTargetArg, LipschitzArg, LossArg, RewardLipArg, TrainArgs,
+    AlgoArg, DiameterArg, DrTargetArg, LipschitzArg, LossArg, RecipeArg, RewardLipArg, TrainArgs,
 };
 use crate::env::{evaluate, EvalReport, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
@@ -137,22 +137,56 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
     c
 }
 
-fn checkpoint_path(out: &Path) -> PathBuf {
-    out.with_extension("ckpt")
+/// Extensions of the files written next to the model (`m.json`, `m.ckpt`, `m.curves/`).
+pub const SIDE_EXTENSIONS: [&str; 3] = ["json", "ckpt", "curves"];
+
+/// The side file `ext` of model `out`: its name with the extension replaced.
+pub fn side_file(out: &Path, ext: &str) -> PathBuf {
+    out.with_extension(ext)
 }
 
-/// Runs `wdrq train`.
+/// Refuses an `--out` that a side file or a temporary file would overwrite, or that is a
+/// directory, and creates its parent directory. Runs before any work starts.
+pub fn check_out_path(out: &Path) -> CliResult<()> {
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
+        return Err(format!(
+            "--out {}: the .{ext} name is taken by a file written next to the model;              choose another extension (e.g. .wdrq)",
+            out.display()
+        ));
+    }
+    if out.is_dir() {
+        return Err(format!("--out {}: is a directory", out.display()));
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// Duration between checkpoints from `--checkpoint-minutes` (0 to a week).
+pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
+    super::train_fitted::minutes(minutes)
+}
+
+/// Runs `wdrq train`: the fitted recipe by default, the paper's with `--recipe paper`.
 pub fn run(a: &TrainArgs) -> CliResult<()> {
+    if a.recipe == RecipeArg::Fitted {
+        return super::train_fitted::run(a);
+    }
     let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let mut config = config_from_args(a);
     if let Some(d) = scene_dynamics {
         config.dynamics = d;
     }
+    config
+        .validate()
+        .map_err(|e| format!("invalid training configuration: {e}"))?;
+    let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
+    let every = checkpoint_every(a.checkpoint_minutes)?;
+    check_out_path(&a.out)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
-    let ckpt = checkpoint_path(&a.out);
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    }
+    let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
         let state = checkpoint::load(&ckpt).map_err(|e| e.to_string())?;
         if state.config != config {
@@ -181,7 +215,6 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         .map_err(|e| e.to_string())?,
     );
     bar.set_position(trainer.state().step);
-    let every = Duration::from_secs_f64(a.checkpoint_minutes.max(0.05) * 60.0);
     let mut last_ckpt = Instant::now();
     let started = Instant::now();
     let result = super::common::in_pool(a.threads, || {
@@ -234,21 +267,21 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     let model = to_model(trainer.network(), trainer.norm(), &meta).map_err(|e| e.to_string())?;
     let bytes = model.encode().map_err(|e| e.to_string())?;
     write_atomic(&a.out, &bytes)?;
-    let curves = a.out.with_extension("curves");
+    let curves = side_file(&a.out, "curves");
     std::fs::create_dir_all(&curves).map_err(|e| format!("{}: {e}", curves.display()))?;
     for (name, text) in state.log.to_csv() {
         write_atomic(&curves.join(name), text.as_bytes())?;
     }
 
     let eval = if a.eval_episodes > 0 {
-        let noise = eval_noise_cov(a.eval_noise_cov)?;
+        let noise = &eval_noise;
         let report = with_policy(&bytes, |policy| {
             super::common::in_pool(a.threads, || {
                 evaluate(
                     policy,
                     a.eval_episodes,
                     &generator,
-                    &noise,
+                    noise,
                     &config.reward,
                     &config.dynamics,
                     config.seed.wrapping_add(1_000_003),
@@ -274,7 +307,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         log: state.log.clone(),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-    write_atomic(&a.out.with_extension("json"), json.as_bytes())?;
+    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
     if a.json {
         println!("{json}");
     } else {
@@ -317,7 +350,7 @@ fn print_summary(s: &TrainSummary) {
 
 /// Writes a file through a temporary name and a rename, so readers never see half a file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
-    let tmp = path.with_extension("tmp");
+    let tmp = crate::train::checkpoint::temporary_path(path);
     std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
 }

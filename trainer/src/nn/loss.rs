@@ -134,6 +134,61 @@ pub fn q_loss(
     finite_mean(total, rows)
 }
 
+/// Squared error on the first `targets.len() / rows` actions of every row, with an extra
+/// weight on the errors' differences between those actions.
+///
+/// Per row, with `e_a = q_a - y_a` and `e_bar` their mean, the loss is
+/// `sum_a e_a^2 + gap_weight * sum_a (e_a - e_bar)^2`: the second term is the error in the
+/// action gaps `q_a - q_b`, which decide the greedy move but are small next to the values
+/// far from the goal. `q` is `rows x n_actions`; actions past the targeted ones get no
+/// gradient. Writes dL/dQ into `dq` and returns the mean loss per targeted action.
+pub fn action_gap_loss(
+    q: &[f32],
+    n_actions: usize,
+    targets: &[f32],
+    gap_weight: f32,
+    dq: &mut [f32],
+) -> Result<f32, NnError> {
+    if n_actions == 0 || q.is_empty() || !q.len().is_multiple_of(n_actions) {
+        return Err(NnError::Invalid(format!(
+            "{} Q-values are no whole rows of {n_actions}",
+            q.len()
+        )));
+    }
+    let rows = q.len() / n_actions;
+    let per_row = targets.len() / rows;
+    if per_row == 0 || per_row > n_actions || per_row * rows != targets.len() {
+        return Err(NnError::Invalid(format!(
+            "{} targets do not fit {rows} rows of at most {n_actions} actions",
+            targets.len()
+        )));
+    }
+    check_len("dL/dQ", q.len(), dq.len())?;
+    if !(gap_weight.is_finite() && gap_weight >= 0.0) {
+        return Err(NnError::Invalid(format!(
+            "gap weight must be finite and >= 0, got {gap_weight}"
+        )));
+    }
+    dq.fill(0.0);
+    let scale = 1.0 / (rows * per_row) as f32;
+    let mut total = 0.0f64;
+    for ((qr, yr), dr) in q
+        .chunks_exact(n_actions)
+        .zip(targets.chunks_exact(per_row))
+        .zip(dq.chunks_exact_mut(n_actions))
+    {
+        let mean = qr.iter().zip(yr).map(|(q, y)| q - y).sum::<f32>() / per_row as f32;
+        for ((q, y), d) in qr.iter().zip(yr).zip(dr.iter_mut()) {
+            let e = q - y;
+            let g = e - mean;
+            total += f64::from(e * e + gap_weight * g * g);
+            // d/dq_a of sum_b (e_b - mean)^2 is 2 (e_a - mean): the mean's own terms cancel.
+            *d = 2.0 * (e + gap_weight * g) * scale;
+        }
+    }
+    finite_mean(total, rows * per_row)
+}
+
 fn finite_mean(total: f64, n: usize) -> Result<f32, NnError> {
     let mean = (total / n as f64) as f32;
     if mean.is_finite() {
@@ -146,6 +201,36 @@ fn finite_mean(total: f64, n: usize) -> Result<f32, NnError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn action_gap_loss_matches_finite_differences() {
+        let q = [0.3f32, -0.1, 0.7, 0.0, 0.2, -0.4];
+        let y = [0.1f32, 0.2, 0.1, -0.3];
+        let mut dq = [0.0f32; 6];
+        let loss = action_gap_loss(&q, 3, &y, 4.0, &mut dq).unwrap();
+        assert_eq!(dq[2], 0.0);
+        assert_eq!(dq[5], 0.0);
+        let mut scratch = [0.0f32; 6];
+        for i in [0, 1, 3, 4] {
+            let mut qp = q;
+            qp[i] += 1e-3;
+            let up = action_gap_loss(&qp, 3, &y, 4.0, &mut scratch).unwrap();
+            let mut qm = q;
+            qm[i] -= 1e-3;
+            let down = action_gap_loss(&qm, 3, &y, 4.0, &mut scratch).unwrap();
+            let numeric = (up - down) / 2e-3;
+            assert!(
+                (numeric - dq[i]).abs() < 2e-3,
+                "{i}: {numeric} vs {}",
+                dq[i]
+            );
+        }
+        // Errors equal across a row's actions cost only their square: the gaps are right.
+        let same = action_gap_loss(&[1.0, 1.5, 9.0], 3, &[0.5, 1.0], 4.0, &mut [0.0; 3]).unwrap();
+        assert!((same - 0.25).abs() < 1e-6 && loss > 0.0);
+        assert!(action_gap_loss(&q, 3, &y[..3], 4.0, &mut dq).is_err());
+        assert!(action_gap_loss(&q, 3, &y, f32::NAN, &mut dq).is_err());
+    }
 
     #[test]
     fn mse_and_huber_values_and_slopes() {

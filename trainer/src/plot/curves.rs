@@ -6,6 +6,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::fitted::ValidationRecord;
 use crate::train::{LipschitzState, TrainLog};
 
 use super::canvas::{render, Figure, FigureFiles, ImageSize};
@@ -37,6 +38,7 @@ struct Series {
 /// One panel: title, axis description, lines and what to say when there are none.
 struct Panel {
     title: &'static str,
+    x_desc: &'static str,
     y_desc: &'static str,
     series: Vec<Series>,
     empty_note: &'static str,
@@ -149,6 +151,7 @@ impl CurvesFigure {
         };
         let panel = |title, y_desc, series, log_y| Panel {
             title,
+            x_desc: "environment step",
             y_desc,
             series,
             empty_note: "no data",
@@ -189,6 +192,118 @@ impl CurvesFigure {
                 },
             ],
         }
+    }
+}
+
+/// One fitted-recipe run's validations and its legend label.
+#[derive(Debug, Clone, Copy)]
+pub struct NamedValidations<'a> {
+    /// Legend label.
+    pub label: &'a str,
+    /// The run's validation records (online and target network).
+    pub records: &'a [ValidationRecord],
+}
+
+struct ValidationFigure {
+    panels: Vec<Panel>,
+}
+
+/// Draws the validation curves of fitted-recipe runs (goal and collision rate of the better
+/// of the online and target network at each validation, against steps and against training
+/// seconds) to `out_png` and the SVG next to it.
+pub fn validation_curves(
+    runs: &[NamedValidations<'_>],
+    size: ImageSize,
+    out_png: &Path,
+) -> Result<FigureFiles, PlotError> {
+    if runs.iter().all(|r| r.records.is_empty()) {
+        return Err(PlotError::NothingToPlot {
+            figure: "validation curves",
+        });
+    }
+    let best_per_step = |r: &NamedValidations<'_>| -> Vec<ValidationRecord> {
+        let mut out: Vec<ValidationRecord> = Vec::new();
+        for v in r.records {
+            match out.last_mut() {
+                Some(last) if last.step == v.step => {
+                    if v.score > last.score {
+                        *last = v.clone();
+                    }
+                }
+                _ => out.push(v.clone()),
+            }
+        }
+        out
+    };
+    let best: Vec<Vec<ValidationRecord>> = runs.iter().map(best_per_step).collect();
+    let lines = |x: fn(&ValidationRecord) -> f64, y: fn(&ValidationRecord) -> f64| {
+        runs.iter()
+            .zip(&best)
+            .enumerate()
+            .map(|(i, (r, b))| {
+                series(
+                    r.label.to_string(),
+                    style::series(i),
+                    b.iter().map(|v| (x(v), y(v))),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let step = |v: &ValidationRecord| v.step as f64;
+    let secs = |v: &ValidationRecord| v.seconds;
+    let reached = |v: &ValidationRecord| v.reached;
+    let collided = |v: &ValidationRecord| v.collided;
+    let panel = |title, x_desc, y_desc, series| Panel {
+        title,
+        x_desc,
+        y_desc,
+        series,
+        empty_note: "no validations",
+        log_y: false,
+    };
+    let figure = ValidationFigure {
+        panels: vec![
+            panel(
+                "Reached against gradient steps",
+                "gradient step",
+                "fraction reached",
+                lines(step, reached),
+            ),
+            panel(
+                "Reached against training seconds",
+                "training seconds",
+                "fraction reached",
+                lines(secs, reached),
+            ),
+            panel(
+                "Collided against gradient steps",
+                "gradient step",
+                "fraction collided",
+                lines(step, collided),
+            ),
+            panel(
+                "Collided against training seconds",
+                "training seconds",
+                "fraction collided",
+                lines(secs, collided),
+            ),
+        ],
+    };
+    render(&figure, out_png, size)
+}
+
+impl Figure for ValidationFigure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let (w, h) = root.dim_in_pixel();
+        let sizes = TypeSizes::for_panel((w / 2).min(h / 2));
+        let title = "Validation curves (validation seeds)";
+        let body = root
+            .titled(title, style::fitted_title(root, title, sizes.title * 1.1))
+            .map_err(err)?;
+        for (panel, area) in self.panels.iter().zip(body.split_evenly((2, 2)).iter()) {
+            draw_panel(area, panel, sizes)?;
+        }
+        Ok(())
     }
 }
 
@@ -294,7 +409,7 @@ fn draw_panel<DB: DrawingBackend>(
         .bold_line_style(style::MESH)
         .x_labels(5)
         .y_labels(6)
-        .x_desc("environment step")
+        .x_desc(panel.x_desc)
         .y_desc(panel.y_desc)
         .x_label_formatter(&|v| short_number(*v, 0))
         .y_label_formatter(y_label)

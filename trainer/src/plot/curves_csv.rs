@@ -1,6 +1,7 @@
 //! Reads a run's training log back from the CSV files `wdrq train` writes next to the model
 //! (`<out>.curves/`); the summary JSON holds only final figures, so the CSVs are the log.
 
+use crate::fitted::ValidationRecord;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -151,4 +152,23 @@ fn optional(file: PathBuf) -> Result<Option<Table>, PlotError> {
     } else {
         Ok(None)
     }
+}
+
+/// Reads `validation.csv` of a fitted-recipe run (`wdrq train --recipe fitted`).
+pub fn read_validation_dir(dir: &Path) -> Result<Vec<ValidationRecord>, PlotError> {
+    let table = Table::read(dir.join("validation.csv"))?;
+    let mut out = Vec::with_capacity(table.rows.len());
+    for (line, row) in &table.rows {
+        let l = *line;
+        out.push(ValidationRecord {
+            step: table.u64(l, row, "step")?,
+            seconds: table.f64(l, row, "seconds")?,
+            net: table.cell(l, row, "net")?.to_string(),
+            reached: table.f64(l, row, "reached")?,
+            collided: table.f64(l, row, "collided")?,
+            wandered: table.f64(l, row, "wandered")?,
+            score: table.f64(l, row, "score")?,
+        });
+    }
+    Ok(out)
 }

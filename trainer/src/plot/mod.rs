@@ -15,8 +15,8 @@ pub mod policy_data;
 mod style;
 
 pub use canvas::{svg_path, FigureFiles, ImageSize, MAX_SIDE, MIN_SIDE};
-pub use curves::{training_curves, NamedLog};
-pub use curves_csv::read_curves_dir;
+pub use curves::{training_curves, validation_curves, NamedLog, NamedValidations};
+pub use curves_csv::{read_curves_dir, read_validation_dir};
 pub use error::PlotError;
 pub use policy::{policy_figure, PlotModel, PolicyFigureOptions};
 pub use policy_data::{QFunction, Rollout, RolloutSpec, ValueGrid};

@@ -108,6 +108,26 @@ impl PresetSpec {
             Preset::Medium => ("300000", "60000", 100_000),
             Preset::Paper => ("10000000", "240000", 100_000),
         };
+        // The fitted recipe's gradient steps: the main job's budget from `quick` on.
+        let fitted_steps = match preset {
+            Preset::Tiny => "40",
+            _ => "4000",
+        };
+        let fitted = |extra: &[&str]| -> Vec<String> {
+            let mut v: Vec<&str> = vec!["--recipe", "fitted", "--steps", fitted_steps];
+            if preset == Preset::Tiny {
+                v.extend_from_slice(&[
+                    "--batch",
+                    "64",
+                    "--walkers",
+                    "16",
+                    "--validate-episodes",
+                    "200",
+                ]);
+            }
+            v.extend_from_slice(extra);
+            v.iter().map(|s| s.to_string()).collect()
+        };
         // The paper preset averages over all 1e4 samples; the dual's candidate set grows with
         // the square of the atom count, so it uses 256 k-means atoms (radius + transport).
         let (samples, dual_samples): (&[&str], &[&str]) = match preset {
@@ -115,7 +135,8 @@ impl PresetSpec {
             _ => (&["--noise-atoms", "64"], &["--noise-atoms", "64"]),
         };
         let dr = |extra: &[&str], samples: &[&str]| -> Vec<String> {
-            let mut v: Vec<&str> = vec!["--algo", "drdqn", "--steps", dr_steps];
+            let mut v: Vec<&str> =
+                vec!["--recipe", "paper", "--algo", "drdqn", "--steps", dr_steps];
             v.extend_from_slice(samples);
             v.extend_from_slice(extra);
             v.iter().map(|s| s.to_string()).collect()
@@ -139,7 +160,7 @@ impl PresetSpec {
                 "DQN",
                 "DQN",
                 Some("dqn"),
-                ["--algo", "dqn", "--steps", dqn_steps]
+                ["--recipe", "paper", "--algo", "dqn", "--steps", dqn_steps]
                     .iter()
                     .map(|s| s.to_string())
                     .collect(),
@@ -173,6 +194,20 @@ impl PresetSpec {
                 "DRDQN dual",
                 None,
                 dr(&["--epsilon", "0.067", "--dr-target", "dual"], dual_samples),
+            ),
+            model(
+                "fitted-eps0",
+                "Fitted recipe, eps 0 (sample average)",
+                "fitted eps 0",
+                None,
+                fitted(&["--epsilon", "0"]),
+            ),
+            model(
+                "fitted",
+                "Fitted recipe, eps 0.067, Wasserstein dual (the wdrq train default)",
+                "fitted",
+                None,
+                fitted(&[]),
             ),
         ];
         let noise = |label: &str, spec: &str| EvalNoise {

@@ -1,21 +1,51 @@
-//! Atomic checkpoints: write to a temporary file, flush to disk, then rename over the old one.
+//! Atomic, checksummed checkpoints: write to a temporary file, flush to disk, then rename
+//! over the old one.
+//!
+//! A file is `magic (8 bytes) | CRC-32 of the body (4 bytes, little-endian) | postcard body`.
+//! The checksum turns a damaged file into an error instead of a run that resumes from
+//! silently wrong numbers.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use policy_core::model::crc32;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 use super::{TrainError, TrainerState};
 
-/// First bytes of a checkpoint file.
-pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP1";
+/// First bytes of a checkpoint of the paper recipe ([`TrainerState`]).
+pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP2";
+/// First bytes of a checkpoint of the fitted recipe ([`crate::fitted::FittedState`]).
+pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT1";
+
+/// The temporary name a checkpoint is written under: the full name plus `.tmp`, so it can
+/// never be the checkpoint itself or the file it sits next to.
+pub fn temporary_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".tmp");
+    PathBuf::from(name)
+}
 
 /// Writes `state` to `path` so that a kill at any moment leaves the old or the new file whole.
 pub fn save(path: &Path, state: &TrainerState) -> Result<(), TrainError> {
+    save_with(path, CHECKPOINT_MAGIC, state)
+}
+
+/// Reads a checkpoint written by [`save`].
+pub fn load(path: &Path) -> Result<TrainerState, TrainError> {
+    load_with(path, CHECKPOINT_MAGIC)
+}
+
+/// [`save`] for any state under its own magic.
+pub fn save_with<T: Serialize>(path: &Path, magic: &[u8; 8], state: &T) -> Result<(), TrainError> {
     let body = postcard::to_stdvec(state)
         .map_err(|e| TrainError::Checkpoint(format!("encoding failed: {e}")))?;
-    let tmp = path.with_extension("ckpt.tmp");
+    let tmp = temporary_path(path);
     let io = |e: std::io::Error| TrainError::Checkpoint(format!("{}: {e}", tmp.display()));
     let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(CHECKPOINT_MAGIC).map_err(io)?;
+    f.write_all(magic).map_err(io)?;
+    f.write_all(&crc32(&body).to_le_bytes()).map_err(io)?;
     f.write_all(&body).map_err(io)?;
     f.sync_all().map_err(io)?;
     drop(f);
@@ -24,16 +54,28 @@ pub fn save(path: &Path, state: &TrainerState) -> Result<(), TrainError> {
     Ok(())
 }
 
-/// Reads a checkpoint written by [`save`].
-pub fn load(path: &Path) -> Result<TrainerState, TrainError> {
+/// [`load`] for any state under its own magic; checks the magic and the checksum.
+pub fn load_with<T: DeserializeOwned>(path: &Path, magic: &[u8; 8]) -> Result<T, TrainError> {
     let bytes = std::fs::read(path)
         .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
-    let body = bytes
-        .strip_prefix(CHECKPOINT_MAGIC.as_slice())
-        .ok_or_else(|| {
-            TrainError::Checkpoint(format!("{}: not a wdrq checkpoint", path.display()))
-        })?;
-    postcard::from_bytes(body).map_err(|e| {
-        TrainError::Checkpoint(format!("{}: damaged checkpoint ({e})", path.display()))
-    })
+    let err = |m: String| TrainError::Checkpoint(format!("{}: {m}", path.display()));
+    let rest = bytes.strip_prefix(magic.as_slice()).ok_or_else(|| {
+        err(format!(
+            "not a checkpoint of this recipe (expected magic {:?})",
+            String::from_utf8_lossy(magic)
+        ))
+    })?;
+    if rest.len() < 4 {
+        return Err(err("truncated checkpoint (no checksum)".into()));
+    }
+    let (sum, body) = rest.split_at(4);
+    let stored = u32::from_le_bytes([sum[0], sum[1], sum[2], sum[3]]);
+    let actual = crc32(body);
+    if stored != actual {
+        return Err(err(format!(
+            "damaged checkpoint (checksum {actual:08x}, stored {stored:08x}); delete it to \
+             start over"
+        )));
+    }
+    postcard::from_bytes(body).map_err(|e| err(format!("damaged checkpoint ({e})")))
 }

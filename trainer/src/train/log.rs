@@ -36,8 +36,16 @@ pub struct LossRecord {
 }
 
 /// Reads a JSON null (how serde_json writes NaN) back as NaN.
+///
+/// Only self-describing formats write NaN as null. Binary formats (the postcard checkpoint)
+/// wrote a plain `f64`, so reading those through `Option` would take the float's first byte
+/// as an option tag.
 fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    if d.is_human_readable() {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    } else {
+        f64::deserialize(d)
+    }
 }
 
 /// DR target diagnostics, sampled every [`WINDOW`] steps.

@@ -181,10 +181,7 @@ struct Scratch {
     tiles: TileScratch,
     /// `h` of every evaluated point: atoms first, then grid points.
     h: Vec<f64>,
-    candidates: Vec<Candidate>,
-    witnesses: Vec<Candidate>,
-    depths: Vec<f32>,
-    solver: DualSolver,
+    dual: DualScratch,
 }
 
 /// What one transition's target came to.
@@ -367,58 +364,110 @@ fn dual_target(
     config: &DualConfig,
     scratch: &mut Scratch,
 ) -> DualSolution {
-    let atoms = ctx.atoms;
-    let k = atoms.points.len();
+    let k = ctx.atoms.points.len();
     let (atom_h, grid_h) = scratch.h.split_at(k);
-    scratch.depths.clear();
-    scratch
-        .depths
-        .extend(config.witness_depths.iter().map(|d| d * ctx.reward.delta));
-    scratch.solver.clear();
-    for (i, (w, &p)) in atoms.points.iter().zip(&atoms.weights).enumerate() {
-        let own = atom_h[i];
-        let s = Point::new(mean_next.x + w[0], mean_next.y + w[1]);
-        // Only points worth less than the atom's own can ever be the adversary's choice.
-        let row = &shared.distances[i * k..(i + 1) * k];
-        let sorted_atoms = &mut scratch.candidates;
-        sorted_atoms.clear();
-        sorted_atoms.extend(
-            shared.order[i * k..(i + 1) * k]
-                .iter()
-                .map(|&m| m as usize)
-                .filter(|&m| atom_h[m] < own)
-                .map(|m| Candidate {
-                    cost: row[m] as f64,
-                    value: atom_h[m],
-                }),
-        );
-        let extra = &mut scratch.witnesses;
-        extra.clear();
-        for (g, &h) in shared.grid.iter().zip(grid_h) {
-            if h < own {
-                let z = Point::new(mean_next.x + g[0], mean_next.y + g[1]);
-                extra.push(Candidate {
-                    cost: (z - s).norm() as f64,
-                    value: h,
-                });
-            }
-        }
-        for_each_witness(scene, &s, &scratch.depths, |z| {
-            // A witness is a collision, so h is its reward alone.
-            let h = smooth(scene, ctx.reward, &z) as f64;
-            if h < own {
-                extra.push(Candidate {
-                    cost: (z - s).norm() as f64,
-                    value: h,
-                });
-            }
-        });
-        extra.sort_unstable_by(|a, b| a.cost.total_cmp(&b.cost));
+    let problem = DualProblem {
+        reward: ctx.reward,
+        atoms: ctx.atoms,
+        tables: shared,
+        scene,
+        mean_next,
+        radius,
+        witness_depths: &config.witness_depths,
+    };
+    problem.solve(atom_h, grid_h, &mut scratch.dual)
+}
+
+/// Reusable buffers of [`DualProblem::solve`].
+#[derive(Debug, Default, Clone)]
+pub struct DualScratch {
+    candidates: Vec<Candidate>,
+    witnesses: Vec<Candidate>,
+    depths: Vec<f32>,
+    solver: DualSolver,
+}
+
+/// One robust expectation `inf_{W1(P, P_hat) <= radius} E_P[h]` for the next states
+/// `mean_next + w_i` of one state-action pair, over the atoms, the tables' grid and the
+/// collision witnesses.
+pub struct DualProblem<'a> {
+    /// Reward of a witness (a collision point's `h` is its reward alone).
+    pub reward: &'a RewardParams,
+    /// The nominal atoms `w_i`.
+    pub atoms: &'a NoiseAtoms,
+    /// [`DualTables`] built from these atoms.
+    pub tables: &'a DualTables,
+    /// The scene, for the witnesses.
+    pub scene: &'a Scene<2>,
+    /// `A x + B u`, the noise-free next position.
+    pub mean_next: &'a Point,
+    /// Ball radius.
+    pub radius: f32,
+    /// Witness depths in units of the reward's `delta`.
+    pub witness_depths: &'a [f32],
+}
+
+impl DualProblem<'_> {
+    /// Solves the dual given `h` at every atom (`atom_h`) and grid point (`grid_h`).
+    ///
+    /// `atom_h` must have one value per atom and `grid_h` one per grid point of the tables;
+    /// shorter slices are read as far as they go, so a mismatch cannot index out of range.
+    pub fn solve(&self, atom_h: &[f64], grid_h: &[f64], scratch: &mut DualScratch) -> DualSolution {
+        let atoms = self.atoms;
+        let k = atoms.points.len().min(atom_h.len()).min(self.tables.atoms);
+        let mean_next = self.mean_next;
+        let scene = self.scene;
+        scratch.depths.clear();
         scratch
-            .solver
-            .add_atom(p as f64, own, merge_by_cost(sorted_atoms, extra));
+            .depths
+            .extend(self.witness_depths.iter().map(|d| d * self.reward.delta));
+        scratch.solver.clear();
+        let kt = self.tables.atoms;
+        for (i, (w, &p)) in atoms.points.iter().zip(&atoms.weights).take(k).enumerate() {
+            let own = atom_h[i];
+            let s = Point::new(mean_next.x + w[0], mean_next.y + w[1]);
+            // Only points worth less than the atom's own can ever be the adversary's choice.
+            let row = &self.tables.distances[i * kt..(i + 1) * kt];
+            let sorted_atoms = &mut scratch.candidates;
+            sorted_atoms.clear();
+            sorted_atoms.extend(
+                self.tables.order[i * kt..(i + 1) * kt]
+                    .iter()
+                    .map(|&m| m as usize)
+                    .filter(|&m| m < k && atom_h[m] < own)
+                    .map(|m| Candidate {
+                        cost: row[m] as f64,
+                        value: atom_h[m],
+                    }),
+            );
+            let extra = &mut scratch.witnesses;
+            extra.clear();
+            for (g, &h) in self.tables.grid.iter().zip(grid_h) {
+                if h < own {
+                    let z = Point::new(mean_next.x + g[0], mean_next.y + g[1]);
+                    extra.push(Candidate {
+                        cost: (z - s).norm() as f64,
+                        value: h,
+                    });
+                }
+            }
+            for_each_witness(scene, &s, &scratch.depths, |z| {
+                // A witness is a collision, so h is its reward alone.
+                let h = smooth(scene, self.reward, &z) as f64;
+                if h < own {
+                    extra.push(Candidate {
+                        cost: (z - s).norm() as f64,
+                        value: h,
+                    });
+                }
+            });
+            extra.sort_unstable_by(|a, b| a.cost.total_cmp(&b.cost));
+            scratch
+                .solver
+                .add_atom(p as f64, own, merge_by_cost(sorted_atoms, extra));
+        }
+        scratch.solver.solve(self.radius as f64)
     }
-    scratch.solver.solve(radius as f64)
 }
 
 /// Two cost-sorted candidate lists as one sorted stream.

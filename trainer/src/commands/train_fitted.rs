@@ -1,0 +1,345 @@
+//! `wdrq train --recipe fitted` (the default): the fitted-Q recipe of docs/LEARNING.md.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use policy_core::model::Algorithm;
+use policy_core::radius::DiameterRule;
+use policy_core::scene::Scene;
+use serde::{Deserialize, Serialize};
+
+use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
+use super::train::{check_out_path, side_file, write_atomic};
+use crate::cli::{AlgoArg, DiameterArg, FeaturesArg, ShapingArg, TrainArgs};
+use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::export::{to_model, ExportMeta};
+use crate::fitted::{
+    FeatureMap, FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
+};
+use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
+use crate::train::RadiusChoice;
+
+/// Gradient steps of the main job's fitted run (see the README for its wall time).
+pub const MAIN_JOB_FITTED_STEPS: u64 = 4000;
+
+/// What `wdrq train --recipe fitted` reports (and writes next to the model as JSON).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct FittedSummary {
+    /// Model written.
+    pub model: std::path::PathBuf,
+    /// `fitted`.
+    pub recipe: String,
+    /// Gradient steps trained.
+    pub steps: u64,
+    /// Training seconds, over every resume.
+    pub train_seconds: f64,
+    /// Radius from the flags or Lemma 1 (before the atoms' transport).
+    pub epsilon: f32,
+    /// Radius of the robust target around the atoms (0: nominal target).
+    pub target_radius: f32,
+    /// The validation that selected the exported network.
+    pub selected: Option<ValidationRecord>,
+    /// Post-training evaluation (its own seeds, never used for selection).
+    pub eval: Option<EvalReport>,
+    /// The full configuration.
+    pub config: FittedConfig,
+    /// Curves.
+    pub log: FittedLog,
+}
+
+/// Flags that only the paper recipe reads; naming one with the fitted recipe is an error.
+fn paper_only_flags(a: &TrainArgs) -> Vec<&'static str> {
+    let mut used = Vec::new();
+    let mut note = |on: bool, name: &'static str| {
+        if on {
+            used.push(name);
+        }
+    };
+    note(a.algo == AlgoArg::Dqn, "--algo dqn");
+    note(a.sync_every.is_some(), "--sync-every");
+    note(a.replay.is_some(), "--replay");
+    note(a.warmup.is_some(), "--warmup");
+    note(a.loss.is_some(), "--loss");
+    note(a.dueling, "--dueling");
+    note(a.no_dueling, "--no-dueling");
+    note(a.uniform_replay, "--uniform-replay");
+    note(a.dr_samples.is_some(), "--dr-samples");
+    note(a.full_samples, "--full-samples");
+    note(a.dual_grid != 0, "--dual-grid");
+    used
+}
+
+/// Builds the fitted configuration from flags on top of the recipe's defaults.
+pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
+    let used = paper_only_flags(a);
+    if !used.is_empty() {
+        return Err(format!(
+            "{} only apply to --recipe paper (the fitted recipe has no replay memory, \
+             target syncs or DQN variant; its non-robust run is --epsilon 0)",
+            used.join(", ")
+        ));
+    }
+    let mut c = FittedConfig::recipe(a.steps.unwrap_or(MAIN_JOB_FITTED_STEPS));
+    c.seed = a.seed;
+    c.radius = match (a.epsilon, a.beta) {
+        (Some(e), _) => RadiusChoice::Given(e),
+        (None, Some(beta)) => RadiusChoice::Beta {
+            beta,
+            rule: match a.diameter {
+                DiameterArg::Exact => DiameterRule::Exact,
+                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
+            },
+        },
+        (None, None) => c.radius,
+    };
+    c.witness_depths = a.dual_depths.clone();
+    if let Some(k) = a.noise_atoms {
+        c.atoms = k;
+    }
+    if let Some(v) = a.lr {
+        c.lr_start = v;
+    }
+    if let Some(v) = a.lr_end {
+        c.lr_end = v;
+    }
+    if let Some(v) = a.batch {
+        c.batch = v;
+    }
+    if let Some(v) = a.walkers {
+        c.walkers = v;
+    }
+    if let Some(v) = a.walker_epsilon {
+        c.walker_epsilon = v;
+    }
+    if let Some(v) = a.near_obstacle_fraction {
+        c.near_obstacle_fraction = v;
+    }
+    if let Some(v) = a.fresh_lambda {
+        c.fresh_lambda = v;
+    }
+    if let Some(v) = a.tau {
+        c.tau = v;
+    }
+    c.transport_in_radius = a.transport_radius;
+    if let Some(f) = a.scale_floor {
+        c.scale_floor = Some(f);
+    }
+    let margin = match c.shaping {
+        Shaping::Geodesic { margin } => margin,
+        _ => 0.75,
+    };
+    let margin = a.shaping_margin.unwrap_or(margin);
+    c.shaping = match a.shaping {
+        Some(ShapingArg::Off) => Shaping::Off,
+        Some(ShapingArg::Straight) => Shaping::Straight,
+        Some(ShapingArg::Geodesic) => Shaping::Geodesic { margin },
+        None => match c.shaping {
+            Shaping::Geodesic { .. } => Shaping::Geodesic { margin },
+            other => other,
+        },
+    };
+    if a.shaping_margin.is_some() && !matches!(c.shaping, Shaping::Geodesic { .. }) {
+        return Err("--shaping-margin only applies to --shaping geodesic".into());
+    }
+    c.double_q = !a.no_double;
+    if a.no_bootstrap_cap {
+        c.bootstrap_cap = None;
+    } else if let Some(v) = a.bootstrap_cap {
+        c.bootstrap_cap = Some(v);
+    }
+    if let Some(v) = a.gap_weight {
+        c.gap_weight = v;
+    }
+    if let Some(f) = a.features {
+        c.features = match f {
+            FeaturesArg::Relative => FeatureMap::Relative,
+            FeaturesArg::Absolute => FeatureMap::Absolute,
+        };
+    }
+    if let Some(v) = a.validate_every {
+        c.validate_every = v;
+    }
+    if let Some(v) = a.validate_episodes {
+        c.validate_episodes = v;
+    }
+    if let Some(v) = a.collision_weight {
+        c.collision_weight = v;
+    }
+    c.validate()
+        .map_err(|e| format!("invalid training configuration: {e}"))?;
+    Ok(c)
+}
+
+/// Runs `wdrq train --recipe fitted`.
+pub fn run(a: &TrainArgs) -> CliResult<()> {
+    let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
+    let mut config = fitted_config_from_args(a)?;
+    if let Some(d) = scene_dynamics {
+        config.dynamics = d;
+    }
+    config
+        .validate()
+        .map_err(|e| format!("invalid training configuration: {e}"))?;
+    let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
+    let every = super::train::checkpoint_every(a.checkpoint_minutes)?;
+    check_out_path(&a.out)?;
+    let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
+    let ckpt = side_file(&a.out, "ckpt");
+    let mut trainer = if a.resume && ckpt.exists() {
+        let state: FittedState = load_with(&ckpt, FITTED_MAGIC).map_err(|e| e.to_string())?;
+        if state.config != config {
+            return Err(format!(
+                "{}: the checkpoint was made with other settings; rerun with the same flags \
+                 (or delete it to start over)",
+                ckpt.display()
+            ));
+        }
+        eprintln!("resuming from {} at step {}", ckpt.display(), state.step);
+        FittedTrainer::from_state(state, generator.clone(), samples, env_noise)
+    } else {
+        FittedTrainer::new(config.clone(), generator.clone(), samples, env_noise)
+    }
+    .map_err(|e| e.to_string())?;
+
+    let bar = if a.quiet || a.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(config.steps)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    bar.set_position(trainer.step_count());
+    let mut last_ckpt = Instant::now();
+    let result = super::common::in_pool(a.threads, || {
+        trainer.run(|t| {
+            bar.inc(1);
+            if let Some(v) = t
+                .log()
+                .validations
+                .last()
+                .filter(|v| v.step == t.step_count())
+            {
+                bar.set_message(format!(
+                    "validation {}: reached {:.3} collided {:.3}",
+                    v.net, v.reached, v.collided
+                ));
+            }
+            if last_ckpt.elapsed() >= every {
+                save_with(&ckpt, FITTED_MAGIC, &t.state())?;
+                last_ckpt = Instant::now();
+            }
+            Ok(())
+        })
+    })?;
+    result.map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+    let train_seconds = trainer.seconds();
+
+    let net = trainer.network().map_err(|e| e.to_string())?;
+    let meta = ExportMeta {
+        algorithm: Algorithm::DrDqn,
+        epsilon: trainer.epsilon(),
+        gamma: config.gamma,
+        seed: config.seed,
+        steps: trainer.step_count(),
+        label: format!("drdqn fitted eps {}", trainer.epsilon()),
+        scene: match &generator {
+            SceneGenerator::Fixed(s) => s.to_spec(),
+            _ => Scene::<2>::paper_default().to_spec(),
+        },
+        reward: config.reward,
+        dynamics: config.dynamics,
+    };
+    let model = to_model(&net, trainer.norm(), &meta).map_err(|e| e.to_string())?;
+    let bytes = model.encode().map_err(|e| e.to_string())?;
+    write_atomic(&a.out, &bytes)?;
+    write_curves(&a.out, trainer.log())?;
+    let eval = if a.eval_episodes > 0 {
+        let report = with_policy(&bytes, |policy| {
+            super::common::in_pool(a.threads, || {
+                evaluate(
+                    policy,
+                    a.eval_episodes,
+                    &generator,
+                    &eval_noise,
+                    &config.reward,
+                    &config.dynamics,
+                    config.seed.wrapping_add(1_000_003),
+                )
+            })
+        })??
+        .map_err(|e| e.to_string())?;
+        Some(report)
+    } else {
+        None
+    };
+    let summary = FittedSummary {
+        model: a.out.clone(),
+        recipe: "fitted".into(),
+        steps: trainer.step_count(),
+        train_seconds,
+        epsilon: trainer.epsilon(),
+        target_radius: trainer.target_radius(),
+        selected: trainer.best_record().cloned(),
+        eval,
+        config: config.clone(),
+        log: trainer.log().clone(),
+    };
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print_summary(&summary);
+    }
+    // The finished model supersedes the checkpoint.
+    let _ = std::fs::remove_file(&ckpt);
+    Ok(())
+}
+
+fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {
+    let curves = side_file(out, "curves");
+    std::fs::create_dir_all(&curves).map_err(|e| format!("{}: {e}", curves.display()))?;
+    for (name, text) in log.to_csv() {
+        write_atomic(&curves.join(name), text.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn print_summary(s: &FittedSummary) {
+    println!(
+        "trained drdqn (fitted recipe) for {} steps in {:.1} s -> {}",
+        s.steps,
+        s.train_seconds,
+        s.model.display()
+    );
+    println!(
+        "  epsilon {:.4} (target radius {:.4} around {} atoms)",
+        s.epsilon, s.target_radius, s.config.atoms
+    );
+    if let Some(v) = &s.selected {
+        println!(
+            "  selected: {} network at step {} (validation: reached {:.4}, collided {:.4})",
+            v.net, v.step, v.reached, v.collided
+        );
+    }
+    if let Some(e) = &s.eval {
+        super::eval::print_report(e);
+    }
+}
+
+/// Duration between checkpoints, for `--checkpoint-minutes`.
+pub(super) fn minutes(m: f64) -> CliResult<Duration> {
+    if m.is_finite() && (0.0..=10_080.0).contains(&m) {
+        Ok(Duration::from_secs_f64(m.max(0.05) * 60.0))
+    } else {
+        Err(format!(
+            "--checkpoint-minutes must be between 0 and 10080 (a week), got {m}"
+        ))
+    }
+}
