@@ -106,6 +106,18 @@ fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
         assert!(err.contains(field), "{flag} {value}: {err}");
         assert!(!dir.join("h.wdrq").exists());
     }
+    // An output nobody can write is refused before training, naming the model's path.
+    let (ok, _, err) = run(wdrq().args([
+        "train",
+        "--steps",
+        "1",
+        "--eval-episodes",
+        "0",
+        "--out",
+        "/proc/x.wdrq",
+    ]));
+    assert!(!ok);
+    assert!(err.contains("/proc/x.wdrq"), "{err}");
     // A model name a side file would overwrite is refused up front.
     for name in ["m.json", "m.ckpt", "m.tmp", "m.curves"] {
         let (ok, _, err) = run(wdrq()

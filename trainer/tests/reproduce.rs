@@ -134,11 +134,21 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         assert!(svg.contains("<svg"), "{f}");
     }
     for m in &results.models {
-        assert!(dir
-            .join("models")
-            .join(format!("{}.curves/episodes.csv", m.id))
-            .exists());
+        // The paper recipe logs training episodes; the fitted recipe logs validations.
+        let curve = if m.algo == "fitted" {
+            "validation.csv"
+        } else {
+            "episodes.csv"
+        };
+        assert!(
+            dir.join("models")
+                .join(format!("{}.curves/{curve}", m.id))
+                .exists(),
+            "{}",
+            m.id
+        );
     }
+    assert!(results.models.iter().any(|m| m.id == "fitted"));
 
     // A second run finds every model trained and only re-evaluates.
     let mut again = wdrq();

@@ -161,6 +161,11 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
+    // A directory that cannot take the model must fail now, not after the training.
+    let probe = crate::train::checkpoint::temporary_path(out);
+    std::fs::write(&probe, b"")
+        .map_err(|e| format!("--out {}: cannot write there ({e})", out.display()))?;
+    let _ = std::fs::remove_file(&probe);
     Ok(())
 }
 
