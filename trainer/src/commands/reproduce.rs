@@ -257,10 +257,7 @@ fn model_result(
         algo: s.algo.clone(),
         dr_target: dr.then(|| c.dr_target.name().to_string()),
         lipschitz_method: dr.then(|| c.lipschitz.to_string()),
-        radius_rule: dr.then(|| match c.radius {
-            crate::train::RadiusChoice::Given(e) => format!("given {e}"),
-            crate::train::RadiusChoice::Beta { beta, rule } => format!("beta {beta} ({rule:?})"),
-        }),
+        radius_rule: dr.then(|| c.radius.describe()),
         epsilon: s.epsilon as f64,
         final_l_h: s.final_l_h,
         final_penalty: s.final_penalty,
@@ -312,10 +309,7 @@ fn fitted_result(
             .into(),
         ),
         lipschitz_method: None,
-        radius_rule: Some(match s.config.radius {
-            crate::train::RadiusChoice::Given(e) => format!("given {e}"),
-            crate::train::RadiusChoice::Beta { beta, rule } => format!("beta {beta} ({rule:?})"),
-        }),
+        radius_rule: Some(s.config.radius.describe()),
         epsilon: s.epsilon as f64,
         final_l_h: None,
         final_penalty: None,

@@ -70,17 +70,7 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
         Algo::Dqn => MAIN_JOB_DQN_STEPS,
         Algo::DrDqn => MAIN_JOB_DRDQN_STEPS,
     });
-    c.radius = match (a.epsilon, a.beta) {
-        (Some(e), _) => RadiusChoice::Given(e),
-        (None, Some(beta)) => RadiusChoice::Beta {
-            beta,
-            rule: match a.diameter {
-                DiameterArg::Exact => DiameterRule::Exact,
-                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
-            },
-        },
-        (None, None) => RadiusChoice::Given(0.067),
-    };
+    c.radius = radius_from_args(a).unwrap_or(RadiusChoice::Given(0.067));
     c.lipschitz = match a.lipschitz {
         LipschitzArg::Naive => LipschitzMethod::Naive,
         LipschitzArg::NaivePosition => LipschitzMethod::NaivePosition,
@@ -135,6 +125,81 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
     c.double_dqn = !a.no_double;
     c.uniform_replay = a.uniform_replay;
     c
+}
+
+/// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
+pub fn radius_from_args(a: &TrainArgs) -> Option<RadiusChoice> {
+    match (a.epsilon, a.beta) {
+        (Some(e), _) => Some(RadiusChoice::Given(e)),
+        (None, Some(beta)) => Some(RadiusChoice::Beta {
+            beta,
+            rule: match a.diameter {
+                DiameterArg::Exact => DiameterRule::Exact,
+                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
+            },
+        }),
+        (None, None) => None,
+    }
+}
+
+/// The training progress bar (hidden for `--quiet` and `--json`), at `done` of `steps`.
+pub fn progress_bar(a: &TrainArgs, steps: u64, done: u64) -> CliResult<ProgressBar> {
+    let bar = if a.quiet || a.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(steps)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    bar.set_position(done);
+    Ok(bar)
+}
+
+/// Refuses a checkpoint whose run had other settings than the flags ask for.
+pub fn same_settings<C: PartialEq>(ckpt: &Path, stored: &C, wanted: &C) -> CliResult<()> {
+    if stored == wanted {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: the checkpoint was made with other settings; rerun with the same flags \
+             (or delete it to start over)",
+            ckpt.display()
+        ))
+    }
+}
+
+/// `wdrq train`'s evaluation of the written model (`--eval-episodes`, 0 skips) on its own
+/// seeds, `seed + 1_000_003`: never the validation seeds.
+pub fn final_eval(
+    a: &TrainArgs,
+    bytes: &[u8],
+    generator: &SceneGenerator,
+    noise: &crate::noise::NoiseSource,
+    reward: &policy_core::reward::RewardParams,
+    dynamics: &policy_core::dynamics::Dynamics,
+) -> CliResult<Option<EvalReport>> {
+    if a.eval_episodes == 0 {
+        return Ok(None);
+    }
+    let report = with_policy(bytes, |policy| {
+        super::common::in_pool(a.threads, || {
+            evaluate(
+                policy,
+                a.eval_episodes,
+                generator,
+                noise,
+                reward,
+                dynamics,
+                a.seed.wrapping_add(1_000_003),
+            )
+        })
+    })??
+    .map_err(|e| e.to_string())?;
+    Ok(Some(report))
 }
 
 /// Extensions of the files written next to the model (`m.json`, `m.ckpt`, `m.curves/`).
@@ -194,13 +259,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
         let state = checkpoint::load(&ckpt).map_err(|e| e.to_string())?;
-        if state.config != config {
-            return Err(format!(
-                "{}: the checkpoint was made with other settings; rerun with the same flags \
-                 (or delete it to start over)",
-                ckpt.display()
-            ));
-        }
+        same_settings(&ckpt, &state.config, &config)?;
         eprintln!("resuming from {} at step {}", ckpt.display(), state.step);
         Trainer::from_state(state, generator.clone(), samples, env_noise)
     } else {
@@ -208,18 +267,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     }
     .map_err(|e| e.to_string())?;
 
-    let bar = if a.quiet || a.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(config.steps)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    bar.set_position(trainer.state().step);
+    let bar = progress_bar(a, config.steps, trainer.state().step)?;
     let mut last_ckpt = Instant::now();
     let started = Instant::now();
     let result = super::common::in_pool(a.threads, || {
@@ -278,26 +326,14 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         write_atomic(&curves.join(name), text.as_bytes())?;
     }
 
-    let eval = if a.eval_episodes > 0 {
-        let noise = &eval_noise;
-        let report = with_policy(&bytes, |policy| {
-            super::common::in_pool(a.threads, || {
-                evaluate(
-                    policy,
-                    a.eval_episodes,
-                    &generator,
-                    noise,
-                    &config.reward,
-                    &config.dynamics,
-                    config.seed.wrapping_add(1_000_003),
-                )
-            })
-        })??
-        .map_err(|e| e.to_string())?;
-        Some(report)
-    } else {
-        None
-    };
+    let eval = final_eval(
+        a,
+        &bytes,
+        &generator,
+        &eval_noise,
+        &config.reward,
+        &config.dynamics,
+    )?;
     let summary = TrainSummary {
         model: a.out.clone(),
         algo: config.algo.name().into(),

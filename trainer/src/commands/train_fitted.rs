@@ -3,22 +3,22 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::model::Algorithm;
-use policy_core::radius::DiameterRule;
 use policy_core::scene::Scene;
 use serde::{Deserialize, Serialize};
 
-use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
-use super::train::{check_out_path, side_file, write_atomic};
-use crate::cli::{AlgoArg, DiameterArg, FeaturesArg, ShapingArg, TrainArgs};
-use crate::env::{evaluate, EvalReport, SceneGenerator};
+use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
+use super::train::{
+    check_out_path, final_eval, progress_bar, radius_from_args, same_settings, side_file,
+    write_atomic,
+};
+use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs};
+use crate::env::{EvalReport, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
 use crate::fitted::{
     FeatureMap, FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
 };
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
-use crate::train::RadiusChoice;
 
 /// Gradient steps of the main job's fitted run (see the README for its wall time).
 pub const MAIN_JOB_FITTED_STEPS: u64 = 4000;
@@ -82,17 +82,7 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
     }
     let mut c = FittedConfig::recipe(a.steps.unwrap_or(MAIN_JOB_FITTED_STEPS));
     c.seed = a.seed;
-    c.radius = match (a.epsilon, a.beta) {
-        (Some(e), _) => RadiusChoice::Given(e),
-        (None, Some(beta)) => RadiusChoice::Beta {
-            beta,
-            rule: match a.diameter {
-                DiameterArg::Exact => DiameterRule::Exact,
-                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
-            },
-        },
-        (None, None) => c.radius,
-    };
+    c.radius = radius_from_args(a).unwrap_or(c.radius);
     c.witness_depths = a.dual_depths.clone();
     if let Some(k) = a.noise_atoms {
         c.atoms = k;
@@ -188,13 +178,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
         let state: FittedState = load_with(&ckpt, FITTED_MAGIC).map_err(|e| e.to_string())?;
-        if state.config != config {
-            return Err(format!(
-                "{}: the checkpoint was made with other settings; rerun with the same flags \
-                 (or delete it to start over)",
-                ckpt.display()
-            ));
-        }
+        same_settings(&ckpt, &state.config, &config)?;
         eprintln!("resuming from {} at step {}", ckpt.display(), state.step);
         FittedTrainer::from_state(state, generator.clone(), samples, env_noise)
     } else {
@@ -202,18 +186,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     }
     .map_err(|e| e.to_string())?;
 
-    let bar = if a.quiet || a.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(config.steps)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    bar.set_position(trainer.step_count());
+    let bar = progress_bar(a, config.steps, trainer.step_count())?;
     let mut last_ckpt = Instant::now();
     let result = super::common::in_pool(a.threads, || {
         trainer.run(|t| {
@@ -259,25 +232,14 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     let bytes = model.encode().map_err(|e| e.to_string())?;
     write_atomic(&a.out, &bytes)?;
     write_curves(&a.out, trainer.log())?;
-    let eval = if a.eval_episodes > 0 {
-        let report = with_policy(&bytes, |policy| {
-            super::common::in_pool(a.threads, || {
-                evaluate(
-                    policy,
-                    a.eval_episodes,
-                    &generator,
-                    &eval_noise,
-                    &config.reward,
-                    &config.dynamics,
-                    config.seed.wrapping_add(1_000_003),
-                )
-            })
-        })??
-        .map_err(|e| e.to_string())?;
-        Some(report)
-    } else {
-        None
-    };
+    let eval = final_eval(
+        a,
+        &bytes,
+        &generator,
+        &eval_noise,
+        &config.reward,
+        &config.dynamics,
+    )?;
     let summary = FittedSummary {
         model: a.out.clone(),
         recipe: "fitted".into(),

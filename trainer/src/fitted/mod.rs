@@ -20,7 +20,6 @@ pub mod targets;
 
 use policy_core::actions::MOVE_ACTIONS;
 use policy_core::mlp::argmax;
-use policy_core::radius::radius_from_samples_vec;
 use policy_core::scene::{Bounds, Point};
 use policy_core::state::{assemble, InputNorm};
 use rand::RngExt;
@@ -36,7 +35,7 @@ use crate::noise::{NoiseSamples, NoiseSource};
 use crate::train::atoms::NoiseAtoms;
 use crate::train::config::DualConfig;
 use crate::train::target::{scene_from_state, DualTables, STATE};
-use crate::train::{RadiusChoice, TrainError};
+use crate::train::TrainError;
 
 pub use config::FittedConfig;
 pub use features::FeatureMap;
@@ -192,12 +191,7 @@ impl FittedTrainer {
             return Err(TrainError::Config("no noise samples".into()));
         }
         let config = &state.config;
-        let epsilon_radius = match config.radius {
-            RadiusChoice::Given(e) => e,
-            RadiusChoice::Beta { beta, rule } => {
-                radius_from_samples_vec(&samples.samples, rule, beta)?
-            }
-        };
+        let epsilon_radius = config.radius.resolve(&samples.samples)?;
         let mut rng = episode_rng(config.seed ^ ATOM_SALT, 0);
         let atoms = NoiseAtoms::kmeans(&samples.samples, config.atoms, &mut rng);
         let tables = if epsilon_radius > 0.0 {

@@ -44,6 +44,26 @@ pub enum RadiusChoice {
     },
 }
 
+impl RadiusChoice {
+    /// The radius: the given one, or Lemma 1's from `samples`.
+    pub fn resolve(self, samples: &[[f32; 2]]) -> Result<f32, policy_core::radius::RadiusError> {
+        match self {
+            Self::Given(e) => Ok(e),
+            Self::Beta { beta, rule } => {
+                policy_core::radius::radius_from_samples_vec(samples, rule, beta)
+            }
+        }
+    }
+
+    /// How the radius was chosen, e.g. `given 0.067` or `beta 0.1 (Exact)`.
+    pub fn describe(self) -> String {
+        match self {
+            Self::Given(e) => format!("given {e}"),
+            Self::Beta { beta, rule } => format!("beta {beta} ({rule:?})"),
+        }
+    }
+}
+
 /// Which reward Lipschitz constant enters `L_h`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum RewardLipschitz {

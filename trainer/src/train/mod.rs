@@ -13,7 +13,7 @@ pub mod log;
 pub mod target;
 
 use policy_core::actions::{policy_action, MOVE_ACTIONS, NULL_ACTION};
-use policy_core::radius::{radius_from_samples_vec, RadiusError};
+use policy_core::radius::RadiusError;
 use policy_core::scene::Bounds;
 use policy_core::state::InputNorm;
 use rand::RngExt;
@@ -231,12 +231,7 @@ impl Trainer {
         if samples.is_empty() {
             return Err(TrainError::Config("no noise samples".into()));
         }
-        let epsilon_radius = match config.radius {
-            RadiusChoice::Given(e) => e,
-            RadiusChoice::Beta { beta, rule } => {
-                radius_from_samples_vec(&samples.samples, rule, beta)?
-            }
-        };
+        let epsilon_radius = config.radius.resolve(&samples.samples)?;
         let atoms = match config.noise_atoms {
             Some(k) => {
                 let mut rng = episode_rng(config.seed ^ ATOM_SALT, 0);
