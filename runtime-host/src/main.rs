@@ -177,6 +177,12 @@ fn main() -> ExitCode {
             cpu,
             log_level,
         } => {
+            if !(stats_interval.is_finite() && stats_interval > 0.0) {
+                eprintln!(
+                    "error: --stats-interval must be a positive number of seconds, got {stats_interval}"
+                );
+                return ExitCode::FAILURE;
+            }
             let level =
                 runtime_host::logging::parse_level(&log_level).unwrap_or(tracing::Level::INFO);
             runtime_host::logging::init(level);

@@ -163,3 +163,23 @@ fn a_new_server_replaces_a_killed_one_without_manual_cleanup() {
     assert!(client.act(STATE).is_ok());
     assert!(second.is_alive());
 }
+
+#[test]
+fn a_stats_interval_that_is_no_duration_is_refused_not_a_panic() {
+    let model = fixture("f32");
+    for bad in ["nan", "inf", "-1", "0"] {
+        let out = Command::new(EXE)
+            .args(["serve", "--model"])
+            .arg(&model)
+            .args(["--service", &unique_service("stats-interval")])
+            .arg(format!("--stats-interval={bad}"))
+            .output()
+            .expect("run wdrq-host");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{bad}");
+        assert!(
+            err.contains("--stats-interval") && !err.contains("panicked"),
+            "{bad}: {err}"
+        );
+    }
+}

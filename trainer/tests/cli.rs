@@ -98,6 +98,7 @@ fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
         ("--gap-weight", "nan", "gap_weight"),
         ("--walkers", "999", "walkers"),
         ("--checkpoint-minutes", "inf", "checkpoint-minutes"),
+        ("--checkpoint-minutes", "1e300", "checkpoint-minutes"),
     ] {
         let (ok, _, err) = run(wdrq()
             .args(["train", flag, value, "--eval-episodes", "0", "--out"])
@@ -118,6 +119,22 @@ fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
     ]));
     assert!(!ok);
     assert!(err.contains("/proc/x.wdrq"), "{err}");
+    // An evaluation too large to hold is refused before training, not after it.
+    let (ok, _, err) = run(wdrq()
+        .args(["train", "--eval-episodes", "18446744073709551615", "--out"])
+        .arg(dir.join("h.wdrq")));
+    assert!(!ok);
+    assert!(err.contains("--eval-episodes"), "{err}");
+    assert!(!dir.join("h.wdrq").exists());
+    // An episode count past what an evaluation can hold is an error, not a panic.
+    let (ok, _, err) = run(wdrq()
+        .args(["eval", "--episodes", "18446744073709551615", "--model"])
+        .arg(fixture("placeholder-f32.wdrq")));
+    assert!(!ok);
+    assert!(
+        err.contains("episodes") && !err.contains("panicked"),
+        "{err}"
+    );
     // A model name a side file would overwrite is refused up front.
     for name in ["m.json", "m.ckpt", "m.tmp", "m.curves"] {
         let (ok, _, err) = run(wdrq()

@@ -234,6 +234,18 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
     Ok(())
 }
 
+/// Refuses an `--eval-episodes` the evaluation would refuse after training.
+pub fn check_eval_episodes(episodes: usize) -> CliResult<()> {
+    if episodes <= crate::env::eval::MAX_EPISODES {
+        Ok(())
+    } else {
+        Err(format!(
+            "--eval-episodes must be at most {}, got {episodes}",
+            crate::env::eval::MAX_EPISODES
+        ))
+    }
+}
+
 /// Duration between checkpoints from `--checkpoint-minutes` (0 to a week).
 pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
     super::train_fitted::minutes(minutes)
@@ -253,6 +265,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         .validate()
         .map_err(|e| format!("invalid training configuration: {e}"))?;
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
+    check_eval_episodes(a.eval_episodes)?;
     let every = checkpoint_every(a.checkpoint_minutes)?;
     check_out_path(&a.out)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;

@@ -172,6 +172,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         .validate()
         .map_err(|e| format!("invalid training configuration: {e}"))?;
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
+    super::train::check_eval_episodes(a.eval_episodes)?;
     let every = super::train::checkpoint_every(a.checkpoint_minutes)?;
     check_out_path(&a.out)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;

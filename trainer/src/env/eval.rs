@@ -18,6 +18,10 @@ use rayon::prelude::*;
 /// Episodes per parallel work item; fixed so results do not depend on the thread count.
 const CHUNK: usize = 64;
 
+/// Most episodes one evaluation runs (1e8 full episodes take hours here; beyond that a
+/// count is a typo, and its bookkeeping would not fit in memory).
+pub const MAX_EPISODES: usize = 100_000_000;
+
 /// Evaluation settings beyond the scene, noise and model.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EvalConfig {
@@ -172,10 +176,10 @@ pub fn evaluate_batched(
     reward: &RewardParams,
     dynamics: &Dynamics,
 ) -> Result<EvalReport, EnvError> {
-    if config.episodes == 0 {
+    if config.episodes == 0 || config.episodes > MAX_EPISODES {
         return Err(EnvError::InvalidConfig {
             name: "episodes",
-            reason: "need at least one episode".into(),
+            reason: format!("need 1 to {MAX_EPISODES} episodes, got {}", config.episodes),
         });
     }
     if !(config.lambda.is_finite() && config.lambda >= 0.0) {
