@@ -248,7 +248,13 @@ pub fn check_eval_episodes(episodes: usize) -> CliResult<()> {
 
 /// Duration between checkpoints from `--checkpoint-minutes` (0 to a week).
 pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
-    super::train_fitted::minutes(minutes)
+    if minutes.is_finite() && (0.0..=10_080.0).contains(&minutes) {
+        Ok(Duration::from_secs_f64(minutes.max(0.05) * 60.0))
+    } else {
+        Err(format!(
+            "--checkpoint-minutes must be between 0 and 10080 (a week), got {minutes}"
+        ))
+    }
 }
 
 /// Runs `wdrq train`: the fitted recipe by default, the paper's with `--recipe paper`.

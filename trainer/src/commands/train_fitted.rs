@@ -1,7 +1,7 @@
 //! `wdrq train --recipe fitted` (the default): the fitted-Q recipe of docs/LEARNING.md.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use policy_core::model::Algorithm;
 use policy_core::scene::Scene;
@@ -15,6 +15,7 @@ use super::train::{
 use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs};
 use crate::env::{EvalReport, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
+use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
     FeatureMap, FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
 };
@@ -115,22 +116,21 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
     if let Some(f) = a.scale_floor {
         c.scale_floor = Some(f);
     }
-    let margin = match c.shaping {
-        Shaping::Geodesic { margin } => margin,
-        _ => 0.75,
-    };
-    let margin = a.shaping_margin.unwrap_or(margin);
-    c.shaping = match a.shaping {
-        Some(ShapingArg::Off) => Shaping::Off,
-        Some(ShapingArg::Straight) => Shaping::Straight,
-        Some(ShapingArg::Geodesic) => Shaping::Geodesic { margin },
-        None => match c.shaping {
-            Shaping::Geodesic { .. } => Shaping::Geodesic { margin },
-            other => other,
-        },
-    };
-    if a.shaping_margin.is_some() && !matches!(c.shaping, Shaping::Geodesic { .. }) {
-        return Err("--shaping-margin only applies to --shaping geodesic".into());
+    if let Some(choice) = a.shaping {
+        c.shaping = match choice {
+            ShapingArg::Off => Shaping::Off,
+            ShapingArg::Straight => Shaping::Straight,
+            ShapingArg::Geodesic => Shaping::Geodesic {
+                margin: DEFAULT_GEODESIC_MARGIN,
+            },
+        };
+    }
+    match (&mut c.shaping, a.shaping_margin) {
+        (Shaping::Geodesic { margin }, Some(m)) => *margin = m,
+        (_, Some(_)) => {
+            return Err("--shaping-margin only applies to --shaping geodesic".into());
+        }
+        (_, None) => {}
     }
     c.double_q = !a.no_double;
     if a.no_bootstrap_cap {
@@ -293,16 +293,5 @@ fn print_summary(s: &FittedSummary) {
     }
     if let Some(e) = &s.eval {
         super::eval::print_report(e);
-    }
-}
-
-/// Duration between checkpoints, for `--checkpoint-minutes`.
-pub(super) fn minutes(m: f64) -> CliResult<Duration> {
-    if m.is_finite() && (0.0..=10_080.0).contains(&m) {
-        Ok(Duration::from_secs_f64(m.max(0.05) * 60.0))
-    } else {
-        Err(format!(
-            "--checkpoint-minutes must be between 0 and 10080 (a week), got {m}"
-        ))
     }
 }

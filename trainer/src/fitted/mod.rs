@@ -514,11 +514,9 @@ pub fn policy_of<'a>(
         }
         let a = net.actions();
         let mut q = vec![0.0f32; states.len() * a];
-        let mut tiles = crate::nn::mlp::TileScratch::new();
-        if net
-            .forward_batch(&x, states.len(), &mut q, &mut tiles)
-            .is_ok()
-        {
+        // The thread's own tile scratch: a fresh one per call would allocate two 150 KiB
+        // buffers for every lockstep step of every validation chunk.
+        if net.par_forward_batch(&x, states.len(), &mut q).is_ok() {
             for (row, act) in q.chunks_exact(a).zip(actions.iter_mut()) {
                 *act = argmax(&row[..MOVE_ACTIONS]);
             }

@@ -18,6 +18,10 @@ use serde::{Deserialize, Serialize};
 
 use super::geodesic::Geodesic;
 
+/// Clearance `--shaping geodesic` adds to obstacle radii unless `--shaping-margin` says
+/// otherwise.
+pub const DEFAULT_GEODESIC_MARGIN: f32 = 0.75;
+
 /// Which potential shapes the targets.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Shaping {
