@@ -34,6 +34,8 @@ pub enum Command {
     Export(ExportArgs),
     /// Print a model's header (and optionally its weights) as text or JSON.
     Inspect(InspectArgs),
+    /// Turn a network trained elsewhere (safetensors) into a float model file.
+    Import(ImportArgs),
     /// Lipschitz bounds of a model's Q-network.
     Lipschitz(LipschitzArgs),
     /// Measure training, DR-target and evaluation throughput.
@@ -221,9 +223,13 @@ pub struct ExportArgs {
     /// Float model file.
     #[arg(long)]
     pub model: PathBuf,
-    /// Target format.
+    /// Weight format of a `.wdrq` output (required unless `--format safetensors`).
     #[arg(long, value_enum)]
-    pub quant: QuantArg,
+    pub quant: Option<QuantArg>,
+    /// Output file format: a policy-core model, or the float network as safetensors
+    /// (PyTorch's `[out, in]` layout, conventions in the metadata).
+    #[arg(long, value_enum, default_value_t = ExportFormatArg::Wdrq)]
+    pub format: ExportFormatArg,
     /// Calibration states drawn from the scene generator.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
@@ -245,6 +251,83 @@ pub struct ExportArgs {
     /// Output model file.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Output format of `wdrq export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportFormatArg {
+    /// A policy-core model file.
+    Wdrq,
+    /// safetensors (float weights only).
+    Safetensors,
+}
+
+/// Conventions preset of `wdrq import`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ImportPresetArg {
+    /// The paper authors' published networks (fc1..fc3 or a value/adv dueling head, output
+    /// i the move at pi/2 + i pi/4, output 8 null, raw metres, the authors' reward).
+    Authors,
+    /// Files written by `wdrq export --format safetensors` (read from their metadata).
+    Wdrq,
+}
+
+/// Input convention of an imported network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ImportInputArg {
+    /// The 8 raw state values in metres (the normalisation is folded into the first layer).
+    Raw,
+    /// policy-core's normalised state `(s - offset) * scale` of the map box.
+    Normalised,
+}
+
+/// `wdrq import`.
+#[derive(Debug, Clone, Args)]
+pub struct ImportArgs {
+    /// The safetensors file.
+    pub file: PathBuf,
+    /// Output model file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Conventions preset; flags below override single conventions. Without a preset a file
+    /// written by `wdrq export --format safetensors` is recognised by its metadata.
+    #[arg(long, value_enum)]
+    pub preset: Option<ImportPresetArg>,
+    /// Names of the three Linear layers (tensors NAME.weight `[out, in]` and NAME.bias).
+    #[arg(long, value_delimiter = ',', value_name = "L1,L2,L3")]
+    pub layers: Option<Vec<String>>,
+    /// A dueling head: names of the value and advantage layers (replaces the third layer).
+    #[arg(long, value_delimiter = ',', value_name = "VALUE,ADV")]
+    pub dueling: Option<Vec<String>>,
+    /// Our action index of each output in order, e.g. `2,3,4,5,6,7,0,1,8` (8 = null).
+    #[arg(long, conflicts_with = "output_angles")]
+    pub output_order: Option<String>,
+    /// The move of each output as an angle in degrees from +x, counter-clockwise, or
+    /// `null`, e.g. `90,135,180,225,270,315,0,45,null`.
+    #[arg(long)]
+    pub output_angles: Option<String>,
+    /// What the network's inputs are.
+    #[arg(long, value_enum)]
+    pub input: Option<ImportInputArg>,
+    /// Scene generator or scene file the network was trained for (stored in the header).
+    #[arg(long, default_value = "authors")]
+    pub scenes: String,
+    /// Reward constants it was trained with (default: authors with --preset authors, else
+    /// paper).
+    #[arg(long, value_enum)]
+    pub reward: Option<RewardArg>,
+    /// Learner recorded in the header (default: dqn for a dueling head, else drdqn).
+    #[arg(long, value_enum)]
+    pub algo: Option<AlgoArg>,
+    /// Wasserstein radius recorded in the header.
+    #[arg(long, default_value_t = 0.0)]
+    pub epsilon: f32,
+    /// Discount factor recorded in the header.
+    #[arg(long, default_value_t = 0.9)]
+    pub gamma: f32,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
@@ -311,13 +394,23 @@ pub enum OracleCommand {
     Compare(OracleCompareArgs),
 }
 
-/// Reward constants the oracle optimises when no model supplies them.
+/// Named reward constants (the oracle's objective, an imported network's header).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RewardArg {
     /// The paper's constants (scale 1, goal tanh at R_goal).
     Paper,
     /// The authors' code (scale 0.1, goal tanh at 0.95 R_goal).
     Authors,
+}
+
+impl RewardArg {
+    /// The constants this name stands for.
+    pub fn params(self) -> policy_core::reward::RewardParams {
+        match self {
+            Self::Paper => policy_core::reward::RewardParams::paper(),
+            Self::Authors => policy_core::reward::RewardParams::authors(),
+        }
+    }
 }
 
 /// Settings every oracle subcommand shares.

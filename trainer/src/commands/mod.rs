@@ -4,6 +4,7 @@ pub mod bench;
 mod bench_dual;
 pub mod common;
 pub mod eval;
+pub mod import;
 pub mod model_tools;
 pub mod oracle;
 pub mod plot;
@@ -21,6 +22,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Eval(a) => eval::run(a),
         Command::Export(a) => model_tools::export(a),
         Command::Inspect(a) => model_tools::inspect(a),
+        Command::Import(a) => import::run(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run(a),

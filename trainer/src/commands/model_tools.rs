@@ -8,9 +8,10 @@ use super::common::{
     calibration_states, quantise_model, read_model, scene_generator, CliResult, QNetwork,
 };
 use super::train::write_atomic;
-use crate::cli::{ExportArgs, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
+use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
+use crate::interchange::to_safetensors;
 use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
 use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
 
@@ -48,13 +49,42 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             view.header().quant.name()
         ));
     }
-    if a.fine_tune_rounds > 0 && matches!(a.quant, QuantArg::F32 | QuantArg::I16) {
+    let quant = match (a.format, a.quant) {
+        (ExportFormatArg::Safetensors, None | Some(QuantArg::F32)) => {
+            let bytes = to_safetensors(&file).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            write_atomic(&a.out, &bytes)?;
+            if a.json {
+                println!(
+                    "{}",
+                    json!({"out": a.out.display().to_string(), "format": "safetensors", "bytes": bytes.len()})
+                );
+            } else {
+                println!(
+                    "wrote {} (safetensors, f32, {} bytes)",
+                    a.out.display(),
+                    bytes.len()
+                );
+            }
+            return Ok(());
+        }
+        (ExportFormatArg::Safetensors, Some(q)) => {
+            return Err(format!(
+                "--format safetensors writes float weights; --quant {} is not possible",
+                q.name()
+            ));
+        }
+        (ExportFormatArg::Wdrq, None) => {
+            return Err("--quant is required for a .wdrq export (f32, i16, i8, ...)".into());
+        }
+        (ExportFormatArg::Wdrq, Some(q)) => q,
+    };
+    if a.fine_tune_rounds > 0 && matches!(quant, QuantArg::F32 | QuantArg::I16) {
         return Err("--fine-tune-rounds needs int8 hidden weights \
              (--quant i8, i8a16, i8o16 or i8a16o16)"
             .into());
     }
     let (generator, _) = scene_generator(&a.scenes)?;
-    let (bytes, report) = if a.quant == QuantArg::F32 {
+    let (bytes, report) = if quant == QuantArg::F32 {
         let report = ExportReport {
             out: a.out.display().to_string(),
             quant: "f32",
@@ -70,7 +100,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
     } else {
         let (model, q, calib) = quantise_model(
             &view,
-            a.quant,
+            quant,
             a.channel_scales,
             &generator,
             a.calibration_states,
@@ -88,7 +118,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         let clamps: Vec<u32> = calib.iter().map(|s| net.clamps(s)).collect();
         let report = ExportReport {
             out: a.out.display().to_string(),
-            quant: a.quant.name(),
+            quant: quant.name(),
             bytes: bytes.len(),
             calibration_states: q.calibration_states,
             weight_clamps: q.weight_clamps,

@@ -7,8 +7,8 @@ use policy_core::scene::Scene;
 use serde::Serialize;
 
 use super::common::{in_pool, read_model, scene_generator, with_policy, CliResult};
+use crate::cli::OracleSolveArgs;
 use crate::cli::{OracleArgs, OracleCommand, OracleCompareArgs, OracleFlatCostArgs};
-use crate::cli::{OracleSolveArgs, RewardArg};
 use crate::env::EvalConfig;
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::oracle::{
@@ -67,10 +67,7 @@ fn flat_cost(a: &OracleFlatCostArgs) -> CliResult<()> {
     };
     let noise = true_noise(&a.solve.noise)?;
     let oracle = oracle_config(&a.solve, a.grid)?;
-    let reward = match a.reward {
-        RewardArg::Paper => RewardParams::paper(),
-        RewardArg::Authors => RewardParams::authors(),
-    };
+    let reward = a.reward.params();
     if a.episodes == 0 {
         return Err("--episodes must be at least 1".into());
     }

@@ -1,0 +1,184 @@
+//! `wdrq import`: a network trained elsewhere (safetensors) as a float model file.
+
+use policy_core::model::{Algorithm, ModelHeader};
+use policy_core::reward::RewardParams;
+use policy_core::scene::{Bounds, Scene};
+use policy_core::state::InputNorm;
+use serde_json::json;
+
+use super::common::{scene_generator, CliResult};
+use super::train::{check_out_path, write_atomic};
+use crate::cli::{AlgoArg, ImportArgs, ImportInputArg, ImportPresetArg, RewardArg};
+use crate::env::SceneGenerator;
+use crate::export::{to_model, ExportMeta};
+use crate::interchange::{exported_header, import, parse_output_order, ImportSpec};
+
+/// Runs `wdrq import`.
+pub fn run(a: &ImportArgs) -> CliResult<()> {
+    check_out_path(&a.out)?;
+    let at = |e: &dyn std::fmt::Display| format!("{}: {e}", a.file.display());
+    let bytes = std::fs::read(&a.file).map_err(|e| at(&e))?;
+    let exported = match a.preset {
+        Some(ImportPresetArg::Authors) => None,
+        _ => exported_header(&bytes).map_err(|e| at(&e))?,
+    };
+    if a.preset == Some(ImportPresetArg::Wdrq) && exported.is_none() {
+        return Err(at(
+            &"--preset wdrq needs a file written by `wdrq export --format \
+             safetensors` (its metadata has no wdrq header)",
+        ));
+    }
+    let (mut spec, preset_reward) = match (a.preset, &exported) {
+        (Some(ImportPresetArg::Authors), _) => {
+            let dueling = a.dueling.is_some() || names_tensor(&bytes, "value.weight");
+            (ImportSpec::authors(dueling), Some(RewardParams::authors()))
+        }
+        (_, Some(_)) => (ImportSpec::wdrq(), None),
+        (_, None) => {
+            if a.output_order.is_none() && a.output_angles.is_none() || a.input.is_none() {
+                return Err(at(&"the file does not say its conventions: pass --preset \
+                     authors, or --output-order/--output-angles and --input"));
+            }
+            (ImportSpec::wdrq(), None)
+        }
+    };
+    if let Some(l) = &a.layers {
+        let [l1, l2, l3] = l.as_slice() else {
+            return Err(format!("--layers needs three names, got {l:?}"));
+        };
+        spec.layers = [l1.clone(), l2.clone(), l3.clone()];
+    }
+    if let Some(d) = &a.dueling {
+        let [value, adv] = d.as_slice() else {
+            return Err(format!("--dueling needs two names (value,adv), got {d:?}"));
+        };
+        spec.dueling = Some([value.clone(), adv.clone()]);
+        if spec.output_order.len() == policy_core::actions::ACTION_COUNT
+            && a.output_order.is_none()
+            && a.output_angles.is_none()
+        {
+            spec.output_order
+                .truncate(policy_core::actions::MOVE_ACTIONS);
+        }
+    }
+    if let Some(o) = &a.output_order {
+        spec.output_order = parse_output_order(o, false).map_err(|e| e.to_string())?;
+    }
+    if let Some(o) = &a.output_angles {
+        spec.output_order = parse_output_order(o, true).map_err(|e| e.to_string())?;
+    }
+    if let Some(i) = a.input {
+        spec.raw_inputs = i == ImportInputArg::Raw;
+    }
+    let (meta, norm) = match &exported {
+        Some(h) if a.reward.is_none() && a.algo.is_none() => header_meta(h).map_err(|e| at(&e))?,
+        _ => {
+            let (generator, dynamics) = scene_generator(&a.scenes)?;
+            let reward = a
+                .reward
+                .map(RewardArg::params)
+                .or(preset_reward)
+                .unwrap_or_default();
+            let algorithm = match a.algo {
+                Some(AlgoArg::Dqn) => Algorithm::Dqn,
+                Some(AlgoArg::Drdqn) => Algorithm::DrDqn,
+                None if spec.dueling.is_some() => Algorithm::Dqn,
+                None => Algorithm::DrDqn,
+            };
+            if !(a.epsilon.is_finite() && a.epsilon >= 0.0) {
+                return Err(format!("--epsilon {} must be finite and >= 0", a.epsilon));
+            }
+            if !(a.gamma.is_finite() && (0.0..1.0).contains(&a.gamma)) {
+                return Err(format!("--gamma {} must be in [0, 1)", a.gamma));
+            }
+            let stem = a
+                .file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let mut label = format!("import {stem}");
+            while label.len() > 32 {
+                label.pop();
+            }
+            let meta = ExportMeta {
+                algorithm,
+                epsilon: a.epsilon,
+                gamma: a.gamma,
+                seed: 0,
+                steps: 0,
+                label,
+                scene: match &generator {
+                    SceneGenerator::Fixed(s) => s.to_spec(),
+                    _ => Scene::<2>::paper_default().to_spec(),
+                },
+                reward,
+                dynamics: dynamics.unwrap_or_default(),
+            };
+            let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
+            (meta, norm)
+        }
+    };
+    let net = import(&bytes, &spec, &norm).map_err(|e| at(&e))?;
+    let model = to_model(&net, &norm, &meta).map_err(|e| at(&e))?;
+    let out = model.encode().map_err(|e| e.to_string())?;
+    write_atomic(&a.out, &out)?;
+    let report = json!({
+        "out": a.out.display().to_string(),
+        "bytes": out.len(),
+        "layers": spec.layers,
+        "dueling": spec.dueling,
+        "output_order": spec.output_order,
+        "raw_inputs": spec.raw_inputs,
+        "algorithm": format!("{:?}", meta.algorithm),
+        "epsilon": meta.epsilon,
+        "label": meta.label,
+    });
+    if a.json {
+        println!("{report}");
+    } else {
+        println!(
+            "imported {} -> {} ({} bytes; outputs -> actions {:?}{}{})",
+            a.file.display(),
+            a.out.display(),
+            out.len(),
+            spec.output_order,
+            if spec.dueling.is_some() {
+                ", dueling head folded"
+            } else {
+                ""
+            },
+            if spec.raw_inputs {
+                ", input normalisation folded"
+            } else {
+                ""
+            },
+        );
+    }
+    Ok(())
+}
+
+/// Whether the file holds a tensor named `name` (an unreadable file answers no; the import
+/// itself reports why).
+fn names_tensor(bytes: &[u8], name: &str) -> bool {
+    safetensors::SafeTensors::deserialize(bytes)
+        .map(|t| t.names().contains(&name))
+        .unwrap_or(false)
+}
+
+/// The export metadata and normalisation an exported file's header describes.
+fn header_meta(h: &ModelHeader) -> Result<(ExportMeta, InputNorm<8>), String> {
+    let norm = InputNorm::<8>::from_slices(&h.norm_offset, &h.norm_scale)
+        .map_err(|e| format!("wdrq header normalisation: {e}"))?;
+    let meta = ExportMeta {
+        algorithm: h.training.algorithm,
+        epsilon: h.training.epsilon,
+        gamma: h.training.gamma,
+        seed: h.training.seed,
+        steps: h.training.steps,
+        label: h.training.label.to_string(),
+        scene: h.scene.clone(),
+        reward: h.reward,
+        dynamics: h.dynamics,
+    };
+    Ok((meta, norm))
+}
