@@ -187,6 +187,12 @@ pub struct TrainArgs {
     /// Fitted recipe: final learning rate (linear decay from `--lr`, default 1e-3).
     #[arg(long)]
     pub lr_end: Option<f32>,
+    /// Fitted recipe: gradient updates per step (the extra ones on rows of the target memory).
+    #[arg(long)]
+    pub updates: Option<usize>,
+    /// Fitted recipe: batches of computed targets kept for the extra updates.
+    #[arg(long)]
+    pub memory_batches: Option<usize>,
     /// Fitted recipe: greedy walkers whose states fill that many rows of each batch.
     #[arg(long)]
     pub walkers: Option<usize>,
@@ -219,6 +225,10 @@ pub struct TrainArgs {
     /// Fitted recipe: cap on the bootstrapped shaped value (default 0).
     #[arg(long, conflicts_with = "no_bootstrap_cap")]
     pub bootstrap_cap: Option<f32>,
+    /// Fitted recipe: the goal is absorbing (its reward every step after reaching it, as the
+    /// authors' published nets were trained) instead of a one-off reward.
+    #[arg(long)]
+    pub absorbing_goal: bool,
     /// Fitted recipe: no cap on the bootstrapped shaped value.
     #[arg(long)]
     pub no_bootstrap_cap: bool,

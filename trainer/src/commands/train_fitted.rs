@@ -100,6 +100,12 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
     if let Some(v) = a.walkers {
         c.walkers = v;
     }
+    if let Some(v) = a.updates {
+        c.updates = v;
+    }
+    if let Some(v) = a.memory_batches {
+        c.memory_batches = v;
+    }
     if let Some(v) = a.walker_epsilon {
         c.walker_epsilon = v;
     }
@@ -133,6 +139,7 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
         (_, None) => {}
     }
     c.double_q = !a.no_double;
+    c.absorbing_goal = a.absorbing_goal;
     if a.no_bootstrap_cap {
         c.bootstrap_cap = None;
     } else if let Some(v) = a.bootstrap_cap {

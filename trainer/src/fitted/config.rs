@@ -18,8 +18,14 @@ pub struct FittedConfig {
     pub seed: u64,
     /// Discount factor (paper: 0.9).
     pub gamma: f32,
-    /// States per gradient step; each gets a target for every movement action.
+    /// States per step whose targets are computed; each gets a target for every move.
     pub batch: usize,
+    /// Gradient updates per step: the first on the step's fresh batch, the others on
+    /// `batch` rows drawn from the target memory (targets are the costly part; a row's
+    /// targets stay useful for a few steps because the target network moves slowly).
+    pub updates: usize,
+    /// Batches of targets kept in the target memory (1: only the current one).
+    pub memory_batches: usize,
     /// Greedy walkers whose states fill `batch - fresh` rows of every batch.
     pub walkers: usize,
     /// Probability that a walker takes a random move instead of the greedy one.
@@ -53,6 +59,10 @@ pub struct FittedConfig {
     pub scale_floor: Option<f32>,
     /// Double-Q: the online network picks the bootstrap action, the target network values it.
     pub double_q: bool,
+    /// The goal is absorbing: reaching it is worth its reward every step after,
+    /// `r(z) / (1 - gamma)` (the authors' as-trained nets never masked the goal), instead
+    /// of the reward once. Collisions stay terminal.
+    pub absorbing_goal: bool,
     /// Upper bound on the bootstrapped shaped value (`V - Phi`), if any.
     pub bootstrap_cap: Option<f32>,
     /// Extra loss weight on the errors' differences between actions of one state.
@@ -81,6 +91,8 @@ impl FittedConfig {
             seed: 0,
             gamma: 0.9,
             batch: 256,
+            updates: 1,
+            memory_batches: 1,
             walkers: 192,
             walker_epsilon: 0.0,
             near_obstacle_fraction: 0.0,
@@ -96,6 +108,7 @@ impl FittedConfig {
             shaping: Shaping::Straight,
             scale_floor: None,
             double_q: true,
+            absorbing_goal: false,
             bootstrap_cap: Some(0.0),
             gap_weight: 4.0,
             features: FeatureMap::Relative,
@@ -121,8 +134,26 @@ impl FittedConfig {
             return Err("steps must be at least 1".into());
         }
         finite_in("gamma", self.gamma as f64, 0.0, 1.0)?;
+        if self.absorbing_goal && self.gamma >= 0.999 {
+            return Err(format!(
+                "an absorbing goal needs gamma below 0.999, got {}",
+                self.gamma
+            ));
+        }
         if self.batch == 0 || self.batch > 65_536 {
             return Err(format!("batch must be in [1, 65536], got {}", self.batch));
+        }
+        if self.updates == 0 || self.updates > 1024 {
+            return Err(format!(
+                "updates must be in [1, 1024], got {}",
+                self.updates
+            ));
+        }
+        if self.memory_batches == 0 || self.memory_batches > 4096 {
+            return Err(format!(
+                "memory_batches must be in [1, 4096], got {}",
+                self.memory_batches
+            ));
         }
         if self.walkers > self.batch {
             return Err(format!(
@@ -202,6 +233,16 @@ impl FittedConfig {
     pub fn lr_at(&self, step: u64) -> f32 {
         let t = (step as f64 / self.steps.max(1) as f64).min(1.0) as f32;
         self.lr_start + (self.lr_end - self.lr_start) * t
+    }
+
+    /// The value of a next state in the goal with reward `r`: `r`, or `r / (1 - gamma)`
+    /// when the goal is absorbing.
+    pub fn goal_value(&self, r: f32) -> f32 {
+        if self.absorbing_goal {
+            r / (1.0 - self.gamma)
+        } else {
+            r
+        }
     }
 
     /// Rows of every batch drawn fresh from the scene generator.

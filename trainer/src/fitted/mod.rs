@@ -15,6 +15,7 @@ pub mod config;
 pub mod features;
 pub mod geodesic;
 pub mod log;
+pub mod memory;
 pub mod shaping;
 pub mod targets;
 
@@ -40,12 +41,14 @@ use crate::train::TrainError;
 pub use config::FittedConfig;
 pub use features::FeatureMap;
 pub use log::{FittedLog, StepRecord, ValidationRecord};
+use memory::TargetMemory;
 pub use shaping::Shaping;
 use targets::{all_move_targets, TargetContext};
 
 const STEP_SALT: u64 = 0x4649_5454_0000_0001;
 const WALKER_SALT: u64 = 0x4649_5454_0000_0002;
 const ATOM_SALT: u64 = 0x4649_5454_0000_0003;
+const MEMORY_SALT: u64 = 0x4649_5454_0000_0004;
 /// Validation episodes come from their own seed stream, disjoint from `wdrq train`'s final
 /// evaluation (`seed + 1_000_003`) and from `wdrq eval`'s.
 pub const VALIDATION_SALT: u64 = 0x5641_4c49_4441_5445;
@@ -87,6 +90,8 @@ pub struct FittedState {
     pub walkers: Vec<Walker>,
     /// Walker episodes started (the counter their scenes derive from).
     pub walker_resets: u64,
+    /// Computed targets kept for the extra updates of each step.
+    pub memory: TargetMemory,
     /// The best validated network so far.
     pub best: Option<Best>,
     /// Curves.
@@ -117,6 +122,8 @@ struct Work {
     xs: Vec<f32>,
     targets: Vec<f32>,
     dq: Vec<f32>,
+    memory_x: Vec<f32>,
+    memory_t: Vec<f32>,
     loss_sum: f64,
     gap_sum: f64,
     nominal_sum: f64,
@@ -154,7 +161,9 @@ impl FittedTrainer {
             },
             &online,
         )?;
+        let memory = TargetMemory::new(STATE, memory_rows(&config));
         let state = FittedState {
+            memory,
             config,
             step: 0,
             online,
@@ -389,24 +398,24 @@ impl FittedTrainer {
         let stats = all_move_targets(&ctx, &states, &mut targets)?;
         let mut xs = std::mem::take(&mut self.work.xs);
         self.features(&states, &mut xs);
-        let w = &mut self.work;
-        let q = self.state.online.forward(&xs, n, &mut w.ws)?;
-        w.dq.resize(q.len(), 0.0);
-        let loss = action_gap_loss(
-            q,
-            self.state.online.actions(),
-            &targets,
-            cfg.gap_weight,
-            &mut w.dq,
-        )?;
-        let grads = w
-            .grads
-            .get_or_insert_with(|| Grads::zeros_like(&self.state.online));
-        grads.zero();
-        self.state.online.backward(&mut w.ws, &w.dq, grads)?;
         self.state.adam.config.lr = cfg.lr_at(self.state.step);
-        self.state.adam.step(&mut self.state.online, grads)?;
+        let loss = self.update(&xs, &targets, n)?;
+        if cfg.updates > 1 {
+            self.state.memory.push(&xs, &targets);
+            let mut mrng = episode_rng(cfg.seed ^ MEMORY_SALT, self.state.step);
+            let mut mx = std::mem::take(&mut self.work.memory_x);
+            let mut mt = std::mem::take(&mut self.work.memory_t);
+            for _ in 1..cfg.updates {
+                self.state
+                    .memory
+                    .sample(&mut mrng, cfg.batch, &mut mx, &mut mt);
+                self.update(&mx, &mt, cfg.batch)?;
+            }
+            self.work.memory_x = mx;
+            self.work.memory_t = mt;
+        }
         polyak(&mut self.state.target, &self.state.online, cfg.tau);
+        let w = &mut self.work;
         w.states = states;
         w.xs = xs;
         w.targets = targets;
@@ -440,6 +449,27 @@ impl FittedTrainer {
             self.validate()?;
         }
         Ok(())
+    }
+
+    /// One Adam update of the online network on `n` rows of features and targets.
+    fn update(&mut self, xs: &[f32], targets: &[f32], n: usize) -> Result<f32, TrainError> {
+        let w = &mut self.work;
+        let q = self.state.online.forward(xs, n, &mut w.ws)?;
+        w.dq.resize(q.len(), 0.0);
+        let loss = action_gap_loss(
+            q,
+            self.state.online.actions(),
+            targets,
+            self.state.config.gap_weight,
+            &mut w.dq,
+        )?;
+        let grads = w
+            .grads
+            .get_or_insert_with(|| Grads::zeros_like(&self.state.online));
+        grads.zero();
+        self.state.online.backward(&mut w.ws, &w.dq, grads)?;
+        self.state.adam.step(&mut self.state.online, grads)?;
+        Ok(loss)
     }
 
     /// Scores the online and the target network on the validation seeds; keeps the best.
@@ -572,6 +602,15 @@ fn fresh_state(
         what: "non-terminal training state",
         tries: TRIES,
     }))
+}
+
+/// Rows the target memory holds: none when every step makes one update.
+fn memory_rows(config: &FittedConfig) -> usize {
+    if config.updates > 1 {
+        config.batch * config.memory_batches
+    } else {
+        0
+    }
 }
 
 /// `target <- (1 - tau) target + tau online`, parameter by parameter.

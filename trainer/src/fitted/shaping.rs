@@ -12,7 +12,6 @@
 //! The exported network's Q-values are `Q - Phi(s)`: about 0 where the route is free of
 //! risk, negative where noise or obstacles make it worse than the potential.
 
-use policy_core::reward::RewardParams;
 use policy_core::scene::{Point, Scene};
 use serde::{Deserialize, Serialize};
 
@@ -63,12 +62,12 @@ enum Route {
 }
 
 impl ScenePotential {
-    /// The potential of `scene` under `shaping`.
+    /// The potential of `scene` under `shaping`, `goal_value` at the goal's edge.
     pub fn new(
         shaping: Shaping,
         floor: Option<f32>,
         scene: &Scene<2>,
-        reward: &RewardParams,
+        goal_value: f32,
         gamma: f32,
     ) -> Self {
         let route = match shaping {
@@ -80,7 +79,7 @@ impl ScenePotential {
             floor,
             route,
             goal_radius: scene.goal.radius,
-            top: reward.r_goal * reward.scale,
+            top: goal_value,
             gamma,
         }
     }
@@ -105,6 +104,7 @@ impl ScenePotential {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use policy_core::reward::RewardParams;
 
     #[test]
     fn potential_is_the_goal_reward_near_the_goal_and_decays_by_gamma_per_metre() {
@@ -112,17 +112,23 @@ mod tests {
         let r = RewardParams::default();
         let g = scene.goal.center;
         let edge = scene.goal.radius;
-        let phi = ScenePotential::new(Shaping::Straight, None, &scene, &r, 0.9);
+        let phi = ScenePotential::new(Shaping::Straight, None, &scene, r.r_goal, 0.9);
         let at = |d: f32| phi.at(&Point::new(g.x + edge + d, g.y));
         assert_eq!(at(0.5), 1.0);
         assert!((at(3.0) - 0.81).abs() < 1e-6);
         assert!((at(4.0) / at(3.0) - 0.9).abs() < 1e-6);
         assert_eq!(
-            ScenePotential::new(Shaping::Off, None, &scene, &r, 0.9).at(&g),
+            ScenePotential::new(Shaping::Off, None, &scene, r.r_goal, 0.9).at(&g),
             0.0
         );
         // Around obstacles a route is never shorter than the straight line.
-        let geo = ScenePotential::new(Shaping::Geodesic { margin: 0.5 }, None, &scene, &r, 0.9);
+        let geo = ScenePotential::new(
+            Shaping::Geodesic { margin: 0.5 },
+            None,
+            &scene,
+            r.r_goal,
+            0.9,
+        );
         for k in 0..100 {
             let p = Point::new(-9.5 + 0.19 * k as f32, -9.0 + 0.18 * k as f32);
             assert!(geo.at(&p) <= phi.at(&p) + 1e-6);

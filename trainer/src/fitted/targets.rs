@@ -10,7 +10,7 @@
 use policy_core::actions::{action_vector, MOVE_ACTIONS};
 use policy_core::mlp::argmax;
 use policy_core::reward::smooth;
-use policy_core::scene::Point;
+use policy_core::scene::{Point, Region};
 use policy_core::state::InputNorm;
 use rayon::prelude::*;
 
@@ -211,8 +211,8 @@ impl Bellman<'_> {
         let k = self.atoms.points.len();
         let scene = scene_from_state(self.generator, s);
         let x = Point::new(s[0], s[1]);
-        let potential =
-            ScenePotential::new(cfg.shaping, cfg.scale_floor, &scene, &cfg.reward, cfg.gamma);
+        let top = cfg.goal_value(cfg.reward.r_goal * cfg.reward.scale);
+        let potential = ScenePotential::new(cfg.shaping, cfg.scale_floor, &scene, top, cfg.gamma);
         let phi_s = potential.at(&x);
         let scale_s = potential.scale(phi_s);
         let mut stats = TargetStats::default();
@@ -222,7 +222,11 @@ impl Bellman<'_> {
                 let reward = smooth(&scene, &cfg.reward, &z[r]);
                 let value = if scene.is_terminal(&z[r]) {
                     stats.terminal_fraction += 1.0;
-                    reward
+                    if scene.classify(&z[r]) == Region::Goal {
+                        cfg.goal_value(reward)
+                    } else {
+                        reward
+                    }
                 } else {
                     let phi = potential.at(&z[r]);
                     reward + cfg.gamma * (phi + potential.scale(phi) * v[r])
@@ -313,7 +317,8 @@ mod tests {
                     }
                 }
                 let v_sh: Vec<f32> = z.iter().map(|_| rng.random::<f32>() * 0.4 - 0.3).collect();
-                let phi = ScenePotential::new(Shaping::Straight, None, &scene, &shaped.reward, 0.9);
+                let phi =
+                    ScenePotential::new(Shaping::Straight, None, &scene, shaped.reward.r_goal, 0.9);
                 let v: Vec<f32> = z.iter().zip(&v_sh).map(|(p, v)| phi.at(p) + v).collect();
                 let (mut h, mut d) = (Vec::new(), DualScratch::default());
                 let (mut ys, mut yp) = ([0.0f32; 8], [0.0f32; 8]);

@@ -17,7 +17,7 @@ use super::{TrainError, TrainerState};
 /// First bytes of a checkpoint of the paper recipe ([`TrainerState`]).
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP2";
 /// First bytes of a checkpoint of the fitted recipe ([`crate::fitted::FittedState`]).
-pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT1";
+pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT2";
 
 /// The temporary name a checkpoint is written under: the full name plus `.tmp`, so it can
 /// never be the checkpoint itself or the file it sits next to.
