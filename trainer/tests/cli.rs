@@ -92,7 +92,45 @@ fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
         "{err}"
     );
     assert!(!dir.join("g.wdrq").exists());
+    // And the other way round: the paper recipe names the fitted flags it would ignore.
+    let (ok, _, err) = run(wdrq()
+        .args([
+            "train",
+            "--recipe",
+            "paper",
+            "--updates",
+            "4",
+            "--tau",
+            "0.1",
+        ])
+        .args(["--eval-episodes", "0", "--out"])
+        .arg(dir.join("g.wdrq")));
+    assert!(!ok);
+    assert!(
+        err.contains("--updates") && err.contains("--tau") && err.contains("fitted"),
+        "{err}"
+    );
+    assert!(!dir.join("g.wdrq").exists());
     // Out-of-range values name the field; nothing is written.
+    for (flag, value, field) in [
+        ("--updates", "0", "updates"),
+        ("--memory-batches", "0", "memory_batches"),
+    ] {
+        let (ok, _, err) = run(wdrq()
+            .args([
+                "train",
+                "--updates",
+                "2",
+                flag,
+                value,
+                "--eval-episodes",
+                "0",
+                "--out",
+            ])
+            .arg(dir.join("h.wdrq")));
+        assert!(!ok, "{flag} {value}");
+        assert!(err.contains(field), "{flag} {value}: {err}");
+    }
     for (flag, value, field) in [
         ("--tau", "0", "tau"),
         ("--gap-weight", "nan", "gap_weight"),

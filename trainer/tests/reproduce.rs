@@ -48,17 +48,45 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         "w_x,w_y\n0.2,-0.1\n-0.3,0.25\n0.05,0.4\n-0.1,-0.35\n",
     )
     .unwrap();
+    // The authors' networks are not ours to check in: their rows are tested where the
+    // shared directory is there, and the note that replaces them everywhere else.
+    let weights = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/authors-weights");
     let mut cmd = wdrq();
     cmd.args(["reproduce", "--preset", "tiny", "--out"])
         .arg(&dir)
         .arg("--eval-noise-file")
         .arg(&noise_file);
+    if weights.is_dir() {
+        cmd.arg("--authors-weights").arg(&weights);
+    }
     run_ok(&mut cmd);
 
     let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
     let results: Results = serde_json::from_str(&text).unwrap();
     let spec = &results.spec;
-    assert_eq!(results.models.len(), spec.models.len());
+    let imported: Vec<&trainer::reproduce::ModelResult> = results
+        .models
+        .iter()
+        .filter(|m| m.algo.starts_with("authors"))
+        .collect();
+    if weights.is_dir() {
+        assert_eq!(imported.len(), 3);
+        for m in &imported {
+            assert!(
+                m.train_command.starts_with("wdrq import "),
+                "{}",
+                m.train_command
+            );
+        }
+    } else {
+        assert!(imported.is_empty());
+        assert!(
+            results.notes.iter().any(|n| n.contains("authors")),
+            "{:?}",
+            results.notes
+        );
+    }
+    assert_eq!(results.models.len(), spec.models.len() + imported.len());
     let mut columns: Vec<String> = spec.paper_covs.iter().map(|&c| gaussian_label(c)).collect();
     columns.extend(spec.robustness.iter().map(|n| n.label.clone()));
     assert!(
@@ -66,12 +94,14 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         "{columns:?}"
     );
     for m in &results.models {
-        assert!(m.steps > 0 && m.train_seconds > 0.0, "{}", m.id);
-        assert!(
-            m.train_command.starts_with("wdrq train "),
-            "{}",
-            m.train_command
-        );
+        if !m.algo.starts_with("authors") {
+            assert!(m.steps > 0 && m.train_seconds > 0.0, "{}", m.id);
+            assert!(
+                m.train_command.starts_with("wdrq train "),
+                "{}",
+                m.train_command
+            );
+        }
         for c in &columns {
             let e = m
                 .eval(c)
@@ -133,7 +163,11 @@ fn tiny_study_is_complete_consistent_and_resumable() {
         let svg = std::fs::read_to_string(dir.join(f)).unwrap();
         assert!(svg.contains("<svg"), "{f}");
     }
-    for m in &results.models {
+    for m in results
+        .models
+        .iter()
+        .filter(|m| !m.algo.starts_with("authors"))
+    {
         // The paper recipe logs training episodes; the fitted recipe logs validations.
         let curve = if m.algo == "fitted" {
             "validation.csv"
@@ -160,7 +194,7 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     let (_, stderr) = run_ok(&mut again);
     assert_eq!(
         stderr.matches("already trained").count(),
-        results.models.len(),
+        spec.models.len(),
         "{stderr}"
     );
     let again: Results =

@@ -86,6 +86,11 @@ pub struct ReproduceArgs {
     /// Skip the value-iteration oracle.
     #[arg(long)]
     pub no_oracle: bool,
+    /// Directory with the authors' published networks (`dqn`, `drdqn-eps0`,
+    /// `drdqn-eps0.067` `.safetensors`); default `../shared/authors-weights` when it exists,
+    /// else their rows are left out with a note.
+    #[arg(long, value_name = "DIR")]
+    pub authors_weights: Option<PathBuf>,
 }
 
 /// `wdrq report`.

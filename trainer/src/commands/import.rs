@@ -1,5 +1,7 @@
 //! `wdrq import`: a network trained elsewhere (safetensors) as a float model file.
 
+use std::path::Path;
+
 use policy_core::model::{Algorithm, ModelHeader};
 use policy_core::reward::RewardParams;
 use policy_core::scene::{Bounds, Scene};
@@ -91,26 +93,18 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
             if !(a.gamma.is_finite() && (0.0..1.0).contains(&a.gamma)) {
                 return Err(format!("--gamma {} must be in [0, 1)", a.gamma));
             }
-            let stem = a
-                .file
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            let mut label = format!("import {stem}");
-            while label.len() > 32 {
-                label.pop();
-            }
+            let scene = match &generator {
+                SceneGenerator::Fixed(s) => s.to_spec(),
+                _ => Scene::<2>::paper_default().to_spec(),
+            };
             let meta = ExportMeta {
                 algorithm,
                 epsilon: a.epsilon,
                 gamma: a.gamma,
                 seed: 0,
                 steps: 0,
-                label,
-                scene: match &generator {
-                    SceneGenerator::Fixed(s) => s.to_spec(),
-                    _ => Scene::<2>::paper_default().to_spec(),
-                },
+                label: import_label(&a.file),
+                scene,
                 reward,
                 dynamics: dynamics.unwrap_or_default(),
             };
@@ -155,6 +149,38 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
         );
     }
     Ok(())
+}
+
+/// `import <file stem>`, cut to the header's 32 bytes.
+fn import_label(file: &Path) -> String {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut label = format!("import {stem}");
+    while label.len() > 32 {
+        label.pop();
+    }
+    label
+}
+
+/// What `wdrq import --preset authors --epsilon E` records for one of the authors' files.
+pub fn authors_meta(file: &Path, dueling: bool, epsilon: f32) -> ExportMeta {
+    ExportMeta {
+        algorithm: if dueling {
+            Algorithm::Dqn
+        } else {
+            Algorithm::DrDqn
+        },
+        epsilon,
+        gamma: 0.9,
+        seed: 0,
+        steps: 0,
+        label: import_label(file),
+        scene: Scene::<2>::paper_default().to_spec(),
+        reward: RewardParams::authors(),
+        dynamics: Default::default(),
+    }
 }
 
 /// Whether the file holds a tensor named `name` (an unreadable file answers no; the import

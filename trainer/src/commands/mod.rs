@@ -9,6 +9,7 @@ pub mod model_tools;
 pub mod oracle;
 pub mod plot;
 pub mod reproduce;
+mod reproduce_authors;
 mod reproduce_extras;
 pub mod train;
 pub mod train_fitted;

@@ -183,7 +183,8 @@ fn columns(spec: &PresetSpec) -> Vec<EvalNoise> {
     cols
 }
 
-fn evaluate_model(
+/// Every column of the study for one model file.
+pub fn evaluate_model(
     bytes: &[u8],
     spec: &PresetSpec,
     threads: Option<usize>,
@@ -350,6 +351,13 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
         let rel = format!("models/{}.wdrq", m.id);
         models.push(model_result(m, &summary, command, rel, evals));
     }
+    let weights = super::reproduce_authors::weights_dir(a.authors_weights.as_deref())?;
+    let (authors, notes) =
+        super::reproduce_authors::rows(weights.as_deref(), dir, &spec, a.threads)?;
+    for n in &notes {
+        eprintln!("reproduce: {n}");
+    }
+    models.extend(authors);
     let oracle = if a.no_oracle {
         None
     } else {
@@ -377,6 +385,7 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
         models,
         oracle,
         figures,
+        notes,
     };
     let json = serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?;
     write_atomic(&dir.join("results.json"), json.as_bytes())?;

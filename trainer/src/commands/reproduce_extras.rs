@@ -205,9 +205,12 @@ pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResu
         "figures/policy.svg".into(),
     ]);
 
-    // The fitted recipe logs validations, not training episodes; its curves are in
-    // docs/LEARNING.md.
-    let models: Vec<&ModelResult> = models.iter().filter(|m| m.algo != "fitted").collect();
+    // Only the paper recipe logs training episodes: the fitted recipe's validation curves are
+    // in docs/LEARNING.md, and imported networks have no curves here.
+    let models: Vec<&ModelResult> = models
+        .iter()
+        .filter(|m| m.algo == "dqn" || m.algo == "drdqn")
+        .collect();
     let logs: Vec<TrainLog> = models
         .iter()
         .map(|m| {

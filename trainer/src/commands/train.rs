@@ -262,6 +262,13 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     if a.recipe == RecipeArg::Fitted {
         return super::train_fitted::run(a);
     }
+    let used = super::train_fitted::fitted_only_flags(a);
+    if !used.is_empty() {
+        return Err(format!(
+            "{} only apply to the fitted recipe (the default); --recipe paper does not read them",
+            used.join(", ")
+        ));
+    }
     let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let mut config = config_from_args(a);
     if let Some(d) = scene_dynamics {

@@ -71,6 +71,38 @@ fn paper_only_flags(a: &TrainArgs) -> Vec<&'static str> {
     used
 }
 
+/// Flags that only the fitted recipe reads; naming one with `--recipe paper` is an error.
+pub fn fitted_only_flags(a: &TrainArgs) -> Vec<&'static str> {
+    [
+        (a.lr_end.is_some(), "--lr-end"),
+        (a.updates.is_some(), "--updates"),
+        (a.memory_batches.is_some(), "--memory-batches"),
+        (a.walkers.is_some(), "--walkers"),
+        (a.walker_epsilon.is_some(), "--walker-epsilon"),
+        (
+            a.near_obstacle_fraction.is_some(),
+            "--near-obstacle-fraction",
+        ),
+        (a.fresh_lambda.is_some(), "--fresh-lambda"),
+        (a.tau.is_some(), "--tau"),
+        (a.transport_radius, "--transport-radius"),
+        (a.shaping.is_some(), "--shaping"),
+        (a.scale_floor.is_some(), "--scale-floor"),
+        (a.shaping_margin.is_some(), "--shaping-margin"),
+        (a.bootstrap_cap.is_some(), "--bootstrap-cap"),
+        (a.absorbing_goal, "--absorbing-goal"),
+        (a.no_bootstrap_cap, "--no-bootstrap-cap"),
+        (a.gap_weight.is_some(), "--gap-weight"),
+        (a.features.is_some(), "--features"),
+        (a.validate_every.is_some(), "--validate-every"),
+        (a.validate_episodes.is_some(), "--validate-episodes"),
+        (a.collision_weight.is_some(), "--collision-weight"),
+    ]
+    .into_iter()
+    .filter_map(|(on, name)| on.then_some(name))
+    .collect()
+}
+
 /// Builds the fitted configuration from flags on top of the recipe's defaults.
 pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
     let used = paper_only_flags(a);

@@ -58,7 +58,7 @@ fn paper_outcomes(row: &str) -> Option<&'static [[f64; 3]; 3]> {
 }
 
 fn eps_cell(m: &ModelResult) -> String {
-    if m.algo == "dqn" {
+    if m.algo == "dqn" || m.algo == "authors-dqn" {
         "N/A".into()
     } else {
         format!("{:.4}", m.epsilon)
@@ -446,6 +446,12 @@ pub fn results_md(r: &Results, figure_prefix: &str) -> String {
              paper's 1e7 (DQN) and 2.4e5 (DRDQN), so compare the ordering of the rows more than \
              their absolute values. The exact per-model commands are in results.json.\n\n",
         );
+    }
+    for n in &r.notes {
+        let _ = writeln!(out, "- Note: {n}");
+    }
+    if !r.notes.is_empty() {
+        out.push('\n');
     }
     out.push_str("## Discussion (numbers from this run)\n\n");
     discussion(r, &mut out);

@@ -177,6 +177,9 @@ pub struct Results {
     pub oracle: Option<OracleResults>,
     /// Figure files, relative to the study directory.
     pub figures: Vec<String>,
+    /// What the run left out and why (e.g. the authors' networks were not found).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 /// Formats a Unix time as `YYYY-MM-DD HH:MM:SS UTC` without a date crate.
