@@ -28,7 +28,7 @@ use crate::mlp::{F32Layer, F32Mlp};
 pub use crate::header::{
     Algorithm, Architecture, ModelHeader, QuantScales, Quantization, TrainingMeta, MAX_INPUTS,
 };
-pub use crate::model_error::ModelError;
+pub use crate::model_error::{ModelError, MAX_F32_WEIGHT};
 
 /// First four bytes of every model file.
 pub const MAGIC: [u8; 4] = *b"WDRQ";
@@ -144,6 +144,16 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             return Err(ModelError::InvalidNormalisation { input });
         }
     }
+    h.scene.validate(0.0).map_err(ModelError::Scene)?;
+    h.reward.validate().map_err(ModelError::Reward)?;
+    h.dynamics.validate().map_err(ModelError::Dynamics)?;
+    let t = &h.training;
+    if !(t.gamma >= 0.0 && t.gamma < 1.0) {
+        return Err(ModelError::InvalidTraining { field: "gamma" });
+    }
+    if !(t.epsilon.is_finite() && t.epsilon >= 0.0) {
+        return Err(ModelError::InvalidTraining { field: "epsilon" });
+    }
     let integer = h.quant != Quantization::F32;
     let in_bytes = if integer { INPUT_RECORD_BYTES } else { 0 };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
@@ -164,8 +174,24 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
         expect_len(names[1], layer.bias, bias_bytes)?;
         let r_bytes = if integer { requant_bytes(n_out) } else { 0 };
         expect_len(names[2], layer.requant, r_bytes)?;
+        if w_bytes == 4 {
+            check_f32_range(layer.weights, k, "weights")?;
+            check_f32_range(layer.bias, k, "bias")?;
+        }
     }
     Ok(())
+}
+
+/// Every little-endian `f32` in `bytes` is finite and at most [`MAX_F32_WEIGHT`] in size.
+fn check_f32_range(bytes: &[u8], layer: usize, part: &'static str) -> Result<(), ModelError> {
+    let bad = bytes.chunks_exact(4).position(|c| {
+        let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        !v.is_finite() || v.abs() > MAX_F32_WEIGHT
+    });
+    match bad {
+        Some(index) => Err(ModelError::WeightOutOfRange { layer, part, index }),
+        None => Ok(()),
+    }
 }
 
 /// A validated model file, borrowing its weight blobs from the input bytes.

@@ -1,8 +1,16 @@
 //! Why bytes are not a usable model ([`crate::model::ModelView::from_bytes`] and the writers).
 
+use crate::dynamics::DynamicsError;
 use crate::fixed::FixedError;
 use crate::mlp::ShapeError;
 use crate::model::FORMAT_VERSION;
+use crate::reward::RewardError;
+use crate::scene::SceneError;
+
+/// Largest magnitude an `f32` weight or bias of a model file may have. Trained and imported
+/// networks stay below 1e3; a file beyond this is damaged or adversarial, and its Q-values
+/// would overflow to infinities in a 150-wide layer.
+pub const MAX_F32_WEIGHT: f32 = 1e6;
 
 /// Why bytes are not a usable model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +70,26 @@ pub enum ModelError {
         /// Input index.
         input: usize,
     },
+    /// The header's scene is not a valid scene.
+    Scene(SceneError),
+    /// The header's reward constants are invalid.
+    Reward(RewardError),
+    /// The header's dynamics are invalid.
+    Dynamics(DynamicsError),
+    /// A training record (`gamma`, `epsilon`) is out of range.
+    InvalidTraining {
+        /// Which field.
+        field: &'static str,
+    },
+    /// An `f32` weight or bias is not finite or beyond [`MAX_F32_WEIGHT`] in magnitude.
+    WeightOutOfRange {
+        /// Layer index (0 = first).
+        layer: usize,
+        /// `"weights"` or `"bias"`.
+        part: &'static str,
+        /// Flat index of the first bad value.
+        index: usize,
+    },
     /// A float layer is invalid.
     Float(ShapeError),
     /// An integer layer is invalid.
@@ -107,6 +135,16 @@ impl core::fmt::Display for ModelError {
             Self::InvalidNormalisation { input } => {
                 write!(f, "input normalisation of input {input} is not finite or has zero scale")
             }
+            Self::Scene(e) => write!(f, "header scene: {e}"),
+            Self::Reward(e) => write!(f, "header reward: {e}"),
+            Self::Dynamics(e) => write!(f, "header dynamics: {e}"),
+            Self::InvalidTraining { field } => {
+                write!(f, "header training record: {field} is out of range")
+            }
+            Self::WeightOutOfRange { layer, part, index } => write!(
+                f,
+                "layer {layer} {part} value {index} is not finite or exceeds {MAX_F32_WEIGHT:e}                  in magnitude"
+            ),
             Self::Float(e) => write!(f, "float layers: {e}"),
             Self::Fixed(e) => write!(f, "integer layers: {e}"),
             Self::Encode { needed } => write!(f, "cannot encode model ({needed} bytes needed)"),
@@ -119,6 +157,9 @@ impl core::error::Error for ModelError {
         match self {
             Self::Float(e) => Some(e),
             Self::Fixed(e) => Some(e),
+            Self::Scene(e) => Some(e),
+            Self::Reward(e) => Some(e),
+            Self::Dynamics(e) => Some(e),
             _ => None,
         }
     }

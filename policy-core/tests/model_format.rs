@@ -114,17 +114,79 @@ fn wrong_shape_and_wrong_scheme_are_reported() {
     ));
 }
 
-#[test]
-fn non_finite_weights_are_rejected_before_inference() {
+/// A valid file whose one weight equal to a sentinel is replaced by `bad`, CRC fixed, as a
+/// damaged or hostile writer would leave it.
+fn patched_file(bad: f32) -> Vec<u8> {
     let mut rng = Rng(5);
     let mut layers = random_layers(SMALL, &mut rng);
-    layers[1].0[3] = f32::NAN;
-    let bytes = f32_model(SMALL, &layers).encode().unwrap();
-    let view = ModelView::from_bytes(&bytes).unwrap();
-    assert!(matches!(
-        view.f32_mlp::<8, 6, 5, 9>(),
-        Err(ModelError::Float(_))
-    ));
+    let sentinel = 1234.5f32;
+    layers[1].0[3] = sentinel;
+    let mut bytes = f32_model(SMALL, &layers).encode().unwrap();
+    let at = bytes
+        .windows(4)
+        .position(|w| w == sentinel.to_le_bytes())
+        .unwrap();
+    bytes[at..at + 4].copy_from_slice(&bad.to_le_bytes());
+    let end = bytes.len() - 4;
+    let crc = policy_core::model::crc32(&bytes[policy_core::model::ENVELOPE_HEAD..end]);
+    bytes[end..].copy_from_slice(&crc.to_le_bytes());
+    bytes
+}
+
+#[test]
+fn non_finite_and_extreme_weights_are_rejected_at_load_and_never_written() {
+    for bad in [f32::NAN, f32::INFINITY, -3e38, 2e6] {
+        let err = ModelView::from_bytes(&patched_file(bad)).unwrap_err();
+        assert_eq!(
+            err,
+            ModelError::WeightOutOfRange {
+                layer: 1,
+                part: "weights",
+                index: 3
+            },
+            "{bad}"
+        );
+        assert!(err.to_string().contains("layer 1 weights value 3"), "{err}");
+    }
+    assert!(ModelView::from_bytes(&patched_file(-1e6)).is_ok());
+    let mut rng = Rng(5);
+    let mut layers = random_layers(SMALL, &mut rng);
+    layers[2].1[0] = f32::NAN;
+    assert_eq!(
+        f32_model(SMALL, &layers).encode().unwrap_err(),
+        ModelError::WeightOutOfRange {
+            layer: 2,
+            part: "bias",
+            index: 0
+        }
+    );
+}
+
+#[test]
+fn a_header_with_an_invalid_scene_reward_dynamics_or_training_record_is_refused() {
+    let mut rng = Rng(7);
+    let layers = random_layers(SMALL, &mut rng);
+    let base = f32_model(SMALL, &layers);
+    let mut bad_scene = base.clone();
+    bad_scene.header.scene.bounds.lo.x = f32::NAN;
+    let mut bad_reward = base.clone();
+    bad_reward.header.reward.delta = 0.0;
+    let mut bad_dynamics = base.clone();
+    bad_dynamics.header.dynamics.a[(0, 0)] = f32::INFINITY;
+    let mut bad_gamma = base.clone();
+    bad_gamma.header.training.gamma = 1.5;
+    let mut bad_eps = base.clone();
+    bad_eps.header.training.epsilon = f32::NAN;
+    for (model, what) in [
+        (bad_scene, "scene"),
+        (bad_reward, "reward"),
+        (bad_dynamics, "dynamics"),
+        (bad_gamma, "gamma"),
+        (bad_eps, "epsilon"),
+    ] {
+        let err = model.encode().unwrap_err();
+        assert!(err.to_string().contains(what), "{what}: {err}");
+    }
 }
 
 #[test]

@@ -96,7 +96,29 @@ pub enum LoadError {
     },
     /// Quantising the float model at load time failed.
     Quantize(ModelError),
+    /// The path is not a regular file (a FIFO, device or directory would block or mislead).
+    NotRegularFile {
+        /// The path.
+        path: PathBuf,
+    },
+    /// The file is larger than any model ([`MAX_MODEL_FILE_BYTES`]).
+    TooLarge {
+        /// The path.
+        path: PathBuf,
+        /// Its size.
+        bytes: u64,
+    },
+    /// A file's bytes were read but are not a model this server can run.
+    InFile {
+        /// The path.
+        path: PathBuf,
+        /// Why.
+        error: Box<LoadError>,
+    },
 }
+
+/// Largest model file the server reads; the paper's f32 network is about 100 KiB.
+pub const MAX_MODEL_FILE_BYTES: u64 = 16 << 20;
 
 impl fmt::Display for LoadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -108,6 +130,15 @@ impl fmt::Display for LoadError {
                 "model holds {file} weights; --quant {requested} needs an f32 file or a {requested} file"
             ),
             Self::Quantize(e) => write!(f, "quantisation at load time failed: {e}"),
+            Self::NotRegularFile { path } => {
+                write!(f, "{} is not a regular file", path.display())
+            }
+            Self::TooLarge { path, bytes } => write!(
+                f,
+                "{} has {bytes} bytes, more than any model ({MAX_MODEL_FILE_BYTES})",
+                path.display()
+            ),
+            Self::InFile { path, error } => write!(f, "{}: {error}", path.display()),
         }
     }
 }
@@ -117,18 +148,53 @@ impl std::error::Error for LoadError {
         match self {
             Self::Io { source, .. } => Some(source),
             Self::Model(e) | Self::Quantize(e) => Some(e),
-            Self::QuantMismatch { .. } => None,
+            Self::InFile { error, .. } => Some(error.as_ref()),
+            _ => None,
         }
     }
 }
 
 /// Reads a model file and returns bytes ready for [`Engine::new`] (see [`prepare`]).
+///
+/// Only regular files of at most [`MAX_MODEL_FILE_BYTES`] are read, and the file is opened
+/// without blocking: a FIFO put in the model's place must not stall the reload thread (and
+/// with it reloads, dead-node cleanup and shutdown).
 pub fn load_file(path: &Path, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
-    let bytes = std::fs::read(path).map_err(|source| LoadError::Io {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    let io = |source| LoadError::Io {
         path: path.to_owned(),
         source,
-    })?;
-    prepare(bytes, choice)
+    };
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(nix::fcntl::OFlag::O_NONBLOCK.bits())
+        .open(path)
+        .map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    if !meta.is_file() {
+        return Err(LoadError::NotRegularFile {
+            path: path.to_owned(),
+        });
+    }
+    let too_large = |bytes| LoadError::TooLarge {
+        path: path.to_owned(),
+        bytes,
+    };
+    if meta.len() > MAX_MODEL_FILE_BYTES {
+        return Err(too_large(meta.len()));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(MAX_MODEL_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_MODEL_FILE_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    prepare(bytes, choice).map_err(|error| LoadError::InFile {
+        path: path.to_owned(),
+        error: Box::new(error),
+    })
 }
 
 /// Validates model bytes for `choice`, quantising an `f32` model when an integer kernel is asked
@@ -330,6 +396,9 @@ impl<'a> Engine<'a> {
             Kernel::I8(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
             Kernel::I16(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
         };
+        if q.iter().any(|v| !v.is_finite()) {
+            return ActionResponse::rejected(req.sequence, status::NON_FINITE_OUTPUT, id);
+        }
         let action = action.min(NULL_ACTION);
         ActionResponse {
             sequence: req.sequence,
@@ -418,6 +487,59 @@ mod tests {
         assert_eq!((r.sequence, r.status, r.q), (7, status::OK, q));
         assert_eq!(r.action as usize, policy_action(&q, false));
         assert_eq!(r.action_vector, ACTION_VECTORS[r.action as usize]);
+    }
+
+    /// A finite model whose normalisation overflows on a valid state answers with a status
+    /// instead of infinite Q-values.
+    #[test]
+    fn infinite_q_values_get_a_status_not_an_answer() {
+        let view = ModelView::from_bytes(F32).unwrap_or_else(|e| panic!("{e}"));
+        let mut model = policy_core::model::OwnedModel::from_view(&view);
+        // Every weight at the largest magnitude a file may hold and a huge input scale:
+        // valid, finite numbers whose products overflow to +inf in the second layer.
+        for layer in model.layers.iter_mut() {
+            let n = layer[0].len() / 4;
+            layer[0] = policy_core::model::f32_bytes(&vec![policy_core::model::MAX_F32_WEIGHT; n]);
+        }
+        for s in model.header.norm_scale.iter_mut() {
+            *s = 1e30;
+        }
+        let bytes = model.encode().unwrap_or_else(|e| panic!("{e}"));
+        let e = engine(&bytes);
+        let r = e.evaluate(&ActionRequest::new(
+            3,
+            [9.0, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0],
+        ));
+        assert_eq!(r.status, status::NON_FINITE_OUTPUT, "{:?}", r.q);
+        assert_eq!(r.action as usize, NULL_ACTION);
+        assert!(r.q.iter().all(|&v| v == 0.0));
+        assert_eq!(status::name(r.status), "non-finite output");
+    }
+
+    /// A FIFO or directory in the model's place is refused at once instead of blocking, and
+    /// an invalid file's error names it.
+    #[test]
+    fn only_regular_files_are_read_and_errors_name_the_path() {
+        let dir = std::env::temp_dir().join(format!("wdrq-host-load-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let fifo = dir.join("m.wdrq");
+        nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::S_IRWXU).unwrap_or_else(|e| panic!("{e}"));
+        // A blocking open would wait for a writer forever (the test would hang).
+        let err = load_file(&fifo, QuantChoice::File).unwrap_err();
+        assert!(matches!(err, LoadError::NotRegularFile { .. }), "{err}");
+        assert!(err.to_string().contains("m.wdrq"), "{err}");
+        let err = load_file(&dir, QuantChoice::File).unwrap_err();
+        assert!(matches!(err, LoadError::NotRegularFile { .. }), "{err}");
+        let junk = dir.join("junk.wdrq");
+        std::fs::write(&junk, b"not a model").unwrap_or_else(|e| panic!("{e}"));
+        let err = load_file(&junk, QuantChoice::File).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with(&format!("{}: invalid model", junk.display())),
+            "{err}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// An int8 model with an int16 output layer is served through its own kernel.

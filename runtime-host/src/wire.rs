@@ -50,6 +50,8 @@ pub mod status {
     pub const BAD_FLAGS: u32 = 3;
     /// `FLAG_AUTO_TERMINAL` was requested but the model's scene cannot classify this state.
     pub const UNSUPPORTED: u32 = 4;
+    /// The network's Q-values for this state are not finite (the model cannot answer it).
+    pub const NON_FINITE_OUTPUT: u32 = 5;
 
     /// A short name of a status code, `"unknown"` for codes this version does not define.
     pub fn name(code: u32) -> &'static str {
@@ -59,6 +61,7 @@ pub mod status {
             STATE_OUT_OF_RANGE => "state out of range",
             BAD_FLAGS => "bad flags",
             UNSUPPORTED => "unsupported",
+            NON_FINITE_OUTPUT => "non-finite output",
             _ => "unknown",
         }
     }

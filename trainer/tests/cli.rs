@@ -111,6 +111,22 @@ fn the_fitted_recipe_trains_exports_and_refuses_what_it_does_not_read() {
         "{err}"
     );
     assert!(!dir.join("g.wdrq").exists());
+    // Flags the paper recipe would ignore or cannot honour are named before any work.
+    for (flags, want) in [
+        (&["--algo", "dqn", "--epsilon", "0.5"][..], "--epsilon"),
+        (
+            &["--algo", "drdqn", "--full-samples"][..],
+            "--dr-target lipschitz",
+        ),
+    ] {
+        let (ok, _, err) = run(wdrq()
+            .args(["train", "--recipe", "paper"])
+            .args(flags)
+            .args(["--eval-episodes", "0", "--out"])
+            .arg(dir.join("g.wdrq")));
+        assert!(!ok && err.contains(want), "{flags:?}: {err}");
+        assert!(!dir.join("g.wdrq").exists());
+    }
     // Out-of-range values name the field; nothing is written.
     for (flag, value, field) in [
         ("--updates", "0", "updates"),

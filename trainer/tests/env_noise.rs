@@ -39,6 +39,20 @@ fn csv_with_header_comments_and_blank_lines() {
 }
 
 #[test]
+fn quoted_csv_fields_are_numbers_and_a_quoted_header_is_a_header() {
+    let path = temp("csv", "\"0.5\",\"-0.25\"\n\"1\", 2\n");
+    let s = NoiseSamples::load(&path).unwrap();
+    assert_eq!(s.samples, vec![[0.5, -0.25], [1.0, 2.0]]);
+    std::fs::remove_file(&path).unwrap();
+    let path = temp("csv", "\"w_x\",\"w_y\"\n\"0.5\",\"-0.25\"\n");
+    assert_eq!(
+        NoiseSamples::load(&path).unwrap().samples,
+        vec![[0.5, -0.25]]
+    );
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
 fn csv_errors_name_line_and_field() {
     match load_err("csv", "w_x,w_y\n0.1,0.2\n0.3,abc\n") {
         NoiseError::Field {

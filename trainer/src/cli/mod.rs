@@ -11,7 +11,7 @@ mod train;
 
 pub use train::{
     AlgoArg, DiameterArg, DrTargetArg, FeaturesArg, LipschitzArg, LossArg, RecipeArg, RewardLipArg,
-    ShapingArg, TrainArgs,
+    ShapingArg, TrainArgs, TrainPresetArg,
 };
 
 /// Train, evaluate, export and inspect risk-averse path-planning policies (DQN and DRDQN).

@@ -16,6 +16,15 @@ pub enum RecipeArg {
     Paper,
 }
 
+/// Budget preset of the fitted recipe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrainPresetArg {
+    /// The main job.
+    Main,
+    /// The longer recipe.
+    Long,
+}
+
 /// Shaping potential of the fitted recipe.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ShapingArg {
@@ -135,9 +144,13 @@ pub struct TrainArgs {
     /// Scene generator: authors, uniform, uniform:MIN_SEP, or a TOML/JSON scene file.
     #[arg(long, default_value = "authors")]
     pub scenes: String,
-    /// Environment steps (default: the main job's budget, see the README).
+    /// Environment steps (fitted recipe: gradient steps; default: the preset's budget).
     #[arg(long)]
     pub steps: Option<u64>,
+    /// Fitted recipe: budget preset, `main` (3,000 steps, about 4 min on 2 cores) or `long`
+    /// (12,000 steps, about 17 min); `--steps` overrides it.
+    #[arg(long, value_enum, default_value_t = TrainPresetArg::Main)]
+    pub preset: TrainPresetArg,
     /// Seed of the run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -187,10 +200,11 @@ pub struct TrainArgs {
     /// Fitted recipe: final learning rate (linear decay from `--lr`, default 1e-3).
     #[arg(long)]
     pub lr_end: Option<f32>,
-    /// Fitted recipe: gradient updates per step (the extra ones on rows of the target memory).
+    /// Fitted recipe: gradient updates per step (the extra ones on rows of the target memory;
+    /// default 16).
     #[arg(long)]
     pub updates: Option<usize>,
-    /// Fitted recipe: batches of computed targets kept for the extra updates.
+    /// Fitted recipe: batches of computed targets kept for the extra updates (default 16).
     #[arg(long)]
     pub memory_batches: Option<usize>,
     /// Fitted recipe: greedy walkers whose states fill that many rows of each batch.
@@ -225,10 +239,10 @@ pub struct TrainArgs {
     /// Fitted recipe: cap on the bootstrapped shaped value (default 0).
     #[arg(long, conflicts_with = "no_bootstrap_cap")]
     pub bootstrap_cap: Option<f32>,
-    /// Fitted recipe: the goal is absorbing (its reward every step after reaching it, as the
-    /// authors' published nets were trained) instead of a one-off reward.
+    /// Fitted recipe: the goal's reward counts once (the paper's stated target) instead of
+    /// every step after reaching it (absorbing, as the authors' published nets were trained).
     #[arg(long)]
-    pub absorbing_goal: bool,
+    pub terminal_goal: bool,
     /// Fitted recipe: no cap on the bootstrapped shaped value.
     #[arg(long)]
     pub no_bootstrap_cap: bool,

@@ -269,6 +269,16 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
             used.join(", ")
         ));
     }
+    if a.algo == AlgoArg::Dqn && (a.epsilon.is_some() || a.beta.is_some()) {
+        return Err("--epsilon and --beta set the DRDQN radius; --algo dqn has none              (its robust counterpart is --algo drdqn)"
+            .into());
+    }
+    if a.full_samples && a.dr_target == DrTargetArg::Dual {
+        return Err(format!(
+            "--full-samples averages over all noise samples, but the dual target takes at most              {} atoms: use --dr-target lipschitz, or --noise-atoms K / --dr-samples K with the dual",
+            crate::train::target::MAX_DUAL_ATOMS
+        ));
+    }
     let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let mut config = config_from_args(a);
     if let Some(d) = scene_dynamics {

@@ -12,7 +12,7 @@ use super::train::{
     check_out_path, final_eval, progress_bar, radius_from_args, same_settings, side_file,
     write_atomic,
 };
-use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs};
+use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs, TrainPresetArg};
 use crate::env::{EvalReport, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
 use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
@@ -22,7 +22,10 @@ use crate::fitted::{
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
 
 /// Gradient steps of the main job's fitted run (see the README for its wall time).
-pub const MAIN_JOB_FITTED_STEPS: u64 = 4000;
+pub const MAIN_JOB_FITTED_STEPS: u64 = 3000;
+
+/// Gradient steps of `--preset long`, the longer recipe (docs/LEARNING.md).
+pub const LONG_FITTED_STEPS: u64 = 12_000;
 
 /// What `wdrq train --recipe fitted` reports (and writes next to the model as JSON).
 #[derive(Debug, Serialize, Deserialize)]
@@ -90,7 +93,8 @@ pub fn fitted_only_flags(a: &TrainArgs) -> Vec<&'static str> {
         (a.scale_floor.is_some(), "--scale-floor"),
         (a.shaping_margin.is_some(), "--shaping-margin"),
         (a.bootstrap_cap.is_some(), "--bootstrap-cap"),
-        (a.absorbing_goal, "--absorbing-goal"),
+        (a.terminal_goal, "--terminal-goal"),
+        (a.preset != TrainPresetArg::Main, "--preset"),
         (a.no_bootstrap_cap, "--no-bootstrap-cap"),
         (a.gap_weight.is_some(), "--gap-weight"),
         (a.features.is_some(), "--features"),
@@ -113,7 +117,11 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
             used.join(", ")
         ));
     }
-    let mut c = FittedConfig::recipe(a.steps.unwrap_or(MAIN_JOB_FITTED_STEPS));
+    let preset_steps = match a.preset {
+        TrainPresetArg::Main => MAIN_JOB_FITTED_STEPS,
+        TrainPresetArg::Long => LONG_FITTED_STEPS,
+    };
+    let mut c = FittedConfig::recipe(a.steps.unwrap_or(preset_steps));
     c.seed = a.seed;
     c.radius = radius_from_args(a).unwrap_or(c.radius);
     c.witness_depths = a.dual_depths.clone();
@@ -171,7 +179,9 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
         (_, None) => {}
     }
     c.double_q = !a.no_double;
-    c.absorbing_goal = a.absorbing_goal;
+    if a.terminal_goal {
+        c.absorbing_goal = false;
+    }
     if a.no_bootstrap_cap {
         c.bootstrap_cap = None;
     } else if let Some(v) = a.bootstrap_cap {

@@ -289,8 +289,9 @@ mod tests {
         let generator = SceneGenerator::Authors;
         let mut rng = episode_rng(11, 2);
         let mut compared = 0;
-        for radius in [0.0f32, 0.067] {
+        for (radius, absorbing) in [(0.0f32, false), (0.067, false), (0.0, true), (0.067, true)] {
             let mut shaped = FittedConfig::recipe(1);
+            shaped.absorbing_goal = absorbing;
             shaped.shaping = Shaping::Straight;
             shaped.bootstrap_cap = None;
             let mut plain = shaped.clone();
@@ -303,6 +304,7 @@ mod tests {
                 generator: &generator,
             };
             let (bs, bp) = (bellman(&shaped), bellman(&plain));
+            let top = shaped.goal_value(shaped.reward.r_goal * shaped.reward.scale);
             for _ in 0..40 {
                 let (scene, start) = generator.sample(&mut rng, 20.0).unwrap();
                 if scene.is_terminal(&start) {
@@ -317,8 +319,7 @@ mod tests {
                     }
                 }
                 let v_sh: Vec<f32> = z.iter().map(|_| rng.random::<f32>() * 0.4 - 0.3).collect();
-                let phi =
-                    ScenePotential::new(Shaping::Straight, None, &scene, shaped.reward.r_goal, 0.9);
+                let phi = ScenePotential::new(Shaping::Straight, None, &scene, top, 0.9);
                 let v: Vec<f32> = z.iter().zip(&v_sh).map(|(p, v)| phi.at(p) + v).collect();
                 let (mut h, mut d) = (Vec::new(), DualScratch::default());
                 let (mut ys, mut yp) = ([0.0f32; 8], [0.0f32; 8]);
@@ -332,6 +333,6 @@ mod tests {
                 compared += 1;
             }
         }
-        assert!(compared > 60);
+        assert!(compared > 120);
     }
 }

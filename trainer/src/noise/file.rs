@@ -78,7 +78,7 @@ fn parse_csv(text: &str, file: &Path) -> Result<Vec<[f32; 2]>, NoiseError> {
         if content.is_empty() {
             continue;
         }
-        let fields: Vec<&str> = content.split(',').map(str::trim).collect();
+        let fields: Vec<&str> = content.split(',').map(unquote).collect();
         let first = !seen_content;
         seen_content = true;
         // Rust's float parser accepts "nan"/"inf", so a header is recognised only when no
@@ -114,6 +114,15 @@ fn parse_csv(text: &str, file: &Path) -> Result<Vec<[f32; 2]>, NoiseError> {
         samples.push(w);
     }
     Ok(samples)
+}
+
+/// A CSV field without surrounding whitespace and, if it has them, its double quotes
+/// (spreadsheets quote numbers, and a quoted first row must not pass for a header).
+fn unquote(field: &str) -> &str {
+    let f = field.trim();
+    f.strip_prefix('"')
+        .and_then(|f| f.strip_suffix('"'))
+        .map_or(f, str::trim)
 }
 
 /// One coordinate: any JSON number, rejected unless finite as `f32`.
