@@ -76,6 +76,24 @@ pub enum SceneError {
     InvalidBounds,
     /// The goal centre lies outside the map bounds.
     GoalOutOfBounds,
+    /// The map is wider or taller than [`MAX_MAP_EXTENT`] metres (its normalisation and
+    /// the learned values would lose all precision).
+    MapTooLarge {
+        /// The larger of the two side lengths (may be infinite after overflow).
+        extent: f32,
+    },
+    /// An obstacle lies entirely outside the map, where nothing can reach it.
+    ObstacleOutsideMap {
+        /// Obstacle index.
+        obstacle: usize,
+    },
+    /// Two obstacles overlap or are identical (the state would name one shape twice).
+    ObstaclesOverlap {
+        /// The first obstacle's index.
+        first: usize,
+        /// The second obstacle's index.
+        second: usize,
+    },
     /// The requested minimum separation is negative or not finite.
     InvalidMinSeparation {
         /// The offending value.
@@ -114,6 +132,16 @@ impl core::fmt::Display for SceneError {
             }
             Self::InvalidBounds => write!(f, "map bounds need lo < hi on both axes"),
             Self::GoalOutOfBounds => write!(f, "goal centre lies outside the map bounds"),
+            Self::MapTooLarge { extent } => write!(
+                f,
+                "map side {extent} m exceeds the largest supported {MAX_MAP_EXTENT} m"
+            ),
+            Self::ObstacleOutsideMap { obstacle } => {
+                write!(f, "obstacle {obstacle} lies entirely outside the map")
+            }
+            Self::ObstaclesOverlap { first, second } => {
+                write!(f, "obstacles {first} and {second} overlap or are identical")
+            }
             Self::InvalidMinSeparation { value } => {
                 write!(f, "minimum separation {value} must be finite and >= 0")
             }
@@ -179,21 +207,32 @@ impl Default for Bounds {
     }
 }
 
+/// Largest side length of a map, metres.
+pub const MAX_MAP_EXTENT: f32 = 1e6;
+
 impl Bounds {
     /// Whether `p` lies in the closed box; false for NaN coordinates.
     pub fn contains(&self, p: &Point) -> bool {
         p.x >= self.lo.x && p.x <= self.hi.x && p.y >= self.lo.y && p.y <= self.hi.y
     }
 
-    /// Checks finiteness and `lo < hi` on both axes.
+    /// Checks finiteness, `lo < hi` on both axes and sides of at most [`MAX_MAP_EXTENT`].
     pub fn validate(&self) -> Result<(), SceneError> {
         check_point(&self.lo, ScenePart::Bounds, "lo")?;
         check_point(&self.hi, ScenePart::Bounds, "hi")?;
-        if self.lo.x < self.hi.x && self.lo.y < self.hi.y {
-            Ok(())
-        } else {
-            Err(SceneError::InvalidBounds)
+        if !(self.lo.x < self.hi.x && self.lo.y < self.hi.y) {
+            return Err(SceneError::InvalidBounds);
         }
+        let extent = (self.hi.x - self.lo.x).max(self.hi.y - self.lo.y);
+        if !extent.is_finite() || extent > MAX_MAP_EXTENT {
+            return Err(SceneError::MapTooLarge { extent });
+        }
+        Ok(())
+    }
+
+    /// Whether the closed boxes `[lo, hi]` and this one share a point.
+    pub fn intersects(&self, lo: &Point, hi: &Point) -> bool {
+        lo.x <= self.hi.x && hi.x >= self.lo.x && lo.y <= self.hi.y && hi.y >= self.lo.y
     }
 }
 
@@ -243,6 +282,20 @@ fn validate_parts(
     }
     for (i, o) in obstacles.iter().enumerate() {
         o.validate(i)?;
+        let (lo, hi) = o.bounding_box();
+        if !bounds.intersects(&lo, &hi) {
+            return Err(SceneError::ObstacleOutsideMap { obstacle: i });
+        }
+    }
+    for (i, a) in obstacles.iter().enumerate() {
+        for (j, b) in obstacles.iter().enumerate().skip(i + 1) {
+            if a.overlaps(b) {
+                return Err(SceneError::ObstaclesOverlap {
+                    first: i,
+                    second: j,
+                });
+            }
+        }
     }
     if !(min_separation.is_finite() && min_separation >= 0.0) {
         return Err(SceneError::InvalidMinSeparation {
@@ -389,6 +442,52 @@ mod tests {
         let mut s = Scene::paper_default();
         edit(&mut s);
         s.validate(0.0)
+    }
+
+    #[test]
+    fn huge_maps_obstacles_off_the_map_and_overlapping_obstacles_are_refused() {
+        let mut s = Scene::paper_default();
+        s.bounds.lo = Point::new(-3e38, -3e38);
+        s.bounds.hi = Point::new(3e38, 3e38);
+        assert!(matches!(
+            s.validate(0.0),
+            Err(SceneError::MapTooLarge { .. })
+        ));
+        let mut s = Scene::paper_default();
+        s.obstacles[1] = Obstacle::Circle(Disk {
+            center: Point::new(30.0, 0.0),
+            radius: 2.0,
+        });
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::ObstacleOutsideMap { obstacle: 1 })
+        );
+        // Partly outside is allowed (the authors' scenes touch the border).
+        s.obstacles[1] = Obstacle::Circle(Disk {
+            center: Point::new(11.0, 0.0),
+            radius: 2.0,
+        });
+        assert_eq!(s.validate(0.0), Ok(()));
+        let mut s = Scene::paper_default();
+        s.obstacles[1] = s.obstacles[0].clone();
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::ObstaclesOverlap {
+                first: 0,
+                second: 1
+            })
+        );
+        s.obstacles[1] = Obstacle::Circle(Disk {
+            center: Point::new(-1.0, 0.0),
+            radius: 2.0,
+        });
+        assert_eq!(
+            s.validate(0.0),
+            Err(SceneError::ObstaclesOverlap {
+                first: 0,
+                second: 1
+            })
+        );
     }
 
     #[test]

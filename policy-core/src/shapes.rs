@@ -171,6 +171,42 @@ impl Obstacle {
         }
     }
 
+    /// The smallest axis-aligned box `(lo, hi)` holding the obstacle (each piece's square).
+    pub fn bounding_box(&self) -> (Point, Point) {
+        match self {
+            Self::Circle(d) => {
+                let r = Point::new(d.radius, d.radius);
+                (d.center - r, d.center + r)
+            }
+            Self::Stitched(pieces) => pieces.iter().fold(
+                (
+                    Point::new(f32::INFINITY, f32::INFINITY),
+                    Point::new(f32::NEG_INFINITY, f32::NEG_INFINITY),
+                ),
+                |(lo, hi), r| {
+                    let h = Point::new(r.half_extent, r.half_extent);
+                    let (a, b) = (r.center - h, r.center + h);
+                    (
+                        Point::new(lo.x.min(a.x), lo.y.min(a.y)),
+                        Point::new(hi.x.max(b.x), hi.y.max(b.y)),
+                    )
+                },
+            ),
+        }
+    }
+
+    /// Whether two obstacles share a point: exact for two circles; otherwise only identical
+    /// obstacles count (stitched shapes may legitimately touch).
+    pub fn overlaps(&self, other: &Obstacle) -> bool {
+        match (self, other) {
+            (Self::Circle(a), Self::Circle(b)) => {
+                libm::hypotf(a.center.x - b.center.x, a.center.y - b.center.y)
+                    <= a.radius + b.radius
+            }
+            _ => self == other,
+        }
+    }
+
     /// Conservative Euclidean distance from the goal disk to this obstacle.
     ///
     /// Exact for circles; for stitched obstacles it uses each piece's bounding square, so

@@ -107,7 +107,8 @@ fn uniform_and_fixed_generators() {
 
 #[test]
 fn impossible_scenes_give_up_with_an_error() {
-    // A goal covering the whole map leaves no free start position.
+    // A goal covering the whole map leaves no free start position; with the obstacles
+    // moved off the map (where they could not overlap it) the scene is refused outright.
     let mut scene = Scene::paper_default();
     scene.goal = Disk {
         center: Point::zeros(),
@@ -125,7 +126,15 @@ fn impossible_scenes_give_up_with_an_error() {
     ];
     let mut rng = SimRng::seed_from_u64(1);
     let r = SceneGenerator::Fixed(scene).sample(&mut rng, 20.0);
-    assert!(matches!(r, Err(EnvError::SamplingFailed { .. })), "{r:?}");
+    assert!(
+        matches!(
+            r,
+            Err(EnvError::Scene(
+                policy_core::scene::SceneError::ObstacleOutsideMap { obstacle: 0 }
+            ))
+        ),
+        "{r:?}"
+    );
     // No uniform scene can keep the goal 30 away from both obstacles in a 20-wide map.
     let r = SceneGenerator::Uniform {
         min_separation: 30.0,

@@ -21,11 +21,7 @@ use crate::fitted::{
 };
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
 
-/// Gradient steps of the main job's fitted run (see the README for its wall time).
-pub const MAIN_JOB_FITTED_STEPS: u64 = 3000;
-
-/// Gradient steps of `--preset long`, the longer recipe (docs/LEARNING.md).
-pub const LONG_FITTED_STEPS: u64 = 12_000;
+pub use crate::fitted::config::{LONG_FITTED_STEPS, MAIN_JOB_FITTED_STEPS};
 
 /// What `wdrq train --recipe fitted` reports (and writes next to the model as JSON).
 #[derive(Debug, Serialize, Deserialize)]

@@ -9,6 +9,12 @@ use super::features::FeatureMap;
 use super::shaping::Shaping;
 use crate::train::RadiusChoice;
 
+/// Gradient steps of the main job's fitted run (see the README for its wall time).
+pub const MAIN_JOB_FITTED_STEPS: u64 = 3000;
+
+/// Gradient steps of `wdrq train --preset long`, the longer recipe (docs/LEARNING.md).
+pub const LONG_FITTED_STEPS: u64 = 12_000;
+
 /// Settings of a fitted-Q run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FittedConfig {

@@ -109,9 +109,10 @@ impl PresetSpec {
             Preset::Paper => ("10000000", "240000", 100_000),
         };
         // The fitted recipe's gradient steps: the main job's budget from `quick` on.
+        let main_steps = crate::fitted::config::MAIN_JOB_FITTED_STEPS.to_string();
         let fitted_steps = match preset {
             Preset::Tiny => "40",
-            _ => "4000",
+            _ => main_steps.as_str(),
         };
         let fitted = |extra: &[&str]| -> Vec<String> {
             let mut v: Vec<&str> = vec!["--recipe", "fitted", "--steps", fitted_steps];
