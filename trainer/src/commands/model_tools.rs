@@ -288,6 +288,19 @@ pub fn inspect(a: &InspectArgs) -> CliResult<()> {
             })
             .collect();
         doc["layers"] = json!(layers);
+        doc["conventions"] = json!({
+            "input": "x = (s - header.norm_offset) * header.norm_scale, element-wise, s the 8 raw \
+                      state values in metres (robot x, y, goal x, y, obstacle-1 x, y, obstacle-2 x, y)",
+            "layers": "y = W x + b; ReLU after layers 0 and 1, none after layer 2",
+            "input-major": "weights[i * outputs + o] is W[o][i] (row i holds input i's weights \
+                            to every output); output-major is weights[o * inputs + i]",
+            "dueling": "a dueling head is already folded into layer 2 (Q = V + A - mean A); \
+                        files hold plain Q-values",
+            "outputs": "Q-values of action k = 0..7, the unit move at k * 45 degrees \
+                        counter-clockwise from +x, and k = 8 the null action",
+            "integer": "integer layers store integers in units of header.scales; see \
+                        policy-core's quantize module for the requantisation records",
+        });
     }
     if a.json || a.weights {
         println!(
