@@ -8,6 +8,7 @@ pub mod commands;
 pub mod env;
 pub mod export;
 pub mod fitted;
+pub mod fuzz_harness;
 pub mod interchange;
 pub mod lipschitz;
 pub mod nn;

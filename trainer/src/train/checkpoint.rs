@@ -39,14 +39,11 @@ pub fn load(path: &Path) -> Result<TrainerState, TrainError> {
 
 /// [`save`] for any state under its own magic.
 pub fn save_with<T: Serialize>(path: &Path, magic: &[u8; 8], state: &T) -> Result<(), TrainError> {
-    let body = postcard::to_stdvec(state)
-        .map_err(|e| TrainError::Checkpoint(format!("encoding failed: {e}")))?;
+    let bytes = encode_with(magic, state)?;
     let tmp = temporary_path(path);
     let io = |e: std::io::Error| TrainError::Checkpoint(format!("{}: {e}", tmp.display()));
     let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(magic).map_err(io)?;
-    f.write_all(&crc32(&body).to_le_bytes()).map_err(io)?;
-    f.write_all(&body).map_err(io)?;
+    f.write_all(&bytes).map_err(io)?;
     f.sync_all().map_err(io)?;
     drop(f);
     std::fs::rename(&tmp, path)
@@ -58,24 +55,40 @@ pub fn save_with<T: Serialize>(path: &Path, magic: &[u8; 8], state: &T) -> Resul
 pub fn load_with<T: DeserializeOwned>(path: &Path, magic: &[u8; 8]) -> Result<T, TrainError> {
     let bytes = std::fs::read(path)
         .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
-    let err = |m: String| TrainError::Checkpoint(format!("{}: {m}", path.display()));
+    decode_with(&bytes, magic)
+        .map_err(|m| TrainError::Checkpoint(format!("{}: {m}", path.display())))
+}
+
+/// The state in checkpoint bytes (magic, checksum, body); the error says what is wrong.
+pub fn decode_with<T: DeserializeOwned>(bytes: &[u8], magic: &[u8; 8]) -> Result<T, String> {
     let rest = bytes.strip_prefix(magic.as_slice()).ok_or_else(|| {
-        err(format!(
+        format!(
             "not a checkpoint of this recipe (expected magic {:?})",
             String::from_utf8_lossy(magic)
-        ))
+        )
     })?;
     if rest.len() < 4 {
-        return Err(err("truncated checkpoint (no checksum)".into()));
+        return Err("truncated checkpoint (no checksum)".into());
     }
     let (sum, body) = rest.split_at(4);
     let stored = u32::from_le_bytes([sum[0], sum[1], sum[2], sum[3]]);
     let actual = crc32(body);
     if stored != actual {
-        return Err(err(format!(
+        return Err(format!(
             "damaged checkpoint (checksum {actual:08x}, stored {stored:08x}); delete it to \
              start over"
-        )));
+        ));
     }
-    postcard::from_bytes(body).map_err(|e| err(format!("damaged checkpoint ({e})")))
+    postcard::from_bytes(body).map_err(|e| format!("damaged checkpoint ({e})"))
+}
+
+/// Checkpoint bytes for `state` under `magic` (what [`save_with`] writes).
+pub fn encode_with<T: Serialize>(magic: &[u8; 8], state: &T) -> Result<Vec<u8>, TrainError> {
+    let body = postcard::to_stdvec(state)
+        .map_err(|e| TrainError::Checkpoint(format!("encoding failed: {e}")))?;
+    let mut out = Vec::with_capacity(12 + body.len());
+    out.extend_from_slice(magic);
+    out.extend_from_slice(&crc32(&body).to_le_bytes());
+    out.extend_from_slice(&body);
+    Ok(out)
 }
