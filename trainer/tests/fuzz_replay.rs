@@ -46,7 +46,7 @@ impl Mix {
 
 /// `count` mutants of `seed`: one to four bytes changed, the checksum repaired by `repair`
 /// for every other mutant so the parser behind it is reached, and some truncations.
-fn mutants(seed: &[u8], count: usize, salt: u64, repair: impl Fn(&mut Vec<u8>)) -> Vec<Vec<u8>> {
+fn mutants(seed: &[u8], count: usize, salt: u64, repair: impl Fn(&mut [u8])) -> Vec<Vec<u8>> {
     let mut rng = Mix(salt);
     let mut out = Vec::with_capacity(count);
     if seed.is_empty() {
@@ -73,7 +73,7 @@ fn mutants(seed: &[u8], count: usize, salt: u64, repair: impl Fn(&mut Vec<u8>)) 
     out
 }
 
-fn repair_model(m: &mut Vec<u8>) {
+fn repair_model(m: &mut [u8]) {
     if m.len() >= ENVELOPE_HEAD + 4 {
         let end = m.len() - 4;
         let crc = crc32(&m[ENVELOPE_HEAD..end]);
@@ -81,7 +81,7 @@ fn repair_model(m: &mut Vec<u8>) {
     }
 }
 
-fn repair_checkpoint(m: &mut Vec<u8>) {
+fn repair_checkpoint(m: &mut [u8]) {
     if m.len() >= 12 {
         let crc = crc32(&m[12..]);
         m[8..12].copy_from_slice(&crc.to_le_bytes());
