@@ -173,9 +173,11 @@ fn resume_from_a_checkpoint_matches_the_uninterrupted_run() {
         }
     }
     assert!(!first.state().log.losses.is_empty());
-    checkpoint::save(&path, first.state()).unwrap();
+    checkpoint::save(&path, &first.checkpoint_state()).unwrap();
     drop(first);
     let state = checkpoint::load(&path).unwrap();
+    let seconds_before = state.seconds_before;
+    assert!(seconds_before > 0.0);
     let dist = NoiseDist::Gaussian { cov: 0.15 };
     let mut resumed = Trainer::from_state(
         state,
@@ -186,6 +188,8 @@ fn resume_from_a_checkpoint_matches_the_uninterrupted_run() {
     .unwrap();
     resumed.run(|_, _| Ok(())).unwrap();
     assert_eq!(resumed.network(), straight.network());
+    // The resumed run's training time includes the part before the checkpoint.
+    assert!(resumed.seconds() >= seconds_before);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -194,7 +198,11 @@ fn damaged_checkpoint_is_refused() {
     let dir = std::env::temp_dir().join(format!("wdrq-badckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bad.ckpt");
-    std::fs::write(&path, b"WDRQCKP2garbage").unwrap();
+    std::fs::write(
+        &path,
+        [&checkpoint::CHECKPOINT_MAGIC[..], b"garbage"].concat(),
+    )
+    .unwrap();
     let err = checkpoint::load(&path).unwrap_err().to_string();
     assert!(
         err.contains("bad.ckpt") && err.contains("checksum"),

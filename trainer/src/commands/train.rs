@@ -305,7 +305,6 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
 
     let bar = progress_bar(a, config.steps, trainer.state().step)?;
     let mut last_ckpt = Instant::now();
-    let started = Instant::now();
     let result = super::common::in_pool(a.threads, || {
         trainer.run(|t, outcome| {
             bar.inc(1);
@@ -318,7 +317,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
                 ));
             }
             if outcome.at_boundary && last_ckpt.elapsed() >= every {
-                checkpoint::save(&ckpt, t.state())?;
+                checkpoint::save(&ckpt, &t.checkpoint_state())?;
                 last_ckpt = Instant::now();
             }
             Ok(())
@@ -326,7 +325,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
     })?;
     result.map_err(|e| e.to_string())?;
     bar.finish_and_clear();
-    let train_seconds = started.elapsed().as_secs_f64();
+    let train_seconds = trainer.seconds();
 
     let state = trainer.state();
     let meta = ExportMeta {

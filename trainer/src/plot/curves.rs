@@ -448,9 +448,21 @@ fn draw_panel<DB: DrawingBackend>(
             }
         }
     }
+    // The legend goes to the half the curves end away from, so it hides no late points.
+    let ends: Vec<f64> = lines
+        .iter()
+        .filter_map(|(_, segs)| segs.last()?.last().map(|p| p.1))
+        .collect();
+    let ends_high =
+        !ends.is_empty() && ends.iter().sum::<f64>() / ends.len() as f64 > (y0 + y1) / 2.0;
+    let corner = if ends_high {
+        SeriesLabelPosition::LowerRight
+    } else {
+        SeriesLabelPosition::UpperRight
+    };
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(corner)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK.mix(0.5))
         .label_font(style::font(sizes.tick))

@@ -15,7 +15,7 @@ use serde::Serialize;
 use super::{TrainError, TrainerState};
 
 /// First bytes of a checkpoint of the paper recipe ([`TrainerState`]).
-pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP2";
+pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP3";
 /// First bytes of a checkpoint of the fitted recipe ([`crate::fitted::FittedState`]).
 pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT2";
 

@@ -112,6 +112,8 @@ pub struct TrainerState {
     pub log: TrainLog,
     /// The current Lipschitz constants and penalty.
     pub lipschitz: LipschitzState,
+    /// Training seconds before the current process (resumed runs add up).
+    pub seconds_before: f64,
 }
 
 /// A running training job.
@@ -126,6 +128,7 @@ pub struct Trainer {
     env: Option<Env>,
     episode_return: f32,
     work: Work,
+    started: std::time::Instant,
 }
 
 #[derive(Default)]
@@ -215,6 +218,7 @@ impl Trainer {
             adam,
             replay,
             log: TrainLog::default(),
+            seconds_before: 0.0,
         };
         Self::from_state(state, generator, samples, env_noise)
     }
@@ -264,7 +268,20 @@ impl Trainer {
             env: None,
             episode_return: 0.0,
             work: Work::default(),
+            started: std::time::Instant::now(),
         })
+    }
+
+    /// Training seconds so far, over every resume.
+    pub fn seconds(&self) -> f64 {
+        self.state.seconds_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The state to checkpoint: [`Trainer::state`] with the training time so far.
+    pub fn checkpoint_state(&self) -> TrainerState {
+        let mut s = self.state.clone();
+        s.seconds_before = self.seconds();
+        s
     }
 
     /// The checkpointable state.
