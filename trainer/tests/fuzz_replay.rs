@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use policy_core::model::{crc32, ENVELOPE_HEAD};
+use rand::RngExt;
 use trainer::fitted::{FittedConfig, FittedTrainer};
 use trainer::fuzz_harness::{checkpoint_body, checkpoint_bytes, model_bytes};
 use trainer::noise::{NoiseDist, NoiseSource};
@@ -28,26 +29,19 @@ fn files(dir: &Path, ext: Option<&str>) -> Vec<Vec<u8>> {
     paths.iter().map(|p| std::fs::read(p).unwrap()).collect()
 }
 
-/// SplitMix64: the mutations are the same on every run.
-struct Mix(u64);
+/// The mutations are the same on every run: a seeded stream.
+struct Mix(trainer::env::SimRng);
 
 impl Mix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
+        self.0.random_range(0..n.max(1))
     }
 }
 
 /// `count` mutants of `seed`: one to four bytes changed, the checksum repaired by `repair`
 /// for every other mutant so the parser behind it is reached, and some truncations.
 fn mutants(seed: &[u8], count: usize, salt: u64, repair: impl Fn(&mut [u8])) -> Vec<Vec<u8>> {
-    let mut rng = Mix(salt);
+    let mut rng = Mix(trainer::env::episode_rng(salt, 0));
     let mut out = Vec::with_capacity(count);
     if seed.is_empty() {
         return out;

@@ -463,12 +463,9 @@ impl FittedTrainer {
             self.state.config.gap_weight,
             &mut w.dq,
         )?;
-        let grads = w
-            .grads
-            .get_or_insert_with(|| Grads::zeros_like(&self.state.online));
-        grads.zero();
-        self.state.online.backward(&mut w.ws, &w.dq, grads)?;
-        self.state.adam.step(&mut self.state.online, grads)?;
+        self.state
+            .adam
+            .descend(&mut self.state.online, &mut w.ws, &w.dq, &mut w.grads)?;
         Ok(loss)
     }
 

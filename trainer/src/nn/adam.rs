@@ -103,6 +103,21 @@ impl Adam {
         })
     }
 
+    /// Backpropagates the output gradient `dq` of the last [`Mlp::forward`] into `grads`
+    /// (allocated on first use) and takes one [`Adam::step`] on `net`.
+    pub fn descend(
+        &mut self,
+        net: &mut Mlp,
+        ws: &mut super::mlp::Workspace,
+        dq: &[f32],
+        grads: &mut Option<Grads>,
+    ) -> Result<AdamStepInfo, NnError> {
+        let grads = grads.get_or_insert_with(|| Grads::zeros_like(net));
+        grads.zero();
+        net.backward(ws, dq, grads)?;
+        self.step(net, grads)
+    }
+
     /// Number of steps taken so far.
     pub fn steps(&self) -> u64 {
         self.t

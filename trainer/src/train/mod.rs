@@ -526,12 +526,9 @@ impl Trainer {
             &mut w.dq,
             &mut w.td,
         )?;
-        let grads = w
-            .grads
-            .get_or_insert_with(|| Grads::zeros_like(&self.state.online));
-        grads.zero();
-        self.state.online.backward(&mut w.ws, &w.dq, grads)?;
-        self.state.adam.step(&mut self.state.online, grads)?;
+        self.state
+            .adam
+            .descend(&mut self.state.online, &mut w.ws, &w.dq, &mut w.grads)?;
         self.state
             .replay
             .update_priorities(&w.batch.indices, &w.td)?;
