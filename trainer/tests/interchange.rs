@@ -288,6 +288,34 @@ fn the_authors_networks_import_and_reach_their_published_goal_rates() {
         let c = report["report"]["collided"].as_f64().unwrap();
         assert!((r - reached).abs() <= 0.01, "{name}: reached {r}");
         assert!((c - collided).abs() <= 0.007, "{name}: collided {c}");
+        // The robust nets keep their goal rate through the firmware's int8 format.
+        if name.starts_with("drdqn") {
+            let q = scratch.join(format!("{name}-q.wdrq"));
+            let (ok, _, err) = run(wdrq()
+                .args(["export", "--quant", "i8a16o16", "--model"])
+                .arg(&out)
+                .arg("--out")
+                .arg(&q));
+            assert!(ok, "{err}");
+            let (ok, stdout, err) = run(wdrq()
+                .args([
+                    "eval",
+                    "--episodes",
+                    "20000",
+                    "--noise-cov",
+                    "0.15",
+                    "--json",
+                    "--model",
+                ])
+                .arg(&q));
+            assert!(ok, "{err}");
+            let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+            let rq = report["report"]["reached"].as_f64().unwrap();
+            assert!(
+                (rq - r).abs() <= 0.005,
+                "{name}: i8a16o16 {rq} against float {r}"
+            );
+        }
     }
     let _ = std::fs::remove_dir_all(&scratch);
 }
