@@ -83,12 +83,20 @@ pub fn read_model(path: &Path) -> CliResult<Vec<u8>> {
     Ok(bytes)
 }
 
+/// Most states `--calibration-states` and `--fine-tune-states` may ask for (320 MB).
+pub const MAX_CALIBRATION_STATES: usize = 10_000_000;
+
 /// States for quantisation calibration: random free positions in generated scenes.
 pub fn calibration_states(
     generator: &SceneGenerator,
     n: usize,
     seed: u64,
 ) -> CliResult<Vec<[f32; 8]>> {
+    if n > MAX_CALIBRATION_STATES {
+        return Err(format!(
+            "{n} calibration or fine-tuning states asked for; at most {MAX_CALIBRATION_STATES}"
+        ));
+    }
     let mut out = Vec::with_capacity(n);
     let mut rng = episode_rng(seed, 0);
     while out.len() < n {

@@ -15,6 +15,9 @@ use crate::interchange::to_safetensors;
 use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
 use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
 
+/// Most quantisation-aware fine-tuning rounds `wdrq export` accepts.
+pub const MAX_FINE_TUNE_ROUNDS: usize = 1_000_000;
+
 /// `wdrq export` report.
 #[derive(Debug, Serialize)]
 pub struct ExportReport {
@@ -78,6 +81,23 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         }
         (ExportFormatArg::Wdrq, Some(q)) => q,
     };
+    if a.fine_tune_rounds > MAX_FINE_TUNE_ROUNDS {
+        return Err(format!(
+            "--fine-tune-rounds {} is more than {MAX_FINE_TUNE_ROUNDS}",
+            a.fine_tune_rounds
+        ));
+    }
+    for (flag, n) in [
+        ("--calibration-states", a.calibration_states),
+        ("--fine-tune-states", a.fine_tune_states),
+    ] {
+        if n > super::common::MAX_CALIBRATION_STATES {
+            return Err(format!(
+                "{flag} {n} is more than {}",
+                super::common::MAX_CALIBRATION_STATES
+            ));
+        }
+    }
     if a.fine_tune_rounds > 0 && matches!(quant, QuantArg::F32 | QuantArg::I16) {
         return Err("--fine-tune-rounds needs int8 hidden weights \
              (--quant i8, i8a16, i8o16 or i8a16o16)"

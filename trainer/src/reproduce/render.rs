@@ -103,6 +103,14 @@ fn reward_table(r: &Results, out: &mut String) {
             out.push('\n');
         }
     }
+    if r.models.iter().any(|m| m.algo.starts_with("authors")) {
+        out.push_str(
+            "\nEach row's reward is its model file's own reward: the authors' networks carry the \
+             reward they were trained with (the paper's constants times 0.1, goal tanh at 0.95 \
+             R_goal), so their totals are about a tenth of the others'; Table II compares the \
+             outcomes directly.\n",
+        );
+    }
 }
 
 /// Table II beside the paper: reached / collided / wandered per Gaussian covariance.
@@ -399,6 +407,25 @@ fn discussion(r: &Results, out: &mut String) {
                 );
             }
             out.push('\n');
+        }
+    }
+    for (id, what) in [
+        ("fitted", "The fitted recipe (the `wdrq train` default)"),
+        (
+            "authors-drdqn-eps0.067",
+            "The authors' published eps 0.067 network",
+        ),
+    ] {
+        if let (Some(e15), Some(e30)) = (at(id, &s15), at(id, &s30)) {
+            let _ = writeln!(
+                out,
+                "- **{what}** reaches {} and collides in {} at Sigma 0.15, {} / {} at Sigma 0.3 \
+                 (the same episodes as every row).",
+                pct(e15.reached),
+                pct(e15.collided),
+                pct(e30.reached),
+                pct(e30.collided)
+            );
         }
     }
     if let Some(o) = &r.oracle {

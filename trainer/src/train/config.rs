@@ -183,6 +183,9 @@ pub struct TrainConfig {
     pub dual: DualConfig,
 }
 
+/// Largest replay memory (about 1 GB of transitions).
+pub const MAX_REPLAY: usize = 10_000_000;
+
 impl TrainConfig {
     /// The paper's settings for `algo`, with the authors' code filling what the paper omits.
     pub fn paper(algo: Algo) -> Self {
@@ -242,6 +245,25 @@ impl TrainConfig {
         }
         if self.batch == 0 || self.replay_capacity < self.batch {
             return Err("batch must be >= 1 and at most the replay capacity".into());
+        }
+        if self.replay_capacity > MAX_REPLAY {
+            return Err(format!(
+                "replay capacity must be at most {MAX_REPLAY} transitions, got {}",
+                self.replay_capacity
+            ));
+        }
+        if self.batch > 65_536 {
+            return Err(format!("batch must be at most 65536, got {}", self.batch));
+        }
+        if let Some(k) = self
+            .dr_samples
+            .into_iter()
+            .chain(self.noise_atoms)
+            .find(|&k| k > 1_000_000)
+        {
+            return Err(format!(
+                "dr_samples and noise_atoms must be at most 1000000, got {k}"
+            ));
         }
         if self.sync_every == 0 {
             return Err("sync_every must be at least 1".into());

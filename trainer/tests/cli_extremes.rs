@@ -1,0 +1,205 @@
+//! Every numeric flag of `wdrq train`, `eval`, `export` and `import` driven with extreme
+//! values (NaN, infinities, 1e300, u64::MAX, negatives, zero): the binary answers with a clear
+//! error or does the (tiny) work, and never panics.
+//!
+//! A value that is valid may start real work; such a run is stopped after a while, and only
+//! what it printed until then is checked (a panic prints at once), so the outcome does not
+//! depend on the machine's speed.
+
+mod common;
+
+use std::io::Read;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{fixture, temp_dir, wdrq};
+
+const EXTREMES: [&str; 8] = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e300",
+    "-1e300",
+    "18446744073709551615",
+    "-1",
+    "0",
+];
+
+/// Runs `cmd` for at most `limit`; returns (exit code if it ended, stderr so far).
+fn run_capped(cmd: &mut Command, limit: Duration) -> (Option<i32>, String) {
+    let mut child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let code = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status.code();
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    (code, err)
+}
+
+/// Drives `flag` of `args` (a command line whose own value of `flag`, if any, is replaced).
+fn drive(base: &[&str], flag: &str, tried: &mut usize) {
+    for value in EXTREMES {
+        let mut args: Vec<String> = Vec::new();
+        let mut i = 0;
+        while i < base.len() {
+            if base[i] == flag {
+                i += 2;
+                continue;
+            }
+            args.push(base[i].to_string());
+            i += 1;
+        }
+        args.push(format!("{flag}={value}"));
+        let (code, err) = run_capped(wdrq().args(&args), Duration::from_secs(8));
+        assert!(
+            !err.contains("panicked") && code != Some(101),
+            "{args:?} panicked: {err}"
+        );
+        if code.is_some_and(|c| c != 0) {
+            assert!(
+                err.contains("error"),
+                "{args:?} failed without an error message: {err}"
+            );
+        }
+        *tried += 1;
+    }
+}
+
+#[test]
+fn extreme_numbers_on_every_numeric_flag_never_panic() {
+    let dir = temp_dir("extremes");
+    let out = dir.join("m.wdrq");
+    let out = out.to_str().unwrap();
+    let mut tried = 0;
+    let train = [
+        "train",
+        "--steps",
+        "2",
+        "--batch",
+        "8",
+        "--walkers",
+        "4",
+        "--noise-atoms",
+        "4",
+        "--validate-every",
+        "1",
+        "--validate-episodes",
+        "4",
+        "--eval-episodes",
+        "0",
+        "--threads",
+        "1",
+        "--quiet",
+        "--out",
+        out,
+    ];
+    for flag in [
+        "--epsilon",
+        "--steps",
+        "--seed",
+        "--threads",
+        "--noise-atoms",
+        "--lr",
+        "--lr-end",
+        "--batch",
+        "--updates",
+        "--memory-batches",
+        "--walkers",
+        "--walker-epsilon",
+        "--near-obstacle-fraction",
+        "--fresh-lambda",
+        "--tau",
+        "--scale-floor",
+        "--bootstrap-cap",
+        "--gap-weight",
+        "--validate-every",
+        "--validate-episodes",
+        "--collision-weight",
+        "--checkpoint-minutes",
+        "--eval-episodes",
+        "--eval-noise-cov",
+        "--noise-cov",
+    ] {
+        drive(&train, flag, &mut tried);
+    }
+    let paper = [
+        "train",
+        "--recipe",
+        "paper",
+        "--algo",
+        "drdqn",
+        "--steps",
+        "2",
+        "--warmup",
+        "1",
+        "--eval-episodes",
+        "0",
+        "--threads",
+        "1",
+        "--quiet",
+        "--out",
+        out,
+    ];
+    for flag in [
+        "--beta",
+        "--dual-grid",
+        "--dual-grid-spacing",
+        "--dr-samples",
+        "--sync-every",
+        "--replay",
+        "--warmup",
+        "--batch",
+    ] {
+        drive(&paper, flag, &mut tried);
+    }
+    let model = fixture("dqn-f32.wdrq");
+    let model = model.to_str().unwrap();
+    let eval = [
+        "eval",
+        "--model",
+        model,
+        "--episodes",
+        "10",
+        "--threads",
+        "1",
+    ];
+    for flag in ["--episodes", "--seed", "--threads", "--noise-cov"] {
+        drive(&eval, flag, &mut tried);
+    }
+    let export = [
+        "export",
+        "--model",
+        model,
+        "--quant",
+        "i8",
+        "--calibration-states",
+        "64",
+        "--out",
+        out,
+    ];
+    for flag in [
+        "--calibration-states",
+        "--seed",
+        "--fine-tune-rounds",
+        "--fine-tune-states",
+    ] {
+        drive(&export, flag, &mut tried);
+    }
+    assert!(tried >= 8 * 40, "{tried} cases");
+    let _ = std::fs::remove_dir_all(&dir);
+}
