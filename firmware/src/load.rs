@@ -1,5 +1,9 @@
 //! Boot-time model loading: zero-copy, validated views of blobs that `include_bytes!` put in
 //! flash. Nothing is copied to RAM: the networks borrow the weight bytes in place.
+//!
+//! `build.rs` runs policy-core's full `ModelView::from_bytes` on every embedded file; at boot
+//! the image re-checks envelope, CRC and structure with `from_trusted_bytes`, which links no
+//! float code (the integer images run on an FPU-less Cortex-M3).
 
 use policy_core::fixed::{FixedMlp, FixedScheme, Int16, Int8};
 use policy_core::mlp::F32Mlp;
@@ -26,7 +30,7 @@ pub struct Loaded<N> {
 
 /// Validates a float model.
 pub fn f32_model(bytes: &'static [u8]) -> Result<Loaded<F32Net>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     Ok(Loaded {
         net: view.f32_mlp()?,
         id: view.model_id(),
@@ -38,7 +42,7 @@ pub fn f32_model(bytes: &'static [u8]) -> Result<Loaded<F32Net>, ModelError> {
 pub fn int_model<S: FixedScheme>(
     bytes: &'static [u8],
 ) -> Result<Loaded<FixedMlp<'static, S, 8, 150, 150, 9>>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     Ok(Loaded {
         net: view.fixed_mlp()?,
         id: view.model_id(),
@@ -48,7 +52,7 @@ pub fn int_model<S: FixedScheme>(
 
 /// Validates an int8 model with an int16 output layer (`i8o16` or `i8a16o16`).
 pub fn wide_model(bytes: &'static [u8]) -> Result<Loaded<Int8WideNet>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     Ok(Loaded {
         net: view.wide_output_mlp()?,
         id: view.model_id(),
@@ -67,7 +71,7 @@ pub fn reject(e: ModelError) -> ! {
 pub fn dsp_int8_model(
     bytes: &'static [u8],
 ) -> Result<Loaded<crate::dsp::PaperDsp<'static>>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     // The shape and scheme checks with policy-core's own errors.
     view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
     dsp_loaded(&view)
@@ -78,7 +82,7 @@ pub fn dsp_int8_model(
 pub fn dsp_wide_model(
     bytes: &'static [u8],
 ) -> Result<Loaded<crate::dsp::PaperDspWide<'static>>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     view.wide_output_mlp::<8, 150, 150, 9>()?;
     dsp_loaded(&view)
 }
@@ -114,7 +118,7 @@ fn dsp_loaded<SO: FixedScheme>(
 pub fn fast_f32_model(
     bytes: &'static [u8],
 ) -> Result<Loaded<crate::fpu::FastF32<'static>>, ModelError> {
-    let view = ModelView::from_bytes(bytes)?;
+    let view = ModelView::from_trusted_bytes(bytes)?;
     let portable = view.f32_mlp()?;
     let l = &view.body().layers;
     Ok(Loaded {

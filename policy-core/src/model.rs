@@ -101,7 +101,8 @@ const LAYER_FIELDS: [[&str; 3]; 3] = [
 ];
 
 /// Checks the header and every blob length against the header's own architecture and scheme.
-fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
+/// Envelope-independent structure: shapes, normalisation, blob lengths.
+fn validate_structure(body: &ModelBody<'_>) -> Result<(), ModelError> {
     let h = &body.header;
     let arch = h.arch;
     for (field, v) in [
@@ -144,16 +145,6 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
             return Err(ModelError::InvalidNormalisation { input });
         }
     }
-    h.scene.validate(0.0).map_err(ModelError::Scene)?;
-    h.reward.validate().map_err(ModelError::Reward)?;
-    h.dynamics.validate().map_err(ModelError::Dynamics)?;
-    let t = &h.training;
-    if !(t.gamma >= 0.0 && t.gamma < 1.0) {
-        return Err(ModelError::InvalidTraining { field: "gamma" });
-    }
-    if !(t.epsilon.is_finite() && t.epsilon >= 0.0) {
-        return Err(ModelError::InvalidTraining { field: "epsilon" });
-    }
     let integer = h.quant != Quantization::F32;
     let in_bytes = if integer { INPUT_RECORD_BYTES } else { 0 };
     expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
@@ -174,7 +165,33 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
         expect_len(names[1], layer.bias, bias_bytes)?;
         let r_bytes = if integer { requant_bytes(n_out) } else { 0 };
         expect_len(names[2], layer.requant, r_bytes)?;
-        if w_bytes == 4 {
+    }
+    Ok(())
+}
+
+/// Structure and contents: what every writer checks and what [`ModelView::from_bytes`]
+/// accepts.
+fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
+    validate_structure(body)?;
+    validate_contents(body)
+}
+
+/// The numbers a structurally sound file holds: header scene, reward, dynamics and training
+/// record, and `f32` weights within [`MAX_F32_WEIGHT`].
+fn validate_contents(body: &ModelBody<'_>) -> Result<(), ModelError> {
+    let h = &body.header;
+    h.scene.validate(0.0).map_err(ModelError::Scene)?;
+    h.reward.validate().map_err(ModelError::Reward)?;
+    h.dynamics.validate().map_err(ModelError::Dynamics)?;
+    let t = &h.training;
+    if !(t.gamma >= 0.0 && t.gamma < 1.0) {
+        return Err(ModelError::InvalidTraining { field: "gamma" });
+    }
+    if !(t.epsilon.is_finite() && t.epsilon >= 0.0) {
+        return Err(ModelError::InvalidTraining { field: "epsilon" });
+    }
+    if h.quant == Quantization::F32 {
+        for (k, layer) in body.layers.iter().enumerate() {
             check_f32_range(layer.weights, k, "weights")?;
             check_f32_range(layer.bias, k, "bias")?;
         }
@@ -204,6 +221,16 @@ pub struct ModelView<'a> {
 impl<'a> ModelView<'a> {
     /// Checks envelope, checksum, header and blob sizes; every error has its own variant.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
+        let view = Self::from_trusted_bytes(bytes)?;
+        validate_contents(&view.body)?;
+        Ok(view)
+    }
+
+    /// [`ModelView::from_bytes`] without the content checks (header scene, reward, dynamics,
+    /// training record, `f32` weight ranges): envelope, CRC and structure only, so no float
+    /// code is linked. For images whose build already ran `from_bytes` on the same bytes (the
+    /// firmware's `build.rs` does); accessors and inference stay panic-free either way.
+    pub fn from_trusted_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
         let (payload, version) = open_envelope(bytes)?;
         let body: ModelBody<'a> = match postcard::take_from_bytes(payload) {
             Ok((body, [])) => body,
@@ -213,7 +240,7 @@ impl<'a> ModelView<'a> {
         if version != FORMAT_VERSION && body.header.quant != Quantization::F32 {
             return Err(ModelError::ObsoleteIntegerLayout { found: version });
         }
-        validate_body(&body)?;
+        validate_structure(&body)?;
         Ok(Self {
             body,
             crc: crc32(payload),

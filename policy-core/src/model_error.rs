@@ -135,15 +135,26 @@ impl core::fmt::Display for ModelError {
             Self::InvalidNormalisation { input } => {
                 write!(f, "input normalisation of input {input} is not finite or has zero scale")
             }
+            // Without `std` (the firmware) the details are left out: they format floats,
+            // which would link soft-float formatting into integer-only images.
+            #[cfg(feature = "std")]
             Self::Scene(e) => write!(f, "header scene: {e}"),
+            #[cfg(feature = "std")]
             Self::Reward(e) => write!(f, "header reward: {e}"),
+            #[cfg(feature = "std")]
             Self::Dynamics(e) => write!(f, "header dynamics: {e}"),
+            #[cfg(not(feature = "std"))]
+            Self::Scene(_) => f.write_str("header scene is invalid"),
+            #[cfg(not(feature = "std"))]
+            Self::Reward(_) => f.write_str("header reward is invalid"),
+            #[cfg(not(feature = "std"))]
+            Self::Dynamics(_) => f.write_str("header dynamics are invalid"),
             Self::InvalidTraining { field } => {
                 write!(f, "header training record: {field} is out of range")
             }
             Self::WeightOutOfRange { layer, part, index } => write!(
                 f,
-                "layer {layer} {part} value {index} is not finite or exceeds {MAX_F32_WEIGHT:e}                  in magnitude"
+                "layer {layer} {part} value {index} is not finite or exceeds 1e6 in magnitude"
             ),
             Self::Float(e) => write!(f, "float layers: {e}"),
             Self::Fixed(e) => write!(f, "integer layers: {e}"),
