@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::model::Algorithm;
 use policy_core::radius::DiameterRule;
-use policy_core::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
@@ -270,12 +269,16 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         ));
     }
     if a.algo == AlgoArg::Dqn && (a.epsilon.is_some() || a.beta.is_some()) {
-        return Err("--epsilon and --beta set the DRDQN radius; --algo dqn has none              (its robust counterpart is --algo drdqn)"
-            .into());
+        return Err(
+            "--epsilon and --beta set the DRDQN radius; --algo dqn has none \
+             (its robust counterpart is --algo drdqn)"
+                .into(),
+        );
     }
     if a.full_samples && a.dr_target == DrTargetArg::Dual {
         return Err(format!(
-            "--full-samples averages over all noise samples, but the dual target takes at most              {} atoms: use --dr-target lipschitz, or --noise-atoms K / --dr-samples K with the dual",
+            "--full-samples averages over all noise samples, but the dual target takes at most \
+             {} atoms: use --dr-target lipschitz, or --noise-atoms K / --dr-samples K with the dual",
             crate::train::target::MAX_DUAL_ATOMS
         ));
     }
@@ -345,10 +348,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
             Algo::Dqn => "dqn".into(),
             Algo::DrDqn => format!("drdqn {}", config.lipschitz),
         },
-        scene: match &generator {
-            SceneGenerator::Fixed(s) => s.to_spec(),
-            _ => Scene::<2>::paper_default().to_spec(),
-        },
+        scene: generator.header_scene(),
         reward: config.reward,
         dynamics: config.dynamics,
     };
