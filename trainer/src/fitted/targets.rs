@@ -220,16 +220,17 @@ impl Bellman<'_> {
             h.clear();
             for r in a * k..((a + 1) * k).min(z.len()).min(v.len()) {
                 let reward = smooth(&scene, &cfg.reward, &z[r]);
-                let value = if scene.is_terminal(&z[r]) {
+                let region = scene.classify(&z[r]);
+                if region != Region::Free {
                     stats.terminal_fraction += 1.0;
-                    if scene.classify(&z[r]) == Region::Goal {
-                        cfg.goal_value(reward)
-                    } else {
-                        reward
+                }
+                let value = match region {
+                    Region::Goal => cfg.goal_value(reward),
+                    Region::Collision => reward,
+                    Region::Free => {
+                        let phi = potential.at(&z[r]);
+                        reward + cfg.gamma * (phi + potential.scale(phi) * v[r])
                     }
-                } else {
-                    let phi = potential.at(&z[r]);
-                    reward + cfg.gamma * (phi + potential.scale(phi) * v[r])
                 };
                 h.push(value as f64);
             }
