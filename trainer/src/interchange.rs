@@ -18,7 +18,7 @@ use policy_core::model::{ModelHeader, ModelView};
 use policy_core::state::InputNorm;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use crate::export::{from_model, ExportError};
+use crate::export::{from_model, to_model, ExportError, ExportMeta};
 use crate::nn::mlp::{Head, Layer, Mlp};
 
 /// Inputs of the paper's network.
@@ -220,27 +220,17 @@ struct Tensors<'a> {
 }
 
 impl<'a> Tensors<'a> {
-    fn get(
-        &mut self,
-        name: &str,
-        shape: &[Option<usize>],
-    ) -> Result<(Vec<f32>, Vec<usize>), InterchangeError> {
+    fn get(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f32>, InterchangeError> {
         let view: TensorView<'a> = self
             .file
             .tensor(name)
             .map_err(|_| InterchangeError::MissingTensor(name.into()))?;
         self.used.push(name.into());
-        let found = view.shape().to_vec();
-        let fits = found.len() == shape.len()
-            && found
-                .iter()
-                .zip(shape)
-                .all(|(f, s)| s.is_none_or(|s| s == *f));
-        if !fits {
+        if view.shape() != shape {
             return Err(InterchangeError::Shape {
                 name: name.into(),
-                expected: shape.iter().map(|s| s.unwrap_or(0)).collect(),
-                found,
+                expected: shape.to_vec(),
+                found: view.shape().to_vec(),
             });
         }
         if view.dtype() != Dtype::F32 {
@@ -260,18 +250,17 @@ impl<'a> Tensors<'a> {
                 index,
             });
         }
-        Ok((values, found))
+        Ok(values)
     }
 
     fn linear(
         &mut self,
         name: &str,
         inputs: usize,
-        outputs: Option<usize>,
+        outputs: usize,
     ) -> Result<Layer, InterchangeError> {
-        let (w, shape) = self.get(&format!("{name}.weight"), &[outputs, Some(inputs)])?;
-        let outputs = shape[0];
-        let (b, _) = self.get(&format!("{name}.bias"), &[Some(outputs)])?;
+        let w = self.get(&format!("{name}.weight"), &[outputs, inputs])?;
+        let b = self.get(&format!("{name}.bias"), &[outputs])?;
         Ok(Layer {
             w,
             b,
@@ -296,13 +285,13 @@ pub fn import(
         used: Vec::new(),
     };
     let outs = spec.output_order.len();
-    let mut first = t.linear(&spec.layers[0], INPUTS, Some(HIDDEN))?;
-    let second = t.linear(&spec.layers[1], HIDDEN, Some(HIDDEN))?;
+    let mut first = t.linear(&spec.layers[0], INPUTS, HIDDEN)?;
+    let second = t.linear(&spec.layers[1], HIDDEN, HIDDEN)?;
     let last = match &spec.dueling {
-        None => t.linear(&spec.layers[2], HIDDEN, Some(outs))?,
+        None => t.linear(&spec.layers[2], HIDDEN, outs)?,
         Some([value, adv]) => {
-            let v = t.linear(value, HIDDEN, Some(1))?;
-            let a = t.linear(adv, HIDDEN, Some(outs))?;
+            let v = t.linear(value, HIDDEN, 1)?;
+            let a = t.linear(adv, HIDDEN, outs)?;
             // Our dueling layout: row 0 the value, rows 1.. the advantages.
             let net = Mlp {
                 layers: vec![Layer {
@@ -348,6 +337,20 @@ pub fn import(
     net.validate()
         .map_err(|e| InterchangeError::Model(ExportError::Shape(e.to_string())))?;
     Ok(net)
+}
+
+/// The model file (bytes) of the network [`import`] reads, with `meta` in its header.
+pub fn import_model(
+    bytes: &[u8],
+    spec: &ImportSpec,
+    norm: &InputNorm<INPUTS>,
+    meta: &ExportMeta,
+) -> Result<Vec<u8>, InterchangeError> {
+    let net = import(bytes, spec, norm)?;
+    let model = to_model(&net, norm, meta)?;
+    model
+        .encode()
+        .map_err(|e| InterchangeError::Model(e.into()))
 }
 
 /// A first layer on raw metres `s` rewritten for `n = (s - offset) * scale`:

@@ -11,9 +11,8 @@ use serde_json::json;
 use super::common::{scene_generator, CliResult};
 use super::train::{check_out_path, write_atomic};
 use crate::cli::{AlgoArg, ImportArgs, ImportInputArg, ImportPresetArg, RewardArg};
-use crate::env::SceneGenerator;
-use crate::export::{to_model, ExportMeta};
-use crate::interchange::{exported_header, import, parse_output_order, ImportSpec};
+use crate::export::ExportMeta;
+use crate::interchange::{exported_header, import_model, parse_output_order, ImportSpec};
 
 /// Runs `wdrq import`.
 pub fn run(a: &ImportArgs) -> CliResult<()> {
@@ -93,28 +92,16 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
             if !(a.gamma.is_finite() && (0.0..1.0).contains(&a.gamma)) {
                 return Err(format!("--gamma {} must be in [0, 1)", a.gamma));
             }
-            let scene = match &generator {
-                SceneGenerator::Fixed(s) => s.to_spec(),
-                _ => Scene::<2>::paper_default().to_spec(),
-            };
             let meta = ExportMeta {
-                algorithm,
-                epsilon: a.epsilon,
-                gamma: a.gamma,
-                seed: 0,
-                steps: 0,
-                label: import_label(&a.file),
-                scene,
-                reward,
+                scene: generator.header_scene(),
                 dynamics: dynamics.unwrap_or_default(),
+                ..import_meta(&a.file, algorithm, a.epsilon, a.gamma, reward)
             };
             let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
             (meta, norm)
         }
     };
-    let net = import(&bytes, &spec, &norm).map_err(|e| at(&e))?;
-    let model = to_model(&net, &norm, &meta).map_err(|e| at(&e))?;
-    let out = model.encode().map_err(|e| e.to_string())?;
+    let out = import_model(&bytes, &spec, &norm, &meta).map_err(|e| at(&e))?;
     write_atomic(&a.out, &out)?;
     let report = json!({
         "out": a.out.display().to_string(),
@@ -151,8 +138,15 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
     Ok(())
 }
 
-/// `import <file stem>`, cut to the header's 32 bytes.
-fn import_label(file: &Path) -> String {
+/// What an imported file's header records: untrained (seed 0, 0 steps), labelled
+/// `import <file stem>` cut to the header's 32 bytes, on the paper's scene and dynamics.
+fn import_meta(
+    file: &Path,
+    algorithm: Algorithm,
+    epsilon: f32,
+    gamma: f32,
+    reward: RewardParams,
+) -> ExportMeta {
     let stem = file
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -161,26 +155,27 @@ fn import_label(file: &Path) -> String {
     while label.len() > 32 {
         label.pop();
     }
-    label
+    ExportMeta {
+        algorithm,
+        epsilon,
+        gamma,
+        seed: 0,
+        steps: 0,
+        label,
+        scene: Scene::<2>::paper_default().to_spec(),
+        reward,
+        dynamics: Default::default(),
+    }
 }
 
 /// What `wdrq import --preset authors --epsilon E` records for one of the authors' files.
 pub fn authors_meta(file: &Path, dueling: bool, epsilon: f32) -> ExportMeta {
-    ExportMeta {
-        algorithm: if dueling {
-            Algorithm::Dqn
-        } else {
-            Algorithm::DrDqn
-        },
-        epsilon,
-        gamma: 0.9,
-        seed: 0,
-        steps: 0,
-        label: import_label(file),
-        scene: Scene::<2>::paper_default().to_spec(),
-        reward: RewardParams::authors(),
-        dynamics: Default::default(),
-    }
+    let algorithm = if dueling {
+        Algorithm::Dqn
+    } else {
+        Algorithm::DrDqn
+    };
+    import_meta(file, algorithm, epsilon, 0.9, RewardParams::authors())
 }
 
 /// Whether the file holds a tensor named `name` (an unreadable file answers no; the import

@@ -9,8 +9,7 @@ use policy_core::state::InputNorm;
 
 use super::common::CliResult;
 use super::train::write_atomic;
-use crate::export::to_model;
-use crate::interchange::{import, ImportSpec};
+use crate::interchange::{import_model, ImportSpec};
 use crate::reproduce::{ModelResult, PresetSpec};
 
 /// Where `wdrq reproduce` looks for the networks when `--authors-weights` is not given.
@@ -98,11 +97,9 @@ pub fn rows(
             continue;
         }
         let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-        let mlp = import(&bytes, &ImportSpec::authors(net.dueling), &norm)
-            .map_err(|e| format!("{}: {e}", file.display()))?;
         let meta = super::import::authors_meta(&file, net.dueling, net.epsilon);
-        let model = to_model(&mlp, &norm, &meta).map_err(|e| e.to_string())?;
-        let encoded = model.encode().map_err(|e| e.to_string())?;
+        let encoded = import_model(&bytes, &ImportSpec::authors(net.dueling), &norm, &meta)
+            .map_err(|e| format!("{}: {e}", file.display()))?;
         let rel = format!("models/{}.wdrq", net.id);
         write_atomic(&dir.join(&rel), &encoded)?;
         eprintln!("reproduce: evaluating {}", net.id);

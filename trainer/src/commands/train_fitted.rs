@@ -4,7 +4,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use policy_core::model::Algorithm;
-use policy_core::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
@@ -13,7 +12,7 @@ use super::train::{
     write_atomic,
 };
 use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs, TrainPresetArg};
-use crate::env::{EvalReport, SceneGenerator};
+use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
 use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
@@ -267,10 +266,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         seed: config.seed,
         steps: trainer.step_count(),
         label: format!("drdqn fitted eps {}", trainer.epsilon()),
-        scene: match &generator {
-            SceneGenerator::Fixed(s) => s.to_spec(),
-            _ => Scene::<2>::paper_default().to_spec(),
-        },
+        scene: generator.header_scene(),
         reward: config.reward,
         dynamics: config.dynamics,
     };

@@ -2,7 +2,7 @@
 
 use super::rng::unit_f64;
 use super::EnvError;
-use policy_core::scene::{Bounds, Disk, Obstacle, Point, Region, Scene};
+use policy_core::scene::{Bounds, Disk, Obstacle, Point, Region, Scene, SceneSpec};
 use rand::Rng;
 use std::fmt;
 use std::str::FromStr;
@@ -81,6 +81,15 @@ fn free_start<R: Rng + ?Sized>(rng: &mut R, scene: &Scene<2>) -> Result<Point, E
 }
 
 impl SceneGenerator {
+    /// The scene a model trained on this generator records in its header: the fixed scene,
+    /// else the paper's example (whose geometry the random generators share).
+    pub fn header_scene(&self) -> SceneSpec {
+        match self {
+            Self::Fixed(s) => s.to_spec(),
+            _ => Scene::<2>::paper_default().to_spec(),
+        }
+    }
+
     /// Checks parameters (and the scene of [`SceneGenerator::Fixed`]).
     pub fn validate(&self) -> Result<(), EnvError> {
         match self {
