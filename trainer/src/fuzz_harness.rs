@@ -3,9 +3,9 @@
 //!
 //! Each function must return normally for any input: a panic is the bug being looked for.
 
-use policy_core::fixed::Int16;
-use policy_core::model::{ModelView, Quantization};
+use policy_core::model::ModelView;
 
+use crate::commands::common::QNetwork;
 use crate::fitted::{FittedState, FittedTrainer};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::train::checkpoint::{decode_with, CHECKPOINT_MAGIC, FITTED_MAGIC};
@@ -18,35 +18,20 @@ const STATES: [[f32; 8]; 3] = [
     [1e30, -1e30, 3e38, -3e38, 0.0, 0.0, 1e-30, -1e-30],
 ];
 
-/// Parses `data` as a model file; when it parses, runs every accessor and inference path
-/// its format allows. Returns whether the file was accepted.
+/// Parses `data` as a model file; when it parses, runs the accessors and, through the
+/// tools' own [`QNetwork`] dispatch, the inference path of its format (Q-values, the greedy
+/// action, the saturation count). Returns whether the file was accepted.
 pub fn model_bytes(data: &[u8]) -> bool {
     let Ok(view) = ModelView::from_bytes(data) else {
         return false;
     };
     let _ = view.normalisation::<8>();
     let _ = view.model_id();
-    match view.header().quant {
-        Quantization::F32 => {
-            if let Ok(net) = view.f32_mlp::<8, 150, 150, 9>() {
-                for s in &STATES {
-                    let _ = net.q_values(s);
-                }
-            }
-        }
-        Quantization::Int16 => {
-            if let Ok(net) = view.fixed_mlp::<Int16, 8, 150, 150, 9>() {
-                for s in &STATES {
-                    let _ = net.q_values(&s.map(policy_core::fixed::to_q16));
-                }
-            }
-        }
-        _ => {
-            if let Ok(net) = view.int8_network::<8, 150, 150, 9>() {
-                for s in &STATES {
-                    let _ = net.q_values(&s.map(policy_core::fixed::to_q16));
-                }
-            }
+    if let Ok(net) = QNetwork::load(data) {
+        for s in &STATES {
+            let _ = net.q_values(s);
+            let _ = net.action(s);
+            let _ = net.clamps(s);
         }
     }
     true

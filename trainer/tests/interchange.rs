@@ -246,6 +246,28 @@ fn bad_files_and_conventions_are_refused_by_name() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `wdrq eval --episodes 20000 --noise-cov 0.15` of `model`: (reached, collided).
+fn reached_collided(model: &Path) -> (f64, f64) {
+    let (ok, stdout, err) = run(wdrq()
+        .args([
+            "eval",
+            "--episodes",
+            "20000",
+            "--noise-cov",
+            "0.15",
+            "--json",
+            "--model",
+        ])
+        .arg(model));
+    assert!(ok, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let r = &report["report"];
+    (
+        r["reached"].as_f64().unwrap(),
+        r["collided"].as_f64().unwrap(),
+    )
+}
+
 /// The authors' published networks under our evaluator (issue 15's targets); skipped with a
 /// message when `../shared/authors-weights` is not there (their weights are not ours to
 /// check in).
@@ -271,21 +293,7 @@ fn the_authors_networks_import_and_reach_their_published_goal_rates() {
         assert!(ok, "{err}");
         let view_bytes = std::fs::read(&out).unwrap();
         assert!(ModelView::from_bytes(&view_bytes).is_ok());
-        let (ok, stdout, err) = run(wdrq()
-            .args([
-                "eval",
-                "--episodes",
-                "20000",
-                "--noise-cov",
-                "0.15",
-                "--json",
-                "--model",
-            ])
-            .arg(&out));
-        assert!(ok, "{err}");
-        let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-        let r = report["report"]["reached"].as_f64().unwrap();
-        let c = report["report"]["collided"].as_f64().unwrap();
+        let (r, c) = reached_collided(&out);
         assert!((r - reached).abs() <= 0.01, "{name}: reached {r}");
         assert!((c - collided).abs() <= 0.007, "{name}: collided {c}");
         // The robust nets keep their goal rate through the firmware's int8 format.
@@ -297,20 +305,7 @@ fn the_authors_networks_import_and_reach_their_published_goal_rates() {
                 .arg("--out")
                 .arg(&q));
             assert!(ok, "{err}");
-            let (ok, stdout, err) = run(wdrq()
-                .args([
-                    "eval",
-                    "--episodes",
-                    "20000",
-                    "--noise-cov",
-                    "0.15",
-                    "--json",
-                    "--model",
-                ])
-                .arg(&q));
-            assert!(ok, "{err}");
-            let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-            let rq = report["report"]["reached"].as_f64().unwrap();
+            let (rq, _) = reached_collided(&q);
             assert!(
                 (rq - r).abs() <= 0.005,
                 "{name}: i8a16o16 {rq} against float {r}"
