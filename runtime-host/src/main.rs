@@ -43,14 +43,14 @@ enum Command {
         /// Idle strategy: spin, yield, hybrid (spin, then block) or event (always block).
         #[arg(long, default_value = "hybrid")]
         wait: WaitMode,
-        /// Busy-poll window of the hybrid mode, in microseconds.
-        #[arg(long, default_value_t = 50)]
+        /// Busy-poll window of the hybrid mode, in microseconds (at most 1e6).
+        #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
         spin_us: u64,
-        /// Most clients connected at once.
-        #[arg(long, default_value_t = 16)]
+        /// Most clients connected at once (1 to 1024).
+        #[arg(long, default_value_t = 16, value_parser = ranged(1, server::MAX_CLIENTS))]
         max_clients: usize,
-        /// Most requests in flight per client.
-        #[arg(long, default_value_t = 4)]
+        /// Most requests in flight per client (1 to 1024).
+        #[arg(long, default_value_t = 4, value_parser = ranged(1, server::MAX_ACTIVE_REQUESTS))]
         max_active_requests: usize,
         /// Also reload when the model file changes on disk.
         #[arg(long)]
@@ -108,11 +108,11 @@ enum Command {
         /// Kernel selection, as for `serve`.
         #[arg(long, default_value = "file")]
         quant: QuantChoice,
-        /// Measured round trips per transport.
-        #[arg(long, default_value_t = 100_000)]
+        /// Measured round trips per transport (1 to 1e7: every one is kept for the percentiles).
+        #[arg(long, default_value_t = 100_000, value_parser = ranged(1, 10_000_000))]
         iterations: usize,
-        /// Untimed round trips before each measurement.
-        #[arg(long, default_value_t = 10_000)]
+        /// Untimed round trips before each measurement (at most 1e9).
+        #[arg(long, default_value_t = 10_000, value_parser = ranged(0, 1_000_000_000))]
         warmup: usize,
         /// Comma-separated wait modes to measure.
         #[arg(long, default_value = "spin,yield,hybrid,event", value_delimiter = ',')]
@@ -120,10 +120,16 @@ enum Command {
         /// Pin the bench to the first CPU and the servers to the second, e.g. `0,1`.
         #[arg(long, value_parser = parse_pin)]
         pin: Option<(usize, usize)>,
-        /// Pause between round trips in microseconds (0: back to back; 1000 mimics a 1 kHz loop).
-        #[arg(long, default_value_t = 0)]
+        /// Pause between round trips in microseconds (0: back to back; 1000 mimics a 1 kHz loop;
+        /// at most 1e6).
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
         pace_us: u64,
     },
+}
+
+/// A `usize` flag limited to `lo..=hi`, refused by clap with the range in the message.
+fn ranged(lo: usize, hi: usize) -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(lo as u64..=hi as u64)
 }
 
 fn parse_pin(s: &str) -> Result<(usize, usize), String> {
@@ -298,7 +304,7 @@ fn main() -> ExitCode {
                 service,
                 model,
                 quant,
-                iterations: iterations.max(1),
+                iterations,
                 warmup,
                 modes,
                 exe,

@@ -107,6 +107,12 @@ impl ServerConfig {
     }
 }
 
+/// Most clients a server accepts: iceoryx2 sizes its shared memory by this (1,024 clients with
+/// 1,024 requests each take about 160 MB) and panics on overflowing products far above it.
+pub const MAX_CLIENTS: usize = 1024;
+/// Most requests in flight per client; see [`MAX_CLIENTS`].
+pub const MAX_ACTIVE_REQUESTS: usize = 1024;
+
 /// Why the server could not start or had to stop.
 #[derive(Debug)]
 #[non_exhaustive]
@@ -187,10 +193,14 @@ enum Exit {
 /// Serves until `control` requests shutdown. Loads the model, cleans up dead nodes, opens (or
 /// creates) the services, then answers requests.
 pub fn run(config: &ServerConfig, control: &Control) -> Result<RunReport, ServerError> {
-    if config.max_clients == 0 || config.max_active_requests == 0 {
-        return Err(ServerError::Config(
-            "max clients and max active requests must be at least 1".into(),
-        ));
+    if !(1..=MAX_CLIENTS).contains(&config.max_clients)
+        || !(1..=MAX_ACTIVE_REQUESTS).contains(&config.max_active_requests)
+    {
+        return Err(ServerError::Config(format!(
+            "max clients must be 1..={MAX_CLIENTS} and max active requests 1..={MAX_ACTIVE_REQUESTS}, \
+             got {} and {}",
+            config.max_clients, config.max_active_requests
+        )));
     }
     if let Some(cpu) = config.cpu {
         pin_to_cpu(cpu).map_err(ServerError::Config)?;

@@ -22,7 +22,9 @@ fn server_killed_mid_stream_client_errors_in_time_then_recovers() {
     let server = ServerProcess::start(&model, &service, &["--wait", "spin"]);
     let mut client = connect_when_ready(&service, Duration::from_secs(60));
     let timeout = test_client_config().timeout;
-    let slack = Duration::from_millis(500);
+    // Generous: the bounds below tell "errors after its timeout" from "hangs", and must hold on
+    // a loaded machine where a thread can wait seconds for a core. They are no latency claim.
+    let slack = Duration::from_secs(10);
 
     let killer = std::thread::spawn(move || {
         let mut server = server;

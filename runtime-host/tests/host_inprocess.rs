@@ -34,12 +34,13 @@ fn run_serves_until_shutdown_and_reports_totals() {
         other => panic!("second server started: {other:?}"),
     }
     assert!(client.act([0.0; 8]).is_ok(), "first server disturbed");
-    // A parked (event mode) server notices the shutdown request promptly.
+    // A parked (event mode) server notices the shutdown request without another request
+    // waking it. The bound only turns a hang into a failure; it is no latency claim.
     let t0 = Instant::now();
     control.request_shutdown();
     let report = server.join().expect("server thread").expect("clean exit");
     assert!(
-        t0.elapsed() < Duration::from_secs(2),
+        t0.elapsed() < Duration::from_secs(60),
         "shutdown took {:?}",
         t0.elapsed()
     );
@@ -50,4 +51,30 @@ fn run_serves_until_shutdown_and_reports_totals() {
     );
     let e = client.act([0.0; 8]).expect_err("server is gone");
     assert!(e.is_server_unavailable(), "{e}");
+}
+
+#[test]
+fn service_limits_beyond_what_iceoryx2_can_size_are_a_config_error() {
+    let over = [
+        (0, 4),
+        (server::MAX_CLIENTS + 1, 4),
+        (usize::MAX, 4),
+        (16, 0),
+        (16, server::MAX_ACTIVE_REQUESTS + 1),
+        (16, usize::MAX),
+    ];
+    for (max_clients, max_active_requests) in over {
+        let config = ServerConfig {
+            service: unique_service("limits"),
+            max_clients,
+            max_active_requests,
+            ..ServerConfig::new(fixture("f32"))
+        };
+        match server::run(&config, &Control::new()) {
+            Err(ServerError::Config(msg)) => {
+                assert!(msg.contains("max clients"), "{msg}")
+            }
+            other => panic!("({max_clients}, {max_active_requests}) gave {other:?}"),
+        }
+    }
 }

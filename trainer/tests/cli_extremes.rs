@@ -1,4 +1,5 @@
-//! Every numeric flag of `wdrq train`, `eval`, `export` and `import` driven with extreme
+//! Every numeric flag of `wdrq train`, `eval`, `export`, `import`, `plot`, `oracle`, `bench`
+//! and `reproduce` driven with extreme
 //! values (NaN, infinities, 1e300, u64::MAX, negatives, zero): the binary answers with a clear
 //! error or does the (tiny) work, and never panics.
 //!
@@ -134,6 +135,7 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
         "--eval-episodes",
         "--eval-noise-cov",
         "--noise-cov",
+        "--shaping-margin",
     ] {
         drive(&train, flag, &mut tried);
     }
@@ -178,9 +180,27 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
         "--threads",
         "1",
     ];
-    for flag in ["--episodes", "--seed", "--threads", "--noise-cov"] {
+    for flag in [
+        "--episodes",
+        "--seed",
+        "--threads",
+        "--noise-cov",
+        "--noise-count",
+    ] {
         drive(&eval, flag, &mut tried);
     }
+    let eval_quantised = [
+        "eval",
+        "--model",
+        model,
+        "--episodes",
+        "10",
+        "--quant",
+        "i8",
+        "--threads",
+        "1",
+    ];
+    drive(&eval_quantised, "--calibration-states", &mut tried);
     let export = [
         "export",
         "--model",
@@ -200,6 +220,114 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
     ] {
         drive(&export, flag, &mut tried);
     }
-    assert!(tried >= 8 * 40, "{tried} cases");
+    assert_eq!(tried, 8 * 44);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn extreme_numbers_on_the_other_commands_never_panic() {
+    let dir = temp_dir("extremes-other");
+    let model = fixture("dqn-f32.wdrq");
+    let model = model.to_str().unwrap();
+    let exported = dir.join("m.safetensors");
+    let (ok, _, err) = common::run(wdrq().args(["export", "--model", model, "--format"]).args([
+        "safetensors",
+        "--out",
+        exported.to_str().unwrap(),
+    ]));
+    assert!(ok, "{err}");
+    let imported = dir.join("imported.wdrq");
+    let import = [
+        "import",
+        exported.to_str().unwrap(),
+        "--preset",
+        "wdrq",
+        "--out",
+        imported.to_str().unwrap(),
+    ];
+    let mut tried = 0;
+    for flag in ["--epsilon", "--gamma"] {
+        drive(&import, flag, &mut tried);
+    }
+    let png = dir.join("p.png");
+    let plot = [
+        "plot",
+        "--model",
+        model,
+        "--rollouts",
+        "2",
+        "--arrows",
+        "4",
+        "--heat-cells",
+        "4",
+        "--noise-count",
+        "16",
+        "--out",
+        png.to_str().unwrap(),
+    ];
+    for flag in [
+        "--rollouts",
+        "--max-steps",
+        "--seed",
+        "--arrows",
+        "--heat-cells",
+        "--noise-count",
+        "--noise-cov",
+    ] {
+        drive(&plot, flag, &mut tried);
+    }
+    let oracle_args = [
+        "--grid",
+        "1",
+        "--samples",
+        "16",
+        "--max-iterations",
+        "20",
+        "--threads",
+        "1",
+    ];
+    let mut flat_cost = vec!["oracle", "flat-cost", "--episodes", "4"];
+    flat_cost.extend(oracle_args);
+    for flag in [
+        "--grid",
+        "--episodes",
+        "--samples",
+        "--gamma",
+        "--tolerance",
+        "--max-iterations",
+        "--seed",
+        "--threads",
+    ] {
+        drive(&flat_cost, flag, &mut tried);
+    }
+    let mut compare = vec![
+        "oracle",
+        "compare",
+        "--model",
+        model,
+        "--scenes",
+        "1",
+        "--episodes-per-scene",
+        "2",
+    ];
+    compare.extend(oracle_args);
+    for flag in ["--scenes", "--episodes-per-scene", "--grid", "--gamma"] {
+        drive(&compare, flag, &mut tried);
+    }
+    drive(&["bench", "--scale", "0.001"], "--scale", &mut tried);
+    let study = dir.join("study");
+    let reproduce = [
+        "reproduce",
+        "--preset",
+        "tiny",
+        "--threads",
+        "1",
+        "--out",
+        study.to_str().unwrap(),
+    ];
+    for flag in ["--seed", "--threads"] {
+        drive(&reproduce, flag, &mut tried);
+    }
+    assert_eq!(tried, 8 * 24);
     let _ = std::fs::remove_dir_all(&dir);
 }

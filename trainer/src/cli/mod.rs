@@ -367,7 +367,7 @@ pub struct LipschitzArgs {
 /// `wdrq bench`.
 #[derive(Debug, Clone, Args)]
 pub struct BenchArgs {
-    /// Scale the workloads (1.0 = the README's figures).
+    /// Scale the workloads (1.0 = the README's figures; at most 1000).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
     /// Measure the dual DR target instead: step cost against the Lipschitz target, and the

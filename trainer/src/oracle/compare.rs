@@ -15,6 +15,7 @@
 use super::solve::{solve, SolveReport};
 use super::{OracleConfig, OracleError};
 use crate::env::episode::STATE_LEN;
+use crate::env::eval::MAX_EPISODES;
 use crate::env::rng::mix64;
 use crate::env::{
     episode_rng, evaluate_with, EvalConfig, EvalReport, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA,
@@ -148,16 +149,31 @@ struct SceneResult {
     solve: SolveReport,
 }
 
+/// Most scenes one comparison solves: each is a full value iteration (about a second on
+/// the 0.25 grid), so 1e5 is already a day of work.
+pub const MAX_SCENES: usize = 100_000;
+/// Longest episode a comparison runs.
+const MAX_EPISODE_STEPS: usize = 1_000_000;
+
 fn check_counts(config: &CompareConfig) -> Result<(), OracleError> {
     let bad = |name, reason: &str| OracleError::InvalidConfig {
         name,
         reason: reason.into(),
     };
-    if config.scenes == 0 {
-        return Err(bad("scenes", "need at least one scene"));
+    if config.scenes == 0 || config.scenes > MAX_SCENES {
+        return Err(bad("scenes", &format!("need 1 to {MAX_SCENES} scenes")));
     }
-    if config.episodes_per_scene == 0 {
-        return Err(bad("episodes_per_scene", "need at least one episode"));
+    if config.episodes_per_scene == 0 || config.episodes_per_scene > MAX_EPISODES {
+        return Err(bad(
+            "episodes_per_scene",
+            &format!("need 1 to {MAX_EPISODES} episodes"),
+        ));
+    }
+    if config.max_steps > MAX_EPISODE_STEPS {
+        return Err(bad(
+            "max_steps",
+            &format!("at most {MAX_EPISODE_STEPS} steps"),
+        ));
     }
     if config.max_steps == 0 {
         return Err(bad("max_steps", "an episode needs at least one step"));

@@ -407,6 +407,23 @@ impl PolicyFigure<'_> {
         colour_bar(&bar, lo, hi, sizes)
     }
 
+    /// A rollout point clamped to the map padded by its own size: the panel shows the map
+    /// only, and under huge noise a path runs so far off that plotters' pixel arithmetic
+    /// overflows.
+    fn near_map(&self, p: Point) -> (f64, f64) {
+        let b = &self.scene.bounds;
+        let clamp = |v: f32, lo: f32, hi: f32| {
+            let pad = f64::from(hi - lo);
+            let (lo, hi) = (f64::from(lo) - pad, f64::from(hi) + pad);
+            if v.is_nan() {
+                lo
+            } else {
+                f64::from(v).clamp(lo, hi)
+            }
+        };
+        (clamp(p.x, b.lo.x, b.hi.x), clamp(p.y, b.lo.y, b.hi.y))
+    }
+
     fn rollout_panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
@@ -430,9 +447,7 @@ impl PolicyFigure<'_> {
             let paths = runs.iter().flat_map(|r| {
                 r.path.windows(2).map(move |w| {
                     PathElement::new(
-                        w.iter()
-                            .map(|p| (f64::from(p.x), f64::from(p.y)))
-                            .collect::<Vec<_>>(),
+                        w.iter().map(|p| self.near_map(*p)).collect::<Vec<_>>(),
                         line,
                     )
                 })
@@ -443,13 +458,10 @@ impl PolicyFigure<'_> {
                 .map_err(err)?
                 .label(format!("{name}: {}/{n}", runs.len()))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], legend));
-            let ends = runs.iter().filter_map(|r| r.path.last()).map(|p| {
-                Circle::new(
-                    (f64::from(p.x), f64::from(p.y)),
-                    2,
-                    colour.mix(0.8).filled(),
-                )
-            });
+            let ends = runs
+                .iter()
+                .filter_map(|r| r.path.last())
+                .map(|p| Circle::new(self.near_map(*p), 2, colour.mix(0.8).filled()));
             chart.draw_series(ends).map_err(err)?;
         }
         let b = &self.scene.bounds;
