@@ -12,7 +12,9 @@
 //! `WDRQ_BLESS=1 cargo test -p tests --test fixed_vs_float_golden`; blessing also redraws the
 //! states from the scene generator. The models are the fixtures unless `WDRQ_MODEL_F32`,
 //! `WDRQ_MODEL_I8`, `WDRQ_MODEL_I16` or `WDRQ_MODEL_I8A16O16` name others (the firmware build
-//! reads the same variables).
+//! reads the same variables). With `WDRQ_GOLDEN_OUT=DIR` the expected outputs for those models
+//! are written to `DIR` instead of being compared (the checked-in states are kept): this is how
+//! `cargo xtask firmware --model F` checks the images built around any model.
 
 use std::env;
 use std::fmt::Write as _;
@@ -267,6 +269,16 @@ fn render_corrupt(bytes: &[u8]) -> String {
 }
 
 fn check_or_bless(files: &[(&str, String)]) {
+    if let Some(out) = env::var_os("WDRQ_GOLDEN_OUT").filter(|d| !d.is_empty()) {
+        let out = PathBuf::from(out);
+        fs::create_dir_all(&out).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+        for (name, text) in files {
+            let path = out.join(name);
+            fs::write(&path, text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            eprintln!("wrote {}", path.display());
+        }
+        return;
+    }
     let dir = golden_dir();
     if blessing() {
         fs::create_dir_all(&dir).unwrap();

@@ -1,7 +1,8 @@
 //! `cargo xtask`: wdrq's CI pipeline and developer tasks.
 //!
 //! * `cargo xtask ci [--skip STEP]... [--list]` runs the CI steps (see [`ci::steps`]).
-//! * `cargo xtask firmware` builds `firmware/` and checks its QEMU output.
+//! * `cargo xtask firmware [--model F]` builds `firmware/` and checks its QEMU output (for
+//!   the fixtures, or for images built around the float model `F`).
 //! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`.
 
 mod ci;
@@ -36,7 +37,13 @@ enum Cmd {
         list: bool,
     },
     /// Build firmware/ and check each image's QEMU output against its expected file.
-    Firmware,
+    Firmware {
+        /// Check the images built around this float model instead of the fixtures: it is
+        /// exported to every integer format and each image's output is diffed against what
+        /// the host computes for it.
+        #[arg(long, value_name = "F32_MODEL")]
+        model: Option<PathBuf>,
+    },
     /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through.
     Bench {
         /// Extra arguments for `cargo bench`, e.g. `-- --save-baseline main`.
@@ -71,8 +78,11 @@ fn run(command: Cmd) -> Result<(), String> {
                 steps::run_all(&ctx, &steps, &skip)
             }
         }
-        Cmd::Firmware => match firmware::crate_dir(&ctx.root) {
-            Some(dir) => firmware::check(&dir),
+        Cmd::Firmware { model } => match firmware::crate_dir(&ctx.root) {
+            Some(dir) => match model {
+                Some(model) => firmware::check_model(&ctx.root, &dir, &model),
+                None => firmware::check(&dir),
+            },
             None => Err(format!(
                 "no firmware crate: {} does not exist",
                 ctx.root.join("firmware/Cargo.toml").display()

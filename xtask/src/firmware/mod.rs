@@ -52,10 +52,13 @@ use crate::steps::{self, StepResult};
 
 pub mod elf;
 mod float_check;
+mod models;
 mod output;
 mod sizes;
 #[cfg(test)]
 mod tests;
+
+pub use models::check_model;
 
 use float_check::*;
 use output::*;
@@ -77,7 +80,7 @@ pub const GROWTH_PERCENT: u64 = 5;
 pub(crate) const RAM_START: u32 = 0x2000_0000;
 
 /// One line of `qemu-runs.txt`.
-#[derive(Debug, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Run {
     /// QEMU `-machine` name, e.g. `mps2-an386`.
     pub board: String,
@@ -100,7 +103,7 @@ pub struct Run {
 }
 
 impl Run {
-    fn name(&self) -> String {
+    pub(crate) fn name(&self) -> String {
         format!("{} on {}", self.bin, self.board)
     }
 }
