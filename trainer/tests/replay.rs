@@ -305,3 +305,31 @@ fn serde_round_trip_preserves_sampling() {
     v["states"].as_array_mut().unwrap().pop();
     assert!(serde_json::from_value::<ReplayBuffer>(v).is_err());
 }
+
+/// A checkpointed buffer that claims a huge capacity but holds few bytes is refused before
+/// anything is allocated (found by the checkpoint fuzzer: 210 bytes that allocated 4.2 GB).
+#[test]
+fn a_claimed_capacity_the_stored_data_does_not_back_allocates_nothing() {
+    let mut buf = ReplayBuffer::new(cfg(4), 3, 2).unwrap();
+    push_n(&mut buf, 2, 0);
+    let bytes = postcard::to_allocvec(&buf).unwrap();
+    assert_eq!(
+        bytes[0], 4,
+        "capacity is the first field, a one-byte varint"
+    );
+    for claimed in [1u64 << 40, u64::MAX / 2] {
+        let mut varint = Vec::new();
+        let mut v = claimed;
+        while v >= 0x80 {
+            varint.push((v as u8) | 0x80);
+            v >>= 7;
+        }
+        varint.push(v as u8);
+        let mut patched = varint;
+        patched.extend_from_slice(&bytes[1..]);
+        let err = postcard::from_bytes::<ReplayBuffer>(&patched)
+            .expect_err("a 4-slot buffer's data cannot back this capacity");
+        assert!(!err.to_string().is_empty());
+    }
+    assert!(postcard::from_bytes::<ReplayBuffer>(&bytes).is_ok());
+}

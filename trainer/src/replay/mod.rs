@@ -224,20 +224,27 @@ impl TryFrom<ReplayBufferData> for ReplayBuffer {
     type Error = ReplayError;
 
     fn try_from(d: ReplayBufferData) -> Result<Self, Self::Error> {
-        let mut b = ReplayBuffer::new(d.cfg, d.state_dim, d.position_dim)?;
         let c = d.cfg.capacity;
         if d.len > c || d.next >= c || (d.len < c && d.next != d.len) {
             return Err(ReplayError::Config(
                 "inconsistent len/next in checkpoint".into(),
             ));
         }
-        check_len("states", c * d.state_dim, d.states.len())?;
-        check_len("next_states", c * d.state_dim, d.next_states.len())?;
-        check_len("positions", c * d.position_dim, d.positions.len())?;
+        // Every length is checked before anything is allocated: the stored vectors hold what
+        // the capacity claims, so a few bytes claiming a huge capacity allocate nothing (the
+        // checkpoint fuzzer found a 210-byte body that allocated 4.2 GB here).
+        let (states, positions) = (
+            scaled(c, d.state_dim, "states")?,
+            scaled(c, d.position_dim, "positions")?,
+        );
+        check_len("states", states, d.states.len())?;
+        check_len("next_states", states, d.next_states.len())?;
+        check_len("positions", positions, d.positions.len())?;
         check_len("actions", c, d.actions.len())?;
         check_len("rewards", c, d.rewards.len())?;
         check_len("terminals", c, d.terminals.len())?;
         check_len("priorities", d.len, d.priorities.len())?;
+        let mut b = ReplayBuffer::new(d.cfg, d.state_dim, d.position_dim)?;
         if !(d.max_priority.is_finite() && d.max_priority > 0.0) {
             return Err(ReplayError::Priority(d.max_priority));
         }
@@ -255,6 +262,13 @@ impl TryFrom<ReplayBufferData> for ReplayBuffer {
         b.max_priority = d.max_priority;
         Ok(b)
     }
+}
+
+/// `capacity * dim`, or an error naming the buffer when it overflows.
+fn scaled(capacity: usize, dim: usize, what: &str) -> Result<usize, ReplayError> {
+    capacity
+        .checked_mul(dim)
+        .ok_or_else(|| ReplayError::Config(format!("{what}: {capacity} x {dim} overflows")))
 }
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), ReplayError> {
@@ -293,18 +307,22 @@ impl ReplayBuffer {
             return bad("priority_eps must be finite and > 0");
         }
         let c = cfg.capacity;
+        let (states, positions) = (
+            scaled(c, state_dim, "states")?,
+            scaled(c, position_dim, "positions")?,
+        );
         Ok(ReplayBuffer {
             cfg,
             state_dim,
             position_dim,
             len: 0,
             next: 0,
-            states: vec![0.0; c * state_dim],
-            next_states: vec![0.0; c * state_dim],
+            states: vec![0.0; states],
+            next_states: vec![0.0; states],
             actions: vec![0; c],
             rewards: vec![0.0; c],
             terminals: vec![false; c],
-            positions: vec![0.0; c * position_dim],
+            positions: vec![0.0; positions],
             sum: SumTree::new(c)?,
             min: MinTree::new(c)?,
             // Schaul et al.: new transitions get the maximal priority seen so far (p_1 = 1).
