@@ -60,7 +60,30 @@ struct Consts {
 }
 
 /// The elementwise Adam update on one parameter buffer.
+///
+/// On x86-64 with AVX the same loop runs compiled for 256-bit vectors (the default target
+/// has only SSE2): the update was 13% of a DQN step, bound by `sqrtps`/`divps`. The result is
+/// bit-identical, since both paths do the same IEEE operations in the same order (Rust never
+/// contracts `a * b + c` into an FMA by itself).
 fn update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU supports AVX, checked just above; that is the only requirement of
+        // `update_avx`, whose body is the safe `update_body`.
+        unsafe { update_avx(p, g, m, v, k) };
+        return;
+    }
+    update_body(p, g, m, v, k);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn update_avx(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
+    update_body(p, g, m, v, k);
+}
+
+#[inline(always)]
+fn update_body(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
     let n = p.len();
     // Equal-length reslicing lets LLVM drop bounds checks and vectorise the loop.
     let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
@@ -179,6 +202,31 @@ impl Adam {
 mod tests {
     use super::*;
     use crate::nn::{Head, Mlp};
+
+    #[test]
+    fn the_dispatched_update_is_bit_identical_to_the_portable_loop() {
+        let n = 1003; // not a multiple of any vector width
+        let wave = |s: f32| (0..n).map(move |i| ((i as f32 + s) * 0.731).sin());
+        let (p0, g): (Vec<f32>, Vec<f32>) = (wave(0.0).collect(), wave(9.0).collect());
+        let (m0, v0): (Vec<f32>, Vec<f32>) =
+            (wave(3.0).collect(), wave(5.0).map(f32::abs).collect());
+        let k = Consts {
+            b1: 0.9,
+            b2: 0.999,
+            scale: 0.7,
+            step: 1e-3,
+            inv_sqrt_bc2: 1.3,
+            eps: 1e-8,
+        };
+        let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
+        update(&mut p1, &g, &mut m1, &mut v1, &k);
+        let (mut p2, mut m2, mut v2) = (p0, m0, v0);
+        update_body(&mut p2, &g, &mut m2, &mut v2, &k);
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&p1), bits(&p2));
+        assert_eq!(bits(&m1), bits(&m2));
+        assert_eq!(bits(&v1), bits(&v2));
+    }
 
     #[test]
     fn first_step_moves_each_param_by_lr_against_gradient_sign() {

@@ -98,11 +98,10 @@ impl Mlp {
                 }
                 break;
             }
-            // ReLU'(z) = [h > 0], with h the stored post-activation (0 at the kink).
+            // ReLU'(z) = [h > 0], with h the stored post-activation (0 at the kink). A select,
+            // not a conditional store, so that the loop vectorises (it was 18% of a DQN step).
             for (p, &h) in prev.iter_mut().zip(input.iter()) {
-                if h <= 0.0 {
-                    *p = 0.0;
-                }
+                *p = if h <= 0.0 { 0.0 } else { *p };
             }
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }

@@ -1,8 +1,11 @@
 //! Dense neural networks for training: MLP, losses, Adam, and the one GEMM wrapper.
 //!
 //! Every matrix product in this module goes through [`gemm`], a thin checked wrapper
-//! around `matrixmultiply::sgemm` (runtime-dispatched AVX2/FMA kernels), so no
-//! hand-written matrix-multiply loops exist anywhere in the trainer.
+//! around `faer`'s matmul (runtime-dispatched AVX2/FMA and AVX-512 kernels, with small-matrix
+//! kernels that matter for batch-32 steps and the 9-wide output layer), so no hand-written
+//! matrix-multiply loops exist anywhere in the trainer. `faer` won a measurement against
+//! `gemm` and `matrixmultiply` on the trainer's own calls (`bench/gemm-crates/`,
+//! `docs/BENCHMARKS.md`).
 
 pub mod adam;
 mod backward;
@@ -13,6 +16,8 @@ pub use adam::{Adam, AdamConfig, AdamStepInfo};
 pub use loss::{elementwise_loss, q_loss, LossKind};
 pub use mlp::{Head, Layer, Mlp, TileScratch, Workspace, DEFAULT_SIZES, TILE_ROWS};
 
+use faer::linalg::matmul::matmul;
+use faer::{MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -176,6 +181,15 @@ pub(crate) fn add_column_sums(into: &mut [f32], m: &[f32]) {
     }
 }
 
+/// `C[i * rs + j * cs] *= beta` for the `m x n` matrix `C`.
+fn scale_in_place((c, rs, cs): (&mut [f32], usize, usize), (m, n): (usize, usize), beta: f32) {
+    for i in 0..m {
+        for j in 0..n {
+            c[i * rs + j * cs] *= beta;
+        }
+    }
+}
+
 /// `C <- alpha * A * B + beta * C` for f32 matrices given as slices with element strides.
 ///
 /// Dimensions are `(m, k, n)`; each matrix is `(slice, row stride, col stride)`.
@@ -199,7 +213,7 @@ pub(crate) fn gemm(
     assert!(extent(k, n, rsb, csb) <= b.len(), "gemm: B out of bounds");
     assert!(extent(m, n, rsc, csc) <= c.len(), "gemm: C out of bounds");
     // Sufficient condition for the (i, j) -> i*rsc + j*csc map to be injective: one stride
-    // steps over a whole row/column of the other. matrixmultiply requires non-aliasing C.
+    // steps over a whole row/column of the other. faer requires non-aliasing C.
     assert!(
         (csc >= 1 && rsc >= n * csc)
             || (rsc >= 1 && csc >= m * rsc)
@@ -214,28 +228,26 @@ pub(crate) fn gemm(
             .all(|&s| s <= max_stride),
         "gemm: stride overflow"
     );
-    // SAFETY: the asserts above prove that every element (i, j) the kernel reads from A
-    // (i < m, j < k), from B (i < k, j < n) and reads/writes in C (i < m, j < n) lies
-    // inside the corresponding slice, that all strides fit in isize, and that distinct C
-    // elements never share an address. `c` is a unique `&mut` borrow, so it cannot
-    // overlap `a` or `b`. With k == 0 the kernel only scales C by beta.
+    let accum = if beta == 0.0 {
+        faer::Accum::Replace
+    } else {
+        if beta != 1.0 {
+            scale_in_place((c, rsc, csc), (m, n), beta);
+        }
+        faer::Accum::Add
+    };
+    // SAFETY: the asserts above prove that every element (i, j) the views can reach in A
+    // (i < m, j < k), in B (i < k, j < n) and in C (i < m, j < n) lies inside the
+    // corresponding slice, that all strides fit in isize, and that distinct C elements
+    // never share an address. `c` is a unique `&mut` borrow, so it cannot overlap `a` or
+    // `b`, and the views live only for this call.
     unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            alpha,
-            a.as_ptr(),
-            rsa as isize,
-            csa as isize,
-            b.as_ptr(),
-            rsb as isize,
-            csb as isize,
-            beta,
-            c.as_mut_ptr(),
-            rsc as isize,
-            csc as isize,
-        );
+        let a = MatRef::<f32>::from_raw_parts(a.as_ptr(), m, k, rsa as isize, csa as isize);
+        let b = MatRef::<f32>::from_raw_parts(b.as_ptr(), k, n, rsb as isize, csb as isize);
+        let c = MatMut::<f32>::from_raw_parts_mut(c.as_mut_ptr(), m, n, rsc as isize, csc as isize);
+        // Sequential: the trainer parallelises above this call (over states and batches),
+        // and one thread per product keeps results independent of the thread count.
+        matmul(c, accum, a, b, alpha, Par::Seq);
     }
 }
 
@@ -283,6 +295,84 @@ mod tests {
                 assert!((cc[j * m + i] - want[i * n + j]).abs() < 1e-5);
             }
         }
+    }
+
+    #[test]
+    fn gemm_on_the_trainers_shapes_matches_f64_and_is_repeatable() {
+        // The layer calls of a batch: forward X W^T, dW += D^T X and dX = D W, on widths that
+        // take faer's small-matrix and blocked paths alike.
+        for (rows, ni, no) in [(1, 8, 150), (32, 150, 150), (37, 150, 9), (300, 150, 150)] {
+            let x: Vec<f32> = (0..rows * ni).map(|i| (i as f32 * 0.37).sin()).collect();
+            let w: Vec<f32> = (0..no * ni).map(|i| (i as f32 * 0.11).cos()).collect();
+            let mut out = vec![f32::NAN; rows * no]; // beta = 0 must not read C
+            gemm(
+                (rows, ni, no),
+                1.0,
+                (&x, ni, 1),
+                (&w, 1, ni),
+                0.0,
+                (&mut out, no, 1),
+            );
+            for r in 0..rows {
+                for o in 0..no {
+                    let want: f64 = (0..ni)
+                        .map(|i| f64::from(x[r * ni + i]) * f64::from(w[o * ni + i]))
+                        .sum();
+                    let got = f64::from(out[r * no + o]);
+                    assert!(
+                        (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                        "{rows}x{ni}x{no}"
+                    );
+                }
+            }
+            let mut again = vec![0.0f32; rows * no];
+            gemm(
+                (rows, ni, no),
+                1.0,
+                (&x, ni, 1),
+                (&w, 1, ni),
+                0.0,
+                (&mut again, no, 1),
+            );
+            assert_eq!(
+                out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                again.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            let mut dw = vec![0.5f32; no * ni];
+            gemm(
+                (no, rows, ni),
+                1.0,
+                (&out, 1, no),
+                (&x, ni, 1),
+                1.0,
+                (&mut dw, ni, 1),
+            );
+            let (o, i) = (no - 1, ni / 2);
+            let want: f64 = 0.5
+                + (0..rows)
+                    .map(|r| f64::from(out[r * no + o]) * f64::from(x[r * ni + i]))
+                    .sum::<f64>();
+            assert!((f64::from(dw[o * ni + i]) - want).abs() <= 1e-3 * (1.0 + want.abs()));
+        }
+    }
+
+    #[test]
+    fn gemm_with_k_zero_or_a_general_beta_scales_c() {
+        let mut c = vec![2.0f32; 6];
+        gemm(
+            (2, 0, 3),
+            1.0,
+            (&[], 1, 1),
+            (&[], 3, 1),
+            0.5,
+            (&mut c, 3, 1),
+        );
+        assert_eq!(c, vec![1.0; 6]);
+        let a = [1.0f32, 2.0];
+        let b = [3.0f32, 4.0];
+        let mut c = vec![10.0f32];
+        gemm((1, 2, 1), 1.0, (&a, 2, 1), (&b, 1, 1), -1.0, (&mut c, 1, 1));
+        assert_eq!(c, vec![1.0]);
     }
 
     #[test]
