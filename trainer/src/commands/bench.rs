@@ -42,6 +42,12 @@ pub struct BenchReport {
     pub fitted_next_states_per_second: f64,
     /// Worker threads available.
     pub threads: usize,
+    /// Single-thread sgemm rates through the trainer's GEMM wrapper.
+    pub gemm: super::bench_gemm::GemmReport,
+    /// The DQN step's arithmetic rate, GFLOP/s on its one core.
+    pub dqn_gflops: f64,
+    /// The DR target's arithmetic rate per thread, GFLOP/s.
+    pub dr_target_gflops_per_thread: f64,
 }
 
 /// The default fitted recipe's cost a step: `(ms per step, steps/s, next states/s)`.
@@ -242,6 +248,7 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
     if a.dual {
         return run_dual(a);
     }
+    let gemm = super::bench_gemm::measure(a.scale);
     let dqn = in_pool(Some(1), || dqn_steps_per_second(a.scale))??;
     let (dr, dr_ms) = dr_target_throughput(a.scale)?;
     let (eval, episodes, policy_steps) = eval_seconds(a.scale)?;
@@ -259,6 +266,11 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
         eval_policy_steps: policy_steps,
         eval_seconds_full_episodes: full,
         threads: rayon::current_num_threads(),
+        dqn_gflops: dqn * super::bench_gemm::dqn_step_flops(32) / 1e9,
+        dr_target_gflops_per_thread: dr * super::bench_gemm::forward_row_flops()
+            / rayon::current_num_threads().max(1) as f64
+            / 1e9,
+        gemm,
     };
     if a.json {
         println!(
@@ -266,10 +278,32 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
             serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
         );
     } else {
-        println!("DQN training (1 core, batch 32, 1 gradient step per env step): {dqn:.0} env steps/s (target >= 10000)");
+        let peak = report.gemm.peak_gflops;
         println!(
-            "DR target (N = 1e4, batch 32, {} threads): {dr:.3e} next-state evals/s, {dr_ms:.1} ms a step (target >= 4e6/s)",
-            report.threads
+            "sgemm, 1 thread, through the trainer's GEMM wrapper (best of 5): {peak:.1} GFLOP/s on {n}^3",
+            n = report.gemm.peak_size
+        );
+        for s in &report.gemm.shapes {
+            let (m, k, n) = s.mkn;
+            println!(
+                "  {:<44} m,k,n = {m},{k},{n}: {:>5.1} GFLOP/s ({:>3.0}% of the square's)",
+                s.what,
+                s.gflops,
+                100.0 * s.gflops / peak
+            );
+        }
+        println!(
+            "DQN training (1 core, batch 32, 1 gradient step per env step): {dqn:.0} env steps/s \
+             (target >= 10000); {:.1} GFLOP/s, {:.0}% of the sgemm peak",
+            report.dqn_gflops,
+            100.0 * report.dqn_gflops / peak
+        );
+        println!(
+            "DR target (N = 1e4, batch 32, {} threads): {dr:.3e} next-state evals/s, {dr_ms:.1} ms a step \
+             (target >= 4e6/s); {:.1} GFLOP/s a thread, {:.0}% of the sgemm peak",
+            report.threads,
+            report.dr_target_gflops_per_thread,
+            100.0 * report.dr_target_gflops_per_thread / peak
         );
         println!(
             "eval ({episodes} episodes, {policy_steps:.0} policy steps, f32, {} threads): {eval:.2} s; \

@@ -2,6 +2,7 @@
 
 pub mod bench;
 mod bench_dual;
+mod bench_gemm;
 pub mod common;
 pub mod eval;
 pub mod import;
