@@ -3,10 +3,13 @@
 //! * `cargo xtask ci [--skip STEP]... [--list]` runs the CI steps (see [`ci::steps`]).
 //! * `cargo xtask firmware [--model F]` builds `firmware/` and checks its QEMU output (for
 //!   the fixtures, or for images built around the float model `F`).
-//! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`.
+//! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`;
+//!   `cargo xtask bench --peer [--python PY | --install]` runs `wdrq bench` beside its PyTorch
+//!   and Stable-Baselines3 peers and prints the ratios.
 
 mod ci;
 mod firmware;
+mod peers;
 mod steps;
 mod tools;
 
@@ -44,8 +47,18 @@ enum Cmd {
         #[arg(long, value_name = "F32_MODEL")]
         model: Option<PathBuf>,
     },
-    /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through.
+    /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through;
+    /// with --peer, `wdrq bench` beside its PyTorch and Stable-Baselines3 peers instead.
     Bench {
+        /// Run `wdrq bench` and the Python peers in one run and print the ratios.
+        #[arg(long)]
+        peer: bool,
+        /// Python with torch, stable-baselines3 and gymnasium (default: target/peer-venv).
+        #[arg(long, requires = "peer")]
+        python: Option<PathBuf>,
+        /// Create target/peer-venv and install the peers' packages from PyPI first.
+        #[arg(long, requires = "peer")]
+        install: bool,
         /// Extra arguments for `cargo bench`, e.g. `-- --save-baseline main`.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
@@ -88,7 +101,13 @@ fn run(command: Cmd) -> Result<(), String> {
                 ctx.root.join("firmware/Cargo.toml").display()
             )),
         },
-        Cmd::Bench { args } => {
+        Cmd::Bench {
+            peer: true,
+            python,
+            install,
+            ..
+        } => peers::run(&ctx.root, python, install),
+        Cmd::Bench { args, .. } => {
             let mut full = vec!["bench".to_owned(), "-p".into(), "policy-core".into()];
             full.extend(args);
             steps::cargo(&ctx.root, &full)

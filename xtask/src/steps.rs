@@ -173,6 +173,19 @@ pub fn cargo<S: AsRef<OsStr>>(dir: &Path, args: &[S]) -> StepResult {
     run_command(&mut cmd)
 }
 
+/// Builds `wdrq` (release) and returns its path.
+pub fn build_wdrq(root: &Path) -> Result<PathBuf, String> {
+    cargo(
+        root,
+        &["build", "--release", "-p", "trainer", "--bin", "wdrq"],
+    )?;
+    let target = match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(t) if !t.is_empty() => root.join(t),
+        _ => root.join("target"),
+    };
+    Ok(target.join("release").join("wdrq"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

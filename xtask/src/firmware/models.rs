@@ -10,7 +10,7 @@
 //! build check belong to the fixtures and are skipped.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use super::{check_run, load_runs, target_dir, Run};
@@ -35,7 +35,7 @@ pub fn check_model(root: &Path, firmware: &Path, model: &Path) -> StepResult {
     let work = root.join("target/xtask-firmware-model");
     let golden = work.join("golden");
     fs::create_dir_all(&golden).map_err(|e| format!("{}: {e}", golden.display()))?;
-    let exe = build_wdrq(root)?;
+    let exe = steps::build_wdrq(root)?;
     let mut vars = Vec::new();
     for (var, quant) in EXPORTS {
         let out = work.join(format!("model-{quant}.wdrq"));
@@ -134,19 +134,6 @@ fn with_expected_in(run: &Run, golden: &Path) -> Result<Run, String> {
         expected: generated,
         ..run.clone()
     })
-}
-
-/// Builds `wdrq` (release) and returns its path.
-fn build_wdrq(root: &Path) -> Result<PathBuf, String> {
-    steps::cargo(
-        root,
-        &["build", "--release", "-p", "trainer", "--bin", "wdrq"],
-    )?;
-    let target = match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(t) if !t.is_empty() => root.join(t),
-        _ => root.join("target"),
-    };
-    Ok(target.join("release").join("wdrq"))
 }
 
 #[cfg(test)]
