@@ -225,3 +225,35 @@ fn corrupt_nets_give_errors_not_panics() {
     };
     assert!(plain_empty.layer_weights().is_err());
 }
+
+/// A network read back (as from a checkpoint) must have a structure inference can run on: no
+/// layers, buffers that do not match their widths, widths that do not chain or overflow are
+/// refused at decoding (found by the checkpoint fuzzer: no layers panicked at the first sync).
+#[test]
+fn decoding_refuses_a_network_without_a_valid_structure() {
+    let net = Mlp::new(&[3, 4, 2], Head::Plain, 1).unwrap();
+    let bytes = postcard::to_allocvec(&net).unwrap();
+    assert_eq!(postcard::from_bytes::<Mlp>(&bytes).unwrap(), net);
+    let mut broken = Vec::new();
+    let mut empty = net.clone();
+    empty.layers.clear();
+    broken.push(empty);
+    let mut short = net.clone();
+    short.layers[0].w.pop();
+    broken.push(short);
+    let mut unchained = net.clone();
+    unchained.layers[1].inputs = 5;
+    unchained.layers[1].w = vec![0.0; 10];
+    broken.push(unchained);
+    let mut overflowing = net.clone();
+    overflowing.layers[0].inputs = usize::MAX;
+    broken.push(overflowing);
+    for bad in broken {
+        let bytes = postcard::to_allocvec(&bad).unwrap();
+        assert!(
+            postcard::from_bytes::<Mlp>(&bytes).is_err(),
+            "{:?}",
+            bad.layers.len()
+        );
+    }
+}

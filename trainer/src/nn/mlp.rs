@@ -39,12 +39,37 @@ pub enum Head {
 }
 
 /// A dense MLP: ReLU on hidden layers, identity on the output layer.
+///
+/// Deserialising checks the structure ([`Mlp::check_shapes`]), so a network read from a
+/// checkpoint has layers whose buffers match their widths and chain (the checkpoint fuzzer
+/// found a body with no layers that panicked in the first Lipschitz estimate).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MlpUnchecked")]
 pub struct Mlp {
     /// Layers from input to output.
     pub layers: Vec<Layer>,
     /// Interpretation of the last layer.
     pub head: Head,
+}
+
+/// The serialised form of [`Mlp`], before its structure is checked.
+#[derive(Deserialize)]
+struct MlpUnchecked {
+    layers: Vec<Layer>,
+    head: Head,
+}
+
+impl TryFrom<MlpUnchecked> for Mlp {
+    type Error = NnError;
+
+    fn try_from(m: MlpUnchecked) -> Result<Self, NnError> {
+        let net = Mlp {
+            layers: m.layers,
+            head: m.head,
+        };
+        net.check_shapes()?;
+        Ok(net)
+    }
 }
 
 /// Activations kept by [`Mlp::forward`] for [`Mlp::backward`]; reused across calls.
@@ -225,7 +250,7 @@ impl Mlp {
             if l.inputs == 0 || l.outputs == 0 {
                 return arch(format!("layer {i} has a zero width"));
             }
-            if l.w.len() != l.inputs * l.outputs || l.b.len() != l.outputs {
+            if l.inputs.checked_mul(l.outputs) != Some(l.w.len()) || l.b.len() != l.outputs {
                 return arch(format!("layer {i} buffers do not match its widths"));
             }
             if i > 0 && self.layers[i - 1].outputs != l.inputs {
