@@ -3,96 +3,32 @@
 //! or does the work, and never panics (iceoryx2 panics on oversized service limits, so the
 //! limits are checked first).
 //!
-//! A valid value may start a server or a long query; such a run is stopped after a while and
-//! only what it printed until then is checked (a panic prints at once), so the outcome does not
-//! depend on the machine's speed.
+//! The runner and the checks are shared with `wdrq`'s test (tests/support/cli_extremes.rs).
 
 mod common;
+#[path = "../../tests/support/cli_extremes.rs"]
+mod extremes;
 
-use std::io::Read;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use common::{connect_when_ready, fixture, unique_service, ServerProcess, EXE};
+use extremes::{check_outcome, run_capped, with_flag, EXTREMES};
 
-const EXTREMES: [&str; 8] = [
-    "nan",
-    "inf",
-    "-inf",
-    "1e300",
-    "-1e300",
-    "18446744073709551615",
-    "-1",
-    "0",
-];
-
-/// Runs `args` for at most `limit`, then SIGTERMs it (so a server shuts down and removes its
-/// services) and waits; returns (exit code if it ended by itself, stderr).
-fn run_capped(args: &[String], limit: Duration) -> (Option<i32>, String) {
-    let mut child = Command::new(EXE)
-        .args(args)
-        .env("WDRQ_LOG", "warn")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn wdrq-host");
-    let started = Instant::now();
-    let code = loop {
-        if let Some(status) = child.try_wait().expect("wait") {
-            break status.code();
-        }
-        if started.elapsed() > limit {
-            let _ = Command::new("kill")
-                .args(["-TERM", &child.id().to_string()])
-                .status();
-            let deadline = Instant::now() + Duration::from_secs(20);
-            while child.try_wait().expect("wait").is_none() && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let mut err = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = e.read_to_string(&mut err);
-    }
-    (code, err)
-}
-
-/// Drives `flag` of `base` (a command line whose own value of `flag`, if any, is replaced);
-/// `fresh_service` gives each run its own service name so that no run meets another's server.
+/// Drives `flag` of `base` with every extreme value; `fresh_service` gives each run its own
+/// service name (the value after `--service`) so that no run meets another's server.
 fn drive(base: &[String], flag: &str, fresh_service: bool, tried: &mut usize) {
     for value in EXTREMES {
-        let mut args: Vec<String> = Vec::new();
-        let mut i = 0;
-        while i < base.len() {
-            if base[i] == flag {
-                i += 2;
-                continue;
+        let mut args = with_flag(base, flag, value);
+        if fresh_service {
+            if let Some(i) = args.iter().position(|a| a == "--service") {
+                args[i + 1] = unique_service("extremes");
             }
-            args.push(base[i].clone());
-            if fresh_service && base[i] == "--service" {
-                args.push(unique_service("extremes"));
-                i += 2;
-                continue;
-            }
-            i += 1;
         }
-        args.push(format!("{flag}={value}"));
-        let (code, err) = run_capped(&args, Duration::from_secs(3));
-        assert!(
-            !err.contains("panicked") && code != Some(101),
-            "{args:?} panicked: {err}"
-        );
-        if code.is_some_and(|c| c != 0) {
-            assert!(
-                err.to_lowercase().contains("error") || err.contains("rejected"),
-                "{args:?} failed without an error message: {err}"
-            );
-        }
+        let mut cmd = Command::new(EXE);
+        cmd.args(&args).env("WDRQ_LOG", "warn");
+        let (code, err) = run_capped(&mut cmd, Duration::from_secs(3));
+        check_outcome(&args, code, &err);
         *tried += 1;
     }
 }

@@ -3,80 +3,24 @@
 //! values (NaN, infinities, 1e300, u64::MAX, negatives, zero): the binary answers with a clear
 //! error or does the (tiny) work, and never panics.
 //!
-//! A value that is valid may start real work; such a run is stopped after a while, and only
-//! what it printed until then is checked (a panic prints at once), so the outcome does not
-//! depend on the machine's speed.
+//! The runner and the checks are shared with `wdrq-host`'s test (tests/support/cli_extremes.rs).
 
 mod common;
+#[path = "../../tests/support/cli_extremes.rs"]
+mod extremes;
 
-use std::io::Read;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::{fixture, temp_dir, wdrq};
+use extremes::{check_outcome, run_capped, with_flag, EXTREMES};
 
-const EXTREMES: [&str; 8] = [
-    "nan",
-    "inf",
-    "-inf",
-    "1e300",
-    "-1e300",
-    "18446744073709551615",
-    "-1",
-    "0",
-];
-
-/// Runs `cmd` for at most `limit`; returns (exit code if it ended, stderr so far).
-fn run_capped(cmd: &mut Command, limit: Duration) -> (Option<i32>, String) {
-    let mut child = cmd
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let started = Instant::now();
-    let code = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status.code();
-        }
-        if started.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let mut err = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = e.read_to_string(&mut err);
-    }
-    (code, err)
-}
-
-/// Drives `flag` of `args` (a command line whose own value of `flag`, if any, is replaced).
+/// Drives `flag` of the command line `base` with every extreme value.
 fn drive(base: &[&str], flag: &str, tried: &mut usize) {
+    let base: Vec<String> = base.iter().map(|s| s.to_string()).collect();
     for value in EXTREMES {
-        let mut args: Vec<String> = Vec::new();
-        let mut i = 0;
-        while i < base.len() {
-            if base[i] == flag {
-                i += 2;
-                continue;
-            }
-            args.push(base[i].to_string());
-            i += 1;
-        }
-        args.push(format!("{flag}={value}"));
+        let args = with_flag(&base, flag, value);
         let (code, err) = run_capped(wdrq().args(&args), Duration::from_secs(8));
-        assert!(
-            !err.contains("panicked") && code != Some(101),
-            "{args:?} panicked: {err}"
-        );
-        if code.is_some_and(|c| c != 0) {
-            assert!(
-                err.contains("error"),
-                "{args:?} failed without an error message: {err}"
-            );
-        }
+        check_outcome(&args, code, &err);
         *tried += 1;
     }
 }
