@@ -100,6 +100,54 @@ impl Quantization {
     }
 }
 
+impl Quantization {
+    /// Every weight format, in the order the tools list them.
+    pub const ALL: [Quantization; 6] = [
+        Self::F32,
+        Self::Int16,
+        Self::Int8 { activation_bits: 8 },
+        Self::Int8 {
+            activation_bits: 16,
+        },
+        Self::Int8WideOutput { activation_bits: 8 },
+        Self::Int8WideOutput {
+            activation_bits: 16,
+        },
+    ];
+
+    /// The names of [`Quantization::ALL`], as [`Quantization::name`] spells them.
+    pub const NAMES: [&'static str; 6] = ["f32", "i16", "i8", "i8a16", "i8o16", "i8a16o16"];
+}
+
+impl core::fmt::Display for Quantization {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A name that is none of [`Quantization::NAMES`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownQuantization;
+
+impl core::fmt::Display for UnknownQuantization {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("unknown weight format (use f32, i16, i8, i8a16, i8o16 or i8a16o16)")
+    }
+}
+
+impl core::error::Error for UnknownQuantization {}
+
+impl core::str::FromStr for Quantization {
+    type Err = UnknownQuantization;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|q| q.name() == s)
+            .ok_or(UnknownQuantization)
+    }
+}
+
 /// Real value of one integer unit at each stage (1.0 everywhere for `f32` models).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct QuantScales {

@@ -21,6 +21,7 @@ pub mod mlp;
 mod mlp_x86;
 pub mod model;
 mod model_error;
+pub mod network;
 #[cfg(feature = "alloc")]
 pub mod quantize;
 pub mod radius;

@@ -12,10 +12,9 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use policy_core::actions::{policy_action, ACTION_VECTORS, NULL_ACTION};
-use policy_core::fixed::{to_q16, FixedMlp, Int16, Int8Network};
-use policy_core::mlp::F32Mlp;
+use policy_core::actions::{ACTION_VECTORS, NULL_ACTION};
 use policy_core::model::{ModelError, ModelView, Quantization};
+use policy_core::network::{Answer, Network};
 use policy_core::quantize::{quantize, Target};
 use policy_core::scene::{Disk, Point, SceneSpec};
 
@@ -24,53 +23,39 @@ use crate::wire::{
     RESP_COLLISION, RESP_GOAL, RESP_TERMINAL, STATE_LEN,
 };
 
-type PaperF32<'a> = F32Mlp<'a, 8, 150, 150, 9>;
-type PaperFixed<'a, S> = FixedMlp<'a, S, 8, 150, 150, 9>;
-
-/// Which inference kernel to serve with.
+/// Which weights to serve with: the file's own, or a weight format by its policy-core name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[non_exhaustive]
 pub enum QuantChoice {
     /// Whatever the model file holds.
     #[default]
     File,
-    /// Float weights.
-    F32,
-    /// int16 weights (an `f32` file is quantised at load time).
-    I16,
-    /// int8 weights (an `f32` file is quantised at load time).
-    I8,
-    /// int8 hidden layers, int16 output layer, 16-bit activations (an `f32` file is quantised
-    /// at load time): the int8 format that keeps the float policy's actions best.
-    I8a16o16,
+    /// This format: the file's own, or (from an `f32` file) quantised at load time.
+    Format(Quantization),
 }
 
 impl std::str::FromStr for QuantChoice {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "file" => Ok(Self::File),
-            "f32" => Ok(Self::F32),
-            "i16" => Ok(Self::I16),
-            "i8" => Ok(Self::I8),
-            "i8a16o16" => Ok(Self::I8a16o16),
-            other => Err(format!(
-                "unknown quantisation {other:?} (use file, f32, i16, i8 or i8a16o16)"
-            )),
+        if s == "file" {
+            return Ok(Self::File);
         }
+        s.parse::<Quantization>().map(Self::Format).map_err(|_| {
+            format!(
+                "unknown weight format {s:?} (use file or one of {})",
+                Quantization::NAMES.join(", ")
+            )
+        })
     }
 }
 
 impl fmt::Display for QuantChoice {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::File => "file",
-            Self::F32 => "f32",
-            Self::I16 => "i16",
-            Self::I8 => "i8",
-            Self::I8a16o16 => "i8a16o16",
-        })
+        match self {
+            Self::File => f.write_str("file"),
+            Self::Format(q) => write!(f, "{q}"),
+        }
     }
 }
 
@@ -202,26 +187,15 @@ pub fn load_file(path: &Path, choice: QuantChoice) -> Result<Vec<u8>, LoadError>
 pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
     let view = ModelView::from_bytes(&bytes).map_err(LoadError::Model)?;
     let file = view.header().quant;
-    let target = match (file, choice) {
-        (_, QuantChoice::File)
-        | (Quantization::F32, QuantChoice::F32)
-        | (Quantization::Int16, QuantChoice::I16)
-        | (Quantization::Int8 { .. }, QuantChoice::I8)
-        | (
-            Quantization::Int8WideOutput {
-                activation_bits: 16,
-            },
-            QuantChoice::I8a16o16,
-        ) => None,
-        (Quantization::F32, QuantChoice::I16) => Some(Target::Int16),
-        (Quantization::F32, QuantChoice::I8) => Some(Target::Int8 { activation_bits: 8 }),
-        (Quantization::F32, QuantChoice::I8a16o16) => Some(Target::Int8WideOutput {
-            activation_bits: 16,
-        }),
-        (file, requested) => {
+    let target = match choice {
+        QuantChoice::File => None,
+        QuantChoice::Format(q) if q == file => None,
+        // `q` differs from the file's format, so it is an integer one here.
+        QuantChoice::Format(q) if file == Quantization::F32 => Target::of(q),
+        QuantChoice::Format(_) => {
             return Err(LoadError::QuantMismatch {
                 file: file.name(),
-                requested,
+                requested: choice,
             })
         }
     };
@@ -266,17 +240,10 @@ fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
         .collect()
 }
 
-enum Kernel<'a> {
-    F32(PaperF32<'a>),
-    I8(Int8Network<'a, 8, 150, 150, 9>),
-    I16(PaperFixed<'a, Int16>),
-}
-
 /// A ready-to-serve model borrowing its weights from the model bytes.
 pub struct Engine<'a> {
     view: ModelView<'a>,
-    kernel: Kernel<'a>,
-    output_scale: f32,
+    network: Network<'a>,
     lo: [f32; STATE_LEN],
     hi: [f32; STATE_LEN],
 }
@@ -295,23 +262,7 @@ impl<'a> Engine<'a> {
     pub fn new(bytes: &'a [u8]) -> Result<Self, LoadError> {
         let view = ModelView::from_bytes(bytes).map_err(LoadError::Model)?;
         let header = view.header();
-        let kernel = match header.quant {
-            Quantization::F32 => Kernel::F32(view.f32_mlp().map_err(LoadError::Model)?),
-            Quantization::Int16 => Kernel::I16(view.fixed_mlp().map_err(LoadError::Model)?),
-            Quantization::Int8 { .. } | Quantization::Int8WideOutput { .. } => {
-                Kernel::I8(view.int8_network().map_err(LoadError::Model)?)
-            }
-            other => {
-                return Err(LoadError::QuantMismatch {
-                    file: other.name(),
-                    requested: QuantChoice::File,
-                })
-            }
-        };
-        let output_scale = match header.quant {
-            Quantization::F32 => 1.0,
-            _ => header.scales.output,
-        };
+        let network = Network::from_view(&view).map_err(LoadError::Model)?;
         // Accept each coordinate within the map box widened by half its size on every side:
         // room for a robot that stepped off the map, and far inside the Q16.16 range.
         let (blo, bhi) = (header.scene.bounds.lo, header.scene.bounds.hi);
@@ -329,8 +280,7 @@ impl<'a> Engine<'a> {
         }
         Ok(Self {
             view,
-            kernel,
-            output_scale,
+            network,
             lo,
             hi,
         })
@@ -388,14 +338,7 @@ impl<'a> Engine<'a> {
         if terminal {
             flags |= RESP_TERMINAL;
         }
-        let (q, action, clamps) = match &self.kernel {
-            Kernel::F32(net) => {
-                let q = net.q_values(s);
-                (q, policy_action(&q, terminal), 0)
-            }
-            Kernel::I8(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
-            Kernel::I16(net) => self.fixed(net.q_values(&s.map(to_q16)), terminal),
-        };
+        let Answer { q, action, clamps } = self.network.answer(s, terminal);
         if q.iter().any(|v| !v.is_finite()) {
             return ActionResponse::rejected(req.sequence, status::NON_FINITE_OUTPUT, id);
         }
@@ -410,15 +353,6 @@ impl<'a> Engine<'a> {
             flags,
             clamps,
         }
-    }
-
-    fn fixed(
-        &self,
-        out: policy_core::fixed::FixedOutput<9>,
-        terminal: bool,
-    ) -> ([f32; 9], usize, u32) {
-        let q = out.q.map(|v| v as f32 * self.output_scale);
-        (q, policy_action(&out.q, terminal), out.clamps)
     }
 
     /// Region of the robot position, with the training scene's shapes moved to the centres in
@@ -466,8 +400,13 @@ pub enum Region {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use policy_core::actions::policy_action;
+    use policy_core::fixed::to_q16;
 
     const F32: &[u8] = include_bytes!("../../fixtures/placeholder-f32.wdrq");
+    const WIDE: Quantization = Quantization::Int8WideOutput {
+        activation_bits: 16,
+    };
     const I8: &[u8] = include_bytes!("../../fixtures/placeholder-i8.wdrq");
 
     fn engine(bytes: &[u8]) -> Engine<'_> {
@@ -616,11 +555,18 @@ mod tests {
     #[test]
     fn quantisation_choices() {
         assert!(matches!(
-            prepare(I8.to_vec(), QuantChoice::I16),
+            prepare(I8.to_vec(), QuantChoice::Format(Quantization::Int16)),
             Err(LoadError::QuantMismatch { file: "i8", .. })
         ));
-        assert!(prepare(I8.to_vec(), QuantChoice::I8).is_ok());
-        let q = prepare(F32.to_vec(), QuantChoice::I8);
+        assert!(prepare(
+            I8.to_vec(),
+            QuantChoice::Format(Quantization::Int8 { activation_bits: 8 })
+        )
+        .is_ok());
+        let q = prepare(
+            F32.to_vec(),
+            QuantChoice::Format(Quantization::Int8 { activation_bits: 8 }),
+        );
         let q = q.as_deref().map(Engine::new);
         assert!(matches!(
             q.as_ref().map(|e| e.as_ref().map(|e| e.quant_name())),
@@ -632,15 +578,23 @@ mod tests {
             prepare(damaged, QuantChoice::File),
             Err(LoadError::Model(_))
         ));
-        assert_eq!("i16".parse(), Ok(QuantChoice::I16));
-        let wide = prepare(F32.to_vec(), QuantChoice::I8a16o16);
+        assert_eq!("i16".parse(), Ok(QuantChoice::Format(Quantization::Int16)));
+        let wide = prepare(F32.to_vec(), QuantChoice::Format(WIDE));
         let wide = wide.as_deref().map(Engine::new);
         assert!(matches!(
             wide.as_ref().map(|e| e.as_ref().map(|e| e.quant_name())),
             Ok(Ok("i8a16o16"))
         ));
-        assert_eq!("i8a16o16".parse(), Ok(QuantChoice::I8a16o16));
-        assert_eq!(QuantChoice::I8a16o16.to_string(), "i8a16o16");
+        assert_eq!("i8a16o16".parse(), Ok(QuantChoice::Format(WIDE)));
+        assert_eq!(QuantChoice::Format(WIDE).to_string(), "i8a16o16");
+        assert_eq!(
+            "file".parse::<QuantChoice>().map(|c| c.to_string()),
+            Ok("file".into())
+        );
+        assert!("i9"
+            .parse::<QuantChoice>()
+            .unwrap_err()
+            .contains("i8a16o16"));
         assert!("i4".parse::<QuantChoice>().is_err());
     }
 }

@@ -9,8 +9,11 @@
 use iceoryx2::prelude::ZeroCopySend;
 use policy_core::actions::{ACTION_COUNT, NULL_ACTION};
 
-/// Number of state values in a request (the paper's `n_S = 8`).
-pub const STATE_LEN: usize = 8;
+/// Number of state values in a request (the paper's `n_S = 8`): the network's inputs, stated
+/// once in policy-core.
+pub use policy_core::network::INPUTS as STATE_LEN;
+// The wire layout below is 8 floats whatever the network: a change there is a new contract.
+const _: () = assert!(STATE_LEN == 8);
 /// Number of Q-values in a response.
 pub const Q_LEN: usize = ACTION_COUNT;
 

@@ -19,8 +19,8 @@
 use std::env;
 use std::path::{Path, PathBuf};
 
-use policy_core::model::ModelView;
-use trainer::cli::{ChannelScalesArg, QuantArg};
+use policy_core::model::{ModelView, Quantization};
+use trainer::cli::ChannelScalesArg;
 use trainer::commands::common::{eval_noise_cov, quantise_model, with_policy};
 use trainer::env::{evaluate, SceneGenerator};
 
@@ -59,7 +59,9 @@ fn quantised_goal_rates_match_float() {
     let generator = SceneGenerator::Authors;
     let (i8a16, _, _) = quantise_model(
         &view,
-        QuantArg::I8a16,
+        Quantization::Int8 {
+            activation_bits: 16,
+        },
         ChannelScalesArg::Wide,
         &generator,
         CALIBRATION_STATES,

@@ -11,7 +11,7 @@ use policy_core::actions::{action_vector, MOVE_ACTIONS};
 use policy_core::reward::{smooth, RewardParams};
 use policy_core::scene::{Bounds, Disk, Obstacle, Point, Region, Scene};
 use policy_core::state::assemble;
-use trainer::commands::common::QNetwork;
+use trainer::commands::common::load_network;
 use trainer::fitted::shaping::{ScenePotential, Shaping};
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::oracle::{solve::solve, OracleConfig};
@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .nth(1)
         .ok_or("usage: gap_probe MODEL.wdrq")?;
     let bytes = std::fs::read(&path)?;
-    let net = QNetwork::load(&bytes)?;
+    let net = load_network(&bytes)?;
     let scene = Scene {
         bounds: Bounds::default(),
         goal: Disk {

@@ -5,7 +5,7 @@
 
 use policy_core::model::ModelView;
 
-use crate::commands::common::QNetwork;
+use crate::commands::common::load_network;
 use crate::fitted::{FittedState, FittedTrainer};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::train::checkpoint::{decode_with, CHECKPOINT_MAGIC, FITTED_MAGIC};
@@ -27,11 +27,11 @@ pub fn model_bytes(data: &[u8]) -> bool {
     };
     let _ = view.normalisation::<8>();
     let _ = view.model_id();
-    if let Ok(net) = QNetwork::load(data) {
+    if let Ok(net) = load_network(data) {
         for s in &STATES {
             let _ = net.q_values(s);
             let _ = net.action(s);
-            let _ = net.clamps(s);
+            let _ = net.answer(s, false).clamps;
         }
     }
     true

@@ -12,7 +12,7 @@ use policy_core::model::ModelView;
 use policy_core::state::InputNorm;
 use rand::{RngExt, SeedableRng};
 use safetensors::tensor::{Dtype, TensorView};
-use trainer::commands::common::QNetwork;
+use trainer::commands::common::load_network;
 use trainer::interchange::{import, parse_output_order, ImportSpec, InterchangeError};
 
 /// Random `[out, in]` weights and biases of a small PyTorch-style net, by tensor name.
@@ -125,7 +125,7 @@ fn a_permuted_dueling_net_on_raw_metres_imports_to_the_same_q_values() {
         let (ok, _, err) = run(&mut cmd);
         assert!(ok, "{err}");
         let bytes = std::fs::read(&out).unwrap();
-        let net = QNetwork::load(&bytes).unwrap();
+        let net = load_network(&bytes).unwrap();
         let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(9);
         for _ in 0..50 {
             let s: [f32; 8] = std::array::from_fn(|_| rng.random::<f32>() * 20.0 - 10.0);

@@ -8,8 +8,9 @@ use common::{fixture, run, temp_dir, wdrq};
 
 use std::path::Path;
 
+use policy_core::network::Network;
 use policy_core::scene::{Point, Region, Scene};
-use trainer::commands::common::QNetwork;
+use trainer::commands::common::load_network;
 use trainer::env::EnvError;
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::plot::policy_data::{greedy_actions, rollouts};
@@ -74,8 +75,8 @@ fn policy_figure_of_two_fixture_models_is_a_valid_png_and_svg_of_the_requested_s
     let dqn = model_bytes("dqn-f32.wdrq");
     let placeholder = model_bytes("placeholder-f32.wdrq");
     let (a, b) = (
-        QNetwork::load(&dqn).unwrap(),
-        QNetwork::load(&placeholder).unwrap(),
+        load_network(&dqn).unwrap(),
+        load_network(&placeholder).unwrap(),
     );
     let qa = |s: &[f32; 8]| a.q_values(s);
     let qb = |s: &[f32; 8]| b.q_values(s);
@@ -117,8 +118,8 @@ fn policy_figure_of_two_fixture_models_is_a_valid_png_and_svg_of_the_requested_s
 #[test]
 fn fixed_point_models_and_a_stitched_scene_plot_too() {
     let bytes = model_bytes("dqn-i8.wdrq");
-    let net = QNetwork::load(&bytes).unwrap();
-    assert!(matches!(net, QNetwork::I8(..)));
+    let net = load_network(&bytes).unwrap();
+    assert!(matches!(net, Network::Int8(..)));
     let q = |s: &[f32; 8]| net.q_values(s);
     let scene = trainer::scene_file::load_scene2(fixture("scenes/stitched.json"))
         .unwrap()
@@ -142,7 +143,7 @@ fn fixed_point_models_and_a_stitched_scene_plot_too() {
 #[test]
 fn rollouts_follow_the_evaluation_rules_and_share_noise_across_models() {
     let bytes = model_bytes("dqn-f32.wdrq");
-    let net = QNetwork::load(&bytes).unwrap();
+    let net = load_network(&bytes).unwrap();
     let q = |s: &[f32; 8]| net.q_values(s);
     let scene = paper_scene();
     let spec = RolloutSpec {

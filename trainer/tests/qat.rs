@@ -4,14 +4,15 @@ mod common;
 
 use policy_core::actions::policy_action;
 use policy_core::fixed::Int8;
+use policy_core::model::Quantization;
 use policy_core::model::{ModelView, OwnedModel};
-use trainer::cli::{ChannelScalesArg, QuantArg};
-use trainer::commands::common::{calibration_states, quantise_model, QNetwork};
+use trainer::cli::ChannelScalesArg;
+use trainer::commands::common::{calibration_states, load_network, quantise_model};
 use trainer::env::SceneGenerator;
 use trainer::qat::{fine_tune, QatConfig, QatError};
 
 /// The trained DQN, quantised as `wdrq export --quant <quant>` does.
-fn dqn_pair(quant: QuantArg) -> (Vec<u8>, Vec<u8>) {
+fn dqn_pair(quant: Quantization) -> (Vec<u8>, Vec<u8>) {
     let teacher = std::fs::read(common::fixture("dqn-f32.wdrq")).expect("dqn-f32 fixture");
     let view = ModelView::from_bytes(&teacher).expect("f32 model");
     let (student, _, _) = quantise_model(
@@ -30,7 +31,7 @@ fn dqn_pair(quant: QuantArg) -> (Vec<u8>, Vec<u8>) {
 fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
     let t = ModelView::from_bytes(teacher).expect("teacher");
     let t = t.f32_mlp::<8, 150, 150, 9>().expect("f32");
-    let s = QNetwork::load(student).expect("student");
+    let s = load_network(student).expect("student");
     let same = states
         .iter()
         .filter(|st| policy_action(&t.q_values(st), false) == s.action(st))
@@ -42,14 +43,18 @@ fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
 /// measures, and returns a model at least as good as the quantiser's on validation states.
 #[test]
 fn fine_tuning_keeps_the_format_and_never_loses_agreement() {
-    fine_tune_checks(QuantArg::I8);
+    fine_tune_checks(Quantization::Int8 { activation_bits: 8 });
 }
 
 /// The same with an int16 output layer, which stays byte for byte as the quantiser wrote it.
 #[test]
 fn fine_tuning_a_wide_output_model_leaves_its_output_layer() {
-    let tuned = fine_tune_checks(QuantArg::I8a16o16);
-    let (_, student) = dqn_pair(QuantArg::I8a16o16);
+    let tuned = fine_tune_checks(Quantization::Int8WideOutput {
+        activation_bits: 16,
+    });
+    let (_, student) = dqn_pair(Quantization::Int8WideOutput {
+        activation_bits: 16,
+    });
     let (a, b) = (
         ModelView::from_bytes(&student).unwrap(),
         ModelView::from_bytes(&tuned).unwrap(),
@@ -59,7 +64,7 @@ fn fine_tuning_a_wide_output_model_leaves_its_output_layer() {
 }
 
 /// Runs a short fine-tuning of the DQN quantised as `quant`, checks it, returns the file.
-fn fine_tune_checks(quant: QuantArg) -> Vec<u8> {
+fn fine_tune_checks(quant: Quantization) -> Vec<u8> {
     let (teacher, student) = dqn_pair(quant);
     let generator = SceneGenerator::Authors;
     let train = calibration_states(&generator, 8192, 11).expect("train states");
@@ -128,7 +133,7 @@ fn fine_tune_checks(quant: QuantArg) -> Vec<u8> {
 
 #[test]
 fn fine_tuning_refuses_what_it_cannot_tune() {
-    let (teacher, student) = dqn_pair(QuantArg::I8);
+    let (teacher, student) = dqn_pair(Quantization::Int8 { activation_bits: 8 });
     let (t, s) = (
         ModelView::from_bytes(&teacher).unwrap(),
         ModelView::from_bytes(&student).unwrap(),

@@ -89,6 +89,31 @@ pub enum Target {
     },
 }
 
+impl Target {
+    /// The integer format `q` names; `None` for `f32`.
+    pub fn of(q: Quantization) -> Option<Self> {
+        match q {
+            Quantization::F32 => None,
+            Quantization::Int16 => Some(Self::Int16),
+            Quantization::Int8 { activation_bits } => Some(Self::Int8 { activation_bits }),
+            Quantization::Int8WideOutput { activation_bits } => {
+                Some(Self::Int8WideOutput { activation_bits })
+            }
+        }
+    }
+
+    /// The file format this target writes.
+    pub fn quantization(self) -> Quantization {
+        match self {
+            Self::Int16 => Quantization::Int16,
+            Self::Int8 { activation_bits } => Quantization::Int8 { activation_bits },
+            Self::Int8WideOutput { activation_bits } => {
+                Quantization::Int8WideOutput { activation_bits }
+            }
+        }
+    }
+}
+
 struct FloatLayer {
     w: Vec<f32>, // input-major
     b: Vec<f32>,
@@ -278,15 +303,12 @@ pub fn quantize_with(
         ..QuantReport::default()
     };
 
-    let (act_bits, quant) = match target {
-        Target::Int8 { activation_bits } => {
-            (activation_bits, Quantization::Int8 { activation_bits })
+    let quant = target.quantization();
+    let act_bits = match target {
+        Target::Int8 { activation_bits } | Target::Int8WideOutput { activation_bits } => {
+            activation_bits
         }
-        Target::Int16 => (16, Quantization::Int16),
-        Target::Int8WideOutput { activation_bits } => (
-            activation_bits,
-            Quantization::Int8WideOutput { activation_bits },
-        ),
+        Target::Int16 => 16,
     };
     let act_max: f64 = if act_bits == 16 { 32767.0 } else { 127.0 };
     // 16-bit activations can spare one bit of range as headroom for states beyond the

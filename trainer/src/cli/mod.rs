@@ -104,58 +104,12 @@ pub struct ReportArgs {
     pub out: PathBuf,
 }
 
-/// Inference path for evaluation and export.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum QuantArg {
-    /// Float.
-    F32,
-    /// int16 weights and activations.
-    I16,
-    /// int8 weights, int8 activations.
-    I8,
-    /// int8 weights, int16 activations.
-    I8a16,
-    /// int8 hidden weights, int16 output-layer weights, int8 activations.
-    I8o16,
-    /// int8 hidden weights, int16 output-layer weights, int16 activations.
-    I8a16o16,
-}
-
-impl QuantArg {
-    /// The weight format this choice stands for.
-    pub fn quantization(self) -> Quantization {
-        match self {
-            Self::F32 => Quantization::F32,
-            Self::I16 => Quantization::Int16,
-            Self::I8 => Quantization::Int8 { activation_bits: 8 },
-            Self::I8a16 => Quantization::Int8 {
-                activation_bits: 16,
-            },
-            Self::I8o16 => Quantization::Int8WideOutput { activation_bits: 8 },
-            Self::I8a16o16 => Quantization::Int8WideOutput {
-                activation_bits: 16,
-            },
-        }
-    }
-
-    /// The choice that stands for a file's format, if any.
-    pub fn of(quant: Quantization) -> Option<Self> {
-        [
-            Self::F32,
-            Self::I16,
-            Self::I8,
-            Self::I8a16,
-            Self::I8o16,
-            Self::I8a16o16,
-        ]
-        .into_iter()
-        .find(|q| q.quantization() == quant)
-    }
-
-    /// The format's short name (`f32`, `i8a16o16`, ...).
-    pub fn name(self) -> &'static str {
-        self.quantization().name()
-    }
+/// The `--quant` parser: a weight format by its policy-core name, with the names listed in
+/// `--help` and in the error.
+fn quantization_parser() -> impl clap::builder::TypedValueParser<Value = Quantization> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(Quantization::NAMES)
+        .try_map(|name| name.parse::<Quantization>())
 }
 
 /// Which activation tensors the quantiser scales per unit (`policy_core::quantize::ChannelScales`).
@@ -206,8 +160,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Inference path (a float model is quantised on the fly for i8/i16).
-    #[arg(long, value_enum)]
-    pub quant: Option<QuantArg>,
+    #[arg(long, value_parser = quantization_parser())]
+    pub quant: Option<Quantization>,
     /// Calibration states for on-the-fly quantisation.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
@@ -229,8 +183,8 @@ pub struct ExportArgs {
     #[arg(long)]
     pub model: PathBuf,
     /// Weight format of a `.wdrq` output (required unless `--format safetensors`).
-    #[arg(long, value_enum)]
-    pub quant: Option<QuantArg>,
+    #[arg(long, value_parser = quantization_parser())]
+    pub quant: Option<Quantization>,
     /// Output file format: a policy-core model, or the float network as safetensors
     /// (PyTorch's `[out, in]` layout, conventions in the metadata).
     #[arg(long, value_enum, default_value_t = ExportFormatArg::Wdrq)]

@@ -2,17 +2,15 @@
 
 use std::path::Path;
 
-use policy_core::actions::policy_action;
 use policy_core::dynamics::Dynamics;
-use policy_core::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8Network};
-use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
+use policy_core::network::Network;
 use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, QuantReport, Target};
 use policy_core::scene::Region;
 use policy_core::state::assemble;
 use rand::RngExt;
 
-use crate::cli::{ChannelScalesArg, NoiseArgs, QuantArg};
+use crate::cli::{ChannelScalesArg, NoiseArgs};
 use crate::env::{episode_rng, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 
@@ -121,20 +119,13 @@ pub fn calibration_states(
 /// Quantises a float model for `quant` on calibration states from `generator`.
 pub fn quantise_model(
     view: &ModelView<'_>,
-    quant: QuantArg,
+    quant: Quantization,
     channel_scales: ChannelScalesArg,
     generator: &SceneGenerator,
     states: usize,
     seed: u64,
 ) -> CliResult<(OwnedModel, QuantReport, Vec<[f32; 8]>)> {
-    let target = match quant.quantization() {
-        Quantization::Int8 { activation_bits } => Target::Int8 { activation_bits },
-        Quantization::Int8WideOutput { activation_bits } => {
-            Target::Int8WideOutput { activation_bits }
-        }
-        Quantization::Int16 => Target::Int16,
-        _ => return Err(format!("{} is not a quantised format", quant.name())),
-    };
+    let target = Target::of(quant).ok_or_else(|| format!("{quant} is not a quantised format"))?;
     let calib = calibration_states(generator, states.max(1), seed)?;
     let refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
     let options = QuantOptions {
@@ -154,81 +145,14 @@ pub fn with_policy<T>(
     bytes: &[u8],
     f: impl FnOnce(&(dyn Fn(&[f32; 8]) -> usize + Sync)) -> T,
 ) -> CliResult<T> {
-    let net = QNetwork::load(bytes)?;
+    let net = load_network(bytes)?;
     Ok(f(&|s: &[f32; 8]| net.action(s)))
 }
 
-/// A loaded Q-network behind any of the file's inference paths, giving float Q-values.
-///
-/// Integer outputs are scaled by the file's output unit; the scale is positive, so the
-/// greedy action of the scaled values is the integer network's own.
-#[derive(Debug, Clone, Copy)]
-pub enum QNetwork<'a> {
-    /// Float network.
-    F32(F32Mlp<'a, 8, 150, 150, 9>),
-    /// int16 network and its output unit.
-    I16(FixedMlp<'a, Int16, 8, 150, 150, 9>, f32),
-    /// int8 network (all-int8 or with an int16 output layer) and its output unit.
-    I8(Int8Network<'a, 8, 150, 150, 9>, f32),
-}
-
-impl<'a> QNetwork<'a> {
-    /// Borrows the network in `bytes` through the path the file's scheme selects.
-    pub fn load(bytes: &'a [u8]) -> CliResult<Self> {
-        let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
-        let scale = view.header().scales.output;
-        match view.header().quant {
-            Quantization::F32 => Ok(Self::F32(
-                view.f32_mlp::<8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?,
-            )),
-            Quantization::Int16 => Ok(Self::I16(
-                view.fixed_mlp::<Int16, 8, 150, 150, 9>()
-                    .map_err(|e| e.to_string())?,
-                scale,
-            )),
-            Quantization::Int8 { .. } | Quantization::Int8WideOutput { .. } => Ok(Self::I8(
-                view.int8_network().map_err(|e| e.to_string())?,
-                scale,
-            )),
-            other => Err(format!("unsupported weight format {}", other.name())),
-        }
-    }
-
-    /// The integer output and its unit (`None` for the float network).
-    fn integer(&self, s: &[f32; 8]) -> Option<(FixedOutput<9>, f32)> {
-        let q = s.map(to_q16);
-        match self {
-            Self::F32(_) => None,
-            Self::I16(net, scale) => Some((net.q_values(&q), *scale)),
-            Self::I8(net, scale) => Some((net.q_values(&q), *scale)),
-        }
-    }
-
-    /// Q-values of the raw state `s`.
-    pub fn q_values(&self, s: &[f32; 8]) -> [f32; 9] {
-        let scaled = |out: FixedOutput<9>, scale: f32| out.q.map(|v| v as f32 * scale);
-        let q = s.map(to_q16);
-        match self {
-            Self::F32(net) => net.q_values(s),
-            Self::I16(net, scale) => scaled(net.q_values(&q), *scale),
-            Self::I8(net, scale) => scaled(net.q_values(&q), *scale),
-        }
-    }
-
-    /// The greedy move of the raw state `s`, taken on the integer Q-values themselves for
-    /// integer networks: scaled to `f32`, two close integers may round to one float and tie.
-    pub fn action(&self, s: &[f32; 8]) -> usize {
-        match self.integer(s) {
-            Some((out, _)) => policy_action(&out.q, false),
-            None => policy_action(&self.q_values(s), false),
-        }
-    }
-
-    /// Values clamped by the integer inference of `s` (0 for the float network).
-    pub fn clamps(&self, s: &[f32; 8]) -> u32 {
-        self.integer(s).map_or(0, |(out, _)| out.clamps)
-    }
+/// The network in model bytes (policy-core's one dispatch over the file's format), with the
+/// loader's error as a message.
+pub fn load_network(bytes: &[u8]) -> CliResult<Network<'_>> {
+    Network::from_bytes(bytes).map_err(|e| e.to_string())
 }
 
 /// Runs `f` on a rayon pool of `threads` workers (or the global pool).

@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::common::{
     eval_noise, in_pool, quantise_model, read_model, scene_generator, with_policy, CliResult,
 };
-use crate::cli::{EvalArgs, QuantArg};
+use crate::cli::EvalArgs;
 use crate::env::{evaluate, EvalReport};
 
 /// `wdrq eval --json` output.
@@ -44,17 +44,8 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
     let dynamics = scene_dynamics.unwrap_or(header.dynamics);
     let noise = eval_noise(&a.noise)?;
     let file_quant = header.quant;
-    let wanted = match a.quant.or(QuantArg::of(file_quant)) {
-        Some(q) => q,
-        None => {
-            return Err(format!(
-                "{}: unsupported weight format {}",
-                a.model.display(),
-                file_quant.name()
-            ))
-        }
-    };
-    let matches_file = wanted.quantization() == file_quant;
+    let wanted = a.quant.unwrap_or(file_quant);
+    let matches_file = wanted == file_quant;
     let bytes = if matches_file {
         file.clone()
     } else if file_quant == Quantization::F32 {

@@ -5,10 +5,10 @@ use serde::Serialize;
 use serde_json::json;
 
 use super::common::{
-    calibration_states, quantise_model, read_model, scene_generator, CliResult, QNetwork,
+    calibration_states, load_network, quantise_model, read_model, scene_generator, CliResult,
 };
 use super::train::write_atomic;
-use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArg, LipschitzArgs, QuantArg};
+use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArg, LipschitzArgs};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
 use crate::interchange::to_safetensors;
@@ -53,7 +53,7 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         ));
     }
     let quant = match (a.format, a.quant) {
-        (ExportFormatArg::Safetensors, None | Some(QuantArg::F32)) => {
+        (ExportFormatArg::Safetensors, None | Some(Quantization::F32)) => {
             let bytes = to_safetensors(&file).map_err(|e| format!("{}: {e}", a.model.display()))?;
             write_atomic(&a.out, &bytes)?;
             if a.json {
@@ -98,13 +98,13 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
             ));
         }
     }
-    if a.fine_tune_rounds > 0 && matches!(quant, QuantArg::F32 | QuantArg::I16) {
+    if a.fine_tune_rounds > 0 && matches!(quant, Quantization::F32 | Quantization::Int16) {
         return Err("--fine-tune-rounds needs int8 hidden weights \
              (--quant i8, i8a16, i8o16 or i8a16o16)"
             .into());
     }
     let (generator, _) = scene_generator(&a.scenes)?;
-    let (bytes, report) = if quant == QuantArg::F32 {
+    let (bytes, report) = if quant == Quantization::F32 {
         let report = ExportReport {
             out: a.out.display().to_string(),
             quant: "f32",
@@ -134,8 +134,8 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         } else {
             None
         };
-        let net = QNetwork::load(&bytes)?;
-        let clamps: Vec<u32> = calib.iter().map(|s| net.clamps(s)).collect();
+        let net = load_network(&bytes)?;
+        let clamps: Vec<u32> = calib.iter().map(|s| net.answer(s, false).clamps).collect();
         let report = ExportReport {
             out: a.out.display().to_string(),
             quant: quant.name(),

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use policy_core::model::ModelView;
 use policy_core::scene::{Point, Scene};
 
-use super::common::{eval_noise, read_model, CliResult, QNetwork};
+use super::common::{eval_noise, load_network, read_model, CliResult};
 use crate::cli::{PlotArgs, PlotCurvesArgs};
 use crate::plot::{
     policy_figure, read_curves_dir, training_curves, FigureFiles, ImageSize, NamedLog, PlotModel,
@@ -51,10 +51,10 @@ pub fn run(a: &PlotArgs) -> CliResult<()> {
         .iter()
         .map(|p| read_model(p))
         .collect::<CliResult<_>>()?;
-    let nets: Vec<QNetwork<'_>> = files
+    let nets: Vec<policy_core::network::Network<'_>> = files
         .iter()
         .zip(&a.models)
-        .map(|(bytes, p)| QNetwork::load(bytes).map_err(|e| format!("{}: {e}", p.display())))
+        .map(|(bytes, p)| load_network(bytes).map_err(|e| format!("{}: {e}", p.display())))
         .collect::<CliResult<_>>()?;
     let (first_path, first_bytes) = a
         .models

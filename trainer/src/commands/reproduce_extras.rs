@@ -9,7 +9,7 @@ use policy_core::model::ModelView;
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 
-use super::common::{in_pool, read_model, CliResult, QNetwork};
+use super::common::{in_pool, load_network, read_model, CliResult};
 use super::reproduce::{CURVES_FIGURE_SIZE, POLICY_FIGURE_SIZE};
 use crate::env::{EvalConfig, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSource};
@@ -159,9 +159,9 @@ pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResu
         .iter()
         .map(|m| read_model(&dir.join(&m.model_file)))
         .collect::<CliResult<_>>()?;
-    let nets: Vec<QNetwork<'_>> = files
+    let nets: Vec<policy_core::network::Network<'_>> = files
         .iter()
-        .map(|b| QNetwork::load(b))
+        .map(|b| load_network(b))
         .collect::<CliResult<_>>()?;
     let q_fns: Vec<Box<QFn<'_>>> = nets
         .iter()

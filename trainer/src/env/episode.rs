@@ -6,10 +6,11 @@ use policy_core::actions::{ACTION_COUNT, NULL_ACTION};
 use policy_core::dynamics::Dynamics;
 use policy_core::reward::{smooth, RewardParams};
 use policy_core::scene::{Point, Region, Scene};
-use policy_core::state::{assemble, state_len};
+use policy_core::state::assemble;
 
-/// Length of the MDP state for the two-obstacle scenes the network takes.
-pub const STATE_LEN: usize = state_len(2);
+/// Length of the MDP state for the two-obstacle scenes the network takes (the network's
+/// inputs, stated once in policy-core).
+pub use policy_core::network::INPUTS as STATE_LEN;
 
 /// When an episode ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -397,7 +397,7 @@ mod tests {
         ] {
             let bytes = fixture(name);
             let view = ModelView::from_bytes(&bytes).expect("model");
-            let net = crate::commands::common::QNetwork::load(&bytes).expect("int8");
+            let net = crate::commands::common::load_network(&bytes).expect("int8");
             let student = Student::from_view(&view).expect("student");
             let s = states(512);
             let x = integer_inputs(&view.int8_network().expect("int8"), &s);
