@@ -59,39 +59,19 @@ struct Consts {
     eps: f32,
 }
 
-/// The elementwise Adam update on one parameter buffer.
-///
-/// On x86-64 with AVX the same loop runs compiled for 256-bit vectors (the default target
-/// has only SSE2): the update was 13% of a DQN step, bound by `sqrtps`/`divps`. The result is
-/// bit-identical, since both paths do the same IEEE operations in the same order (Rust never
-/// contracts `a * b + c` into an FMA by itself).
-fn update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the CPU supports AVX, checked just above; that is the only requirement of
-        // `update_avx`, whose body is the safe `update_body`.
-        unsafe { update_avx(p, g, m, v, k) };
-        return;
-    }
-    update_body(p, g, m, v, k);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-fn update_avx(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
-    update_body(p, g, m, v, k);
-}
-
-#[inline(always)]
-fn update_body(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
-    let n = p.len();
-    // Equal-length reslicing lets LLVM drop bounds checks and vectorise the loop.
-    let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
-    for i in 0..n {
-        let gi = g[i] * k.scale;
-        m[i] = k.b1 * m[i] + (1.0 - k.b1) * gi;
-        v[i] = k.b2 * v[i] + (1.0 - k.b2) * gi * gi;
-        p[i] -= k.step * m[i] / (v[i].sqrt() * k.inv_sqrt_bc2 + k.eps);
+super::avx_dispatched! {
+    /// The elementwise Adam update on one parameter buffer (bound by `sqrtps`/`divps`; it was
+    /// 13% of a DQN step before the AVX build of it).
+    fn update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &Consts) {
+        let n = p.len();
+        // Equal-length reslicing lets LLVM drop bounds checks and vectorise the loop.
+        let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+        for i in 0..n {
+            let gi = g[i] * k.scale;
+            m[i] = k.b1 * m[i] + (1.0 - k.b1) * gi;
+            v[i] = k.b2 * v[i] + (1.0 - k.b2) * gi * gi;
+            p[i] -= k.step * m[i] / (v[i].sqrt() * k.inv_sqrt_bc2 + k.eps);
+        }
     }
 }
 
@@ -221,7 +201,12 @@ mod tests {
         let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
         update(&mut p1, &g, &mut m1, &mut v1, &k);
         let (mut p2, mut m2, mut v2) = (p0, m0, v0);
-        update_body(&mut p2, &g, &mut m2, &mut v2, &k);
+        for i in 0..n {
+            let gi = g[i] * k.scale;
+            m2[i] = k.b1 * m2[i] + (1.0 - k.b1) * gi;
+            v2[i] = k.b2 * v2[i] + (1.0 - k.b2) * gi * gi;
+            p2[i] -= k.step * m2[i] / (v2[i].sqrt() * k.inv_sqrt_bc2 + k.eps);
+        }
         let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&p1), bits(&p2));
         assert_eq!(bits(&m1), bits(&m2));

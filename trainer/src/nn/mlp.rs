@@ -150,17 +150,21 @@ pub(super) fn layer_apply(l: &Layer, input: &[f32], r: usize, out: &mut [f32], r
             (out, no, 1),
         );
     }
-    let out = &mut out[..r * no];
-    if relu {
-        for row in out.chunks_exact_mut(no) {
-            for (z, &b) in row.iter_mut().zip(&l.b) {
-                *z = (*z + b).max(0.0);
-            }
-        }
-    } else {
-        for row in out.chunks_exact_mut(no) {
-            for (z, &b) in row.iter_mut().zip(&l.b) {
-                *z += b;
+    add_bias(&mut out[..r * no], &l.b, relu);
+}
+
+super::avx_dispatched! {
+    /// `z = act(z + b)` for every row `z` of `out` (rows as wide as `b`).
+    fn add_bias(out: &mut [f32], b: &[f32], relu: bool) {
+        for row in out.chunks_exact_mut(b.len().max(1)) {
+            if relu {
+                for (z, &b) in row.iter_mut().zip(b) {
+                    *z = (*z + b).max(0.0);
+                }
+            } else {
+                for (z, &b) in row.iter_mut().zip(b) {
+                    *z += b;
+                }
             }
         }
     }

@@ -7,6 +7,33 @@
 //! `gemm` and `matrixmultiply` on the trainer's own calls (`bench/gemm-crates/`,
 //! `docs/BENCHMARKS.md`).
 
+/// Defines `$name`, which runs `$body` compiled for AVX where the CPU has it and for the base
+/// target (SSE2 on x86-64) otherwise. Both are the same IEEE operations in the same order (Rust
+/// never fuses a multiply and an add by itself), so results are bit-identical; only the vector
+/// width differs. Used for the elementwise loops of a training step that `perf` showed.
+macro_rules! avx_dispatched {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$doc])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn portable($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx")]
+            fn avx($($arg: $ty),*) $(-> $ret)? {
+                portable($($arg),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU supports AVX, checked just above; that is the only
+                // requirement of `avx`, whose body is the safe `portable`.
+                return unsafe { avx($($arg),*) };
+            }
+            portable($($arg),*)
+        }
+    };
+}
+pub(crate) use avx_dispatched;
+
 pub mod adam;
 mod backward;
 pub mod loss;
@@ -146,20 +173,22 @@ impl Grads {
     }
 }
 
-/// Sum of squares in f64 with 8 independent accumulators: a single running sum is
-/// latency-bound (one dependent add per element), which made this the slowest part of
-/// an optimiser step.
-fn sum_sq(x: &[f32]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let chunks = x.chunks_exact(8);
-    let tail = chunks.remainder();
-    for c in chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a += f64::from(v) * f64::from(v);
+avx_dispatched! {
+    /// Sum of squares in f64 with 8 independent accumulators: a single running sum is
+    /// latency-bound (one dependent add per element), which made this the slowest part of
+    /// an optimiser step.
+    fn sum_sq(x: &[f32]) -> f64 {
+        let mut acc = [0.0f64; 8];
+        let chunks = x.chunks_exact(8);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (a, &v) in acc.iter_mut().zip(c) {
+                *a += f64::from(v) * f64::from(v);
+            }
         }
+        let tail: f64 = tail.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+        acc.iter().sum::<f64>() + tail
     }
-    let tail: f64 = tail.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
-    acc.iter().sum::<f64>() + tail
 }
 
 /// Largest index touched by a `rows x cols` matrix with strides `(rs, cs)`, plus one.
@@ -354,6 +383,20 @@ mod tests {
                     .sum::<f64>();
             assert!((f64::from(dw[o * ni + i]) - want).abs() <= 1e-3 * (1.0 + want.abs()));
         }
+    }
+
+    #[test]
+    fn the_dispatched_sum_of_squares_is_bit_identical_to_the_portable_order() {
+        let x: Vec<f32> = (0..1003).map(|i| (i as f32 * 0.61).sin() * 3.0).collect();
+        let mut acc = [0.0f64; 8];
+        for c in x.chunks_exact(8) {
+            for (a, &v) in acc.iter_mut().zip(c) {
+                *a += f64::from(v) * f64::from(v);
+            }
+        }
+        let tail: f64 = x[1000..].iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+        let want = acc.iter().sum::<f64>() + tail;
+        assert_eq!(super::sum_sq(&x).to_bits(), want.to_bits());
     }
 
     #[test]
