@@ -19,7 +19,7 @@ const STATES: [[f32; 8]; 3] = [
 ];
 
 /// Parses `data` as a model file; when it parses, runs the accessors and, through the
-/// tools' own [`QNetwork`] dispatch, the inference path of its format (Q-values, the greedy
+/// tools' one dispatch ([`policy_core::network::Network`]), the inference path of its format (Q-values, the greedy
 /// action, the saturation count). Returns whether the file was accepted.
 pub fn model_bytes(data: &[u8]) -> bool {
     let Ok(view) = ModelView::from_bytes(data) else {

@@ -19,13 +19,18 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "fmt",
-            about: "cargo fmt --all -- --check",
-            run: |ctx| cargo(&ctx.root, &["fmt", "--all", "--", "--check"]),
+            about: "cargo fmt -- --check: the workspace and firmware/",
+            run: fmt,
         },
         Step {
             name: "clippy",
-            about: "clippy -D warnings: workspace, all targets; policy-core without default features",
+            about: "clippy -D warnings: workspace, all targets; policy-core no_std and alloc-only; firmware/ for both boards",
             run: clippy,
+        },
+        Step {
+            name: "doc",
+            about: "cargo doc --workspace --no-deps with rustdoc warnings denied",
+            run: doc,
         },
         Step {
             name: "test",
@@ -57,6 +62,22 @@ pub fn steps() -> Vec<Step> {
     ]
 }
 
+fn fmt(ctx: &Context) -> StepResult {
+    cargo(&ctx.root, &["fmt", "--all", "--", "--check"])?;
+    match firmware::crate_dir(&ctx.root) {
+        Some(dir) => cargo(&dir, &["fmt", "--", "--check"]),
+        None => Ok(()),
+    }
+}
+
+fn doc(ctx: &Context) -> StepResult {
+    let mut cmd = std::process::Command::new("cargo");
+    cmd.args(["doc", "--workspace", "--no-deps"])
+        .current_dir(&ctx.root)
+        .env("RUSTDOCFLAGS", "-D warnings");
+    crate::steps::run_command(&mut cmd)
+}
+
 fn clippy(ctx: &Context) -> StepResult {
     cargo(
         &ctx.root,
@@ -69,18 +90,43 @@ fn clippy(ctx: &Context) -> StepResult {
             "warnings",
         ],
     )?;
-    cargo(
-        &ctx.root,
-        &[
-            "clippy",
-            "-p",
-            "policy-core",
-            "--no-default-features",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    )
+    for features in [
+        &["--no-default-features"][..],
+        &["--no-default-features", "--features", "alloc"],
+    ] {
+        let args = [
+            &["clippy", "-p", "policy-core"],
+            features,
+            &["--", "-D", "warnings"],
+        ]
+        .concat();
+        cargo(&ctx.root, &args)?;
+    }
+    // The firmware is its own workspace for the boards' targets; its tests need `std`, so its
+    // binaries and library are linted (what it ships).
+    if let Some(dir) = firmware::crate_dir(&ctx.root) {
+        for target in firmware::load_runs(&dir)?
+            .iter()
+            .map(|r| r.target.clone())
+            .collect::<std::collections::BTreeSet<_>>()
+        {
+            cargo(
+                &dir,
+                &[
+                    "clippy",
+                    "--release",
+                    "--target",
+                    &target,
+                    "--bins",
+                    "--lib",
+                    "--",
+                    "-D",
+                    "warnings",
+                ],
+            )?;
+        }
+    }
+    Ok(())
 }
 
 /// Whether `WDRQ_TEST_RELEASE` asks for `--release` tests (`1` or `true`).

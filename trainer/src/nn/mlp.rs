@@ -40,7 +40,7 @@ pub enum Head {
 
 /// A dense MLP: ReLU on hidden layers, identity on the output layer.
 ///
-/// Deserialising checks the structure ([`Mlp::check_shapes`]), so a network read from a
+/// Deserialising checks the structure (the same checks as every forward pass), so a network read from a
 /// checkpoint has layers whose buffers match their widths and chain (the checkpoint fuzzer
 /// found a body with no layers that panicked in the first Lipschitz estimate).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

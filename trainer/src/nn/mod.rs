@@ -1,6 +1,6 @@
 //! Dense neural networks for training: MLP, losses, Adam, and the one GEMM wrapper.
 //!
-//! Every matrix product in this module goes through [`gemm`], a thin checked wrapper
+//! Every matrix product in this module goes through `gemm`, a thin checked wrapper
 //! around `faer`'s matmul (runtime-dispatched AVX2/FMA and AVX-512 kernels, with small-matrix
 //! kernels that matter for batch-32 steps and the 9-wide output layer), so no hand-written
 //! matrix-multiply loops exist anywhere in the trainer. `faer` won a measurement against

@@ -3,7 +3,7 @@
 //! error), and the comparison of learned policies against it.
 //!
 //! * [`grid`]: the node lattice over the map and the terminal-aware bilinear interpolation.
-//! * [`solve`]: value iteration for one scene ([`solve`](solve::solve), [`OracleSolution`]).
+//! * [`mod@solve`]: value iteration for one scene ([`solve`](solve::solve), [`OracleSolution`]).
 //! * [`policy`]: the greedy oracle policy (one-step lookahead over the same noise samples).
 //! * [`compare`](mod@compare): oracle vs learned policies over many scenes, and the
 //!   flat-cost study.

@@ -11,7 +11,7 @@
 //! differences), plus a small weight on the common mode and the null action's Q.
 //!
 //! Each round draws a batch, takes the straight-through gradient of the simulated integer net
-//! ([`fake`]) and its Gauss-Newton diagonal, ranks the one-step moves of single integers by
+//! (module `fake`) and its Gauss-Newton diagonal, ranks the one-step moves of single integers by
 //! their predicted gain (`|g| - h/2`), and applies the best `k` of them, halving the set until
 //! the exact loss on that batch falls (no move is kept otherwise; `k` is twice the last
 //! accepted count). A gradient step means nothing for a single integer, but the gradient ranks
