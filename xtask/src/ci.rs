@@ -28,6 +28,11 @@ pub fn steps() -> Vec<Step> {
             run: clippy,
         },
         Step {
+            name: "msrv",
+            about: "cargo +1.88 check: policy-core (every feature set) and the trainer at the declared MSRV",
+            run: msrv,
+        },
+        Step {
             name: "doc",
             about: "cargo doc --workspace --no-deps with rustdoc warnings denied",
             run: doc,
@@ -68,6 +73,46 @@ fn fmt(ctx: &Context) -> StepResult {
         Some(dir) => cargo(&dir, &["fmt", "--", "--check"]),
         None => Ok(()),
     }
+}
+
+/// The MSRV check. runtime-host is left out: iceoryx2 0.10 needs 1.89, which its own
+/// `rust-version` says; everything else builds with the workspace's 1.88.
+fn msrv(ctx: &Context) -> StepResult {
+    let toolchain = format!("+{}", tools::MSRV);
+    let target_dir = ctx.root.join("target/msrv");
+    let target_dir = target_dir.to_string_lossy();
+    for features in [
+        &["--no-default-features"][..],
+        &["--no-default-features", "--features", "alloc"],
+        &[],
+    ] {
+        let args = [
+            &[
+                toolchain.as_str(),
+                "check",
+                "-p",
+                "policy-core",
+                "--target-dir",
+                &target_dir,
+            ],
+            features,
+        ]
+        .concat();
+        cargo(&ctx.root, &args)?;
+    }
+    cargo(
+        &ctx.root,
+        &[
+            &toolchain,
+            "check",
+            "-p",
+            "trainer",
+            "--lib",
+            "--bins",
+            "--target-dir",
+            &target_dir,
+        ],
+    )
 }
 
 fn doc(ctx: &Context) -> StepResult {

@@ -24,7 +24,33 @@ pub fn ensure_all(root: &Path) -> StepResult {
     ensure_targets()?;
     ensure_component("rustfmt", "fmt")?;
     ensure_component("clippy", "clippy")?;
+    ensure_msrv_toolchain()?;
     ensure_qemu()
+}
+
+/// The workspace's declared minimum Rust version (root `Cargo.toml`), which the `msrv` step
+/// builds with.
+pub const MSRV: &str = "1.88";
+
+/// Installs the [`MSRV`] toolchain (minimal profile) unless `cargo +MSRV --version` works.
+fn ensure_msrv_toolchain() -> StepResult {
+    let works = Command::new("cargo")
+        .args([&format!("+{MSRV}"), "--version"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if works {
+        println!("toolchain {MSRV}: present");
+        return Ok(());
+    }
+    println!("toolchain {MSRV}: installing (minimal profile)");
+    steps::run(
+        Path::new("."),
+        "rustup",
+        &["toolchain", "install", MSRV, "--profile", "minimal"],
+    )
 }
 
 /// Adds the rustup targets from [`TARGETS`] that `rustup target list --installed` does not show.
