@@ -130,15 +130,22 @@ fn checkpoints_never_panic_the_decoder_or_the_resume() {
     t.run(|_| Ok(())).unwrap();
     let seed = encode_with(FITTED_MAGIC, &t.state()).unwrap();
     assert!(checkpoint_bytes(&seed), "a real checkpoint was rejected");
-    let mut corpus = vec![seed];
-    corpus.extend(files(&root().join("fuzz/corpus/checkpoint"), None));
     let mut rejected = 0;
-    for (i, c) in corpus.iter().enumerate() {
-        for m in mutants(c, 600, 1000 + i as u64, repair_checkpoint) {
-            rejected += usize::from(!checkpoint_bytes(&m));
-            // The fuzz target's own entry point: the body behind a repaired envelope.
-            let _ = checkpoint_body(m.get(11..).unwrap_or_default());
-        }
+    for m in mutants(&seed, 600, 1000, repair_checkpoint) {
+        rejected += usize::from(!checkpoint_bytes(&m));
+        // The fuzz target's own entry point: the body behind a repaired envelope.
+        let _ = checkpoint_body(m.get(11..).unwrap_or_default());
     }
     assert!(rejected > 0);
+    // The fuzzer's corpus holds inputs of its target, `checkpoint_body` (a recipe byte and a
+    // body): each as it is, then mutated.
+    for (i, body) in files(&root().join("fuzz/corpus/checkpoint"), None)
+        .iter()
+        .enumerate()
+    {
+        let _ = checkpoint_body(body);
+        for m in mutants(body, 200, 2000 + i as u64, |_| {}) {
+            let _ = checkpoint_body(&m);
+        }
+    }
 }

@@ -161,6 +161,50 @@ pub struct StepOutcome {
     pub at_boundary: bool,
 }
 
+/// The layer widths and head a configuration's networks have.
+fn network_shape(config: &TrainConfig) -> (Vec<usize>, Head) {
+    let head = if config.dueling {
+        Head::Dueling
+    } else {
+        Head::Plain
+    };
+    let sizes = vec![
+        STATE,
+        config.hidden[0],
+        config.hidden[1],
+        policy_core::actions::ACTION_COUNT,
+    ];
+    (sizes, head)
+}
+
+/// Whether a checkpointed state's networks and replay memory fit its configuration.
+fn check_shapes(state: &TrainerState) -> Result<(), TrainError> {
+    let (sizes, head) = network_shape(&state.config);
+    let outputs = sizes[3] + usize::from(head == Head::Dueling);
+    for (name, net) in [("online", &state.online), ("target", &state.target)] {
+        let widths: Vec<usize> = net
+            .layers
+            .iter()
+            .map(|l| l.inputs)
+            .chain(net.layers.last().map(|l| l.outputs))
+            .collect();
+        let want = [&sizes[..3], &[outputs]].concat();
+        if net.head != head || widths != want {
+            return Err(TrainError::Config(format!(
+                "checkpoint: the {name} network has widths {widths:?} ({:?} head), its \
+                 configuration makes {want:?} ({head:?})",
+                net.head
+            )));
+        }
+    }
+    if state.replay.state_dim() != STATE || state.replay.position_dim() != 2 {
+        return Err(TrainError::Config(
+            "checkpoint: the replay memory holds states of another shape".into(),
+        ));
+    }
+    Ok(())
+}
+
 impl Trainer {
     /// A new run: validates the configuration and computes the radius from the samples.
     pub fn new(
@@ -170,17 +214,7 @@ impl Trainer {
         env_noise: NoiseSource,
     ) -> Result<Self, TrainError> {
         config.validate().map_err(TrainError::Config)?;
-        let head = if config.dueling {
-            Head::Dueling
-        } else {
-            Head::Plain
-        };
-        let sizes = [
-            STATE,
-            config.hidden[0],
-            config.hidden[1],
-            policy_core::actions::ACTION_COUNT,
-        ];
+        let (sizes, head) = network_shape(&config);
         let online = Mlp::new(&sizes, head, config.seed)?;
         let target = online.clone();
         let adam = Adam::new(
@@ -230,6 +264,11 @@ impl Trainer {
         samples: NoiseSamples,
         env_noise: NoiseSource,
     ) -> Result<Self, TrainError> {
+        // A checkpoint is as untrusted as any file: its configuration gets the checks of a new
+        // run, and its networks and replay memory must have the shapes that configuration
+        // makes (the checkpoint fuzzer found `noise_atoms = 0` panicking in k-means).
+        state.config.validate().map_err(TrainError::Config)?;
+        check_shapes(&state)?;
         let config = &state.config;
         generator.validate()?;
         if samples.is_empty() {
