@@ -34,14 +34,7 @@ pub const MSRV: &str = "1.88";
 
 /// Installs the [`MSRV`] toolchain (minimal profile) unless `cargo +MSRV --version` works.
 fn ensure_msrv_toolchain() -> StepResult {
-    let works = Command::new("cargo")
-        .args([&format!("+{MSRV}"), "--version"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    if works {
+    if cargo_works(&[&format!("+{MSRV}"), "--version"]) {
         println!("toolchain {MSRV}: present");
         return Ok(());
     }
@@ -120,16 +113,19 @@ pub fn missing_targets<'a>(installed: &str, wanted: &[&'a str]) -> Vec<&'a str> 
         .collect()
 }
 
-/// Adds rustup component `component` unless `cargo <subcommand> --version` already works.
-fn ensure_component(component: &str, subcommand: &str) -> StepResult {
-    let works = Command::new("cargo")
-        .args([subcommand, "--version"])
+/// Whether `cargo args...` runs and succeeds (output discarded).
+fn cargo_works(args: &[&str]) -> bool {
+    Command::new("cargo")
+        .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    if works {
+        .is_ok_and(|s| s.success())
+}
+
+/// Adds rustup component `component` unless `cargo <subcommand> --version` already works.
+fn ensure_component(component: &str, subcommand: &str) -> StepResult {
+    if cargo_works(&[subcommand, "--version"]) {
         println!("component {component}: present");
         return Ok(());
     }

@@ -333,15 +333,19 @@ mod tests {
         for (rows, ni, no) in [(1, 8, 150), (32, 150, 150), (37, 150, 9), (300, 150, 150)] {
             let x: Vec<f32> = (0..rows * ni).map(|i| (i as f32 * 0.37).sin()).collect();
             let w: Vec<f32> = (0..no * ni).map(|i| (i as f32 * 0.11).cos()).collect();
-            let mut out = vec![f32::NAN; rows * no]; // beta = 0 must not read C
-            gemm(
-                (rows, ni, no),
-                1.0,
-                (&x, ni, 1),
-                (&w, 1, ni),
-                0.0,
-                (&mut out, no, 1),
-            );
+            let forward = |init: f32| {
+                let mut out = vec![init; rows * no];
+                gemm(
+                    (rows, ni, no),
+                    1.0,
+                    (&x, ni, 1),
+                    (&w, 1, ni),
+                    0.0,
+                    (&mut out, no, 1),
+                );
+                out
+            };
+            let out = forward(f32::NAN); // beta = 0 must not read C
             for r in 0..rows {
                 for o in 0..no {
                     let want: f64 = (0..ni)
@@ -354,15 +358,7 @@ mod tests {
                     );
                 }
             }
-            let mut again = vec![0.0f32; rows * no];
-            gemm(
-                (rows, ni, no),
-                1.0,
-                (&x, ni, 1),
-                (&w, 1, ni),
-                0.0,
-                (&mut again, no, 1),
-            );
+            let again = forward(0.0);
             assert_eq!(
                 out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
                 again.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
