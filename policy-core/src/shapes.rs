@@ -171,6 +171,25 @@ impl Obstacle {
         }
     }
 
+    /// The same obstacle moved so that its [`Obstacle::center`] is `center` (every piece of a
+    /// stitched one moves by the same offset).
+    pub fn moved_to(&self, center: Point) -> Self {
+        let delta = center - self.center();
+        match self {
+            Self::Circle(d) => Self::Circle(Disk {
+                center,
+                radius: d.radius,
+            }),
+            Self::Stitched(pieces) => {
+                let mut moved = pieces.clone();
+                for r in moved.iter_mut() {
+                    r.center += delta;
+                }
+                Self::Stitched(moved)
+            }
+        }
+    }
+
     /// The smallest axis-aligned box `(lo, hi)` holding the obstacle (each piece's square).
     pub fn bounding_box(&self) -> (Point, Point) {
         match self {

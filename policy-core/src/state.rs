@@ -71,6 +71,29 @@ pub fn assemble<const M: usize, const S: usize>(x: &Point, scene: &Scene<M>) -> 
     s
 }
 
+/// The inverse of [`assemble`] for the shapes of `scene`: the robot position in `state`, and
+/// `scene` with its goal and obstacles moved to the centres the state carries. `None` when
+/// `state` is not `state_len(M)` long.
+///
+/// A state says where the goal and the obstacles are, not how large they are; their sizes
+/// come from `scene` (a model's training scene, say). Classifying the robot in the result is
+/// how a server tells a terminal state from the state alone.
+pub fn scene_of_state<const M: usize>(
+    state: &[f32],
+    scene: &Scene<M>,
+) -> Option<(Point, Scene<M>)> {
+    if state.len() != state_len(M) {
+        return None;
+    }
+    let at = |k: usize| Point::new(state[2 * k], state[2 * k + 1]);
+    let mut moved = scene.clone();
+    moved.goal.center = at(1);
+    for (k, o) in moved.obstacles.iter_mut().enumerate() {
+        *o = o.moved_to(at(2 + k));
+    }
+    Some((at(0), moved))
+}
+
 /// Affine input normalisation `(s - offset) * scale`, applied before the network.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InputNorm<const S: usize> {

@@ -16,7 +16,10 @@ use policy_core::actions::{ACTION_VECTORS, NULL_ACTION};
 use policy_core::model::{ModelError, ModelView, Quantization};
 use policy_core::network::{Answer, Network};
 use policy_core::quantize::{quantize, Target};
-use policy_core::scene::{Disk, Point, SceneSpec};
+/// Where the robot is, as the server classifies it for [`FLAG_AUTO_TERMINAL`]: policy-core's.
+pub use policy_core::scene::Region;
+use policy_core::scene::{Scene, SceneSpec};
+use policy_core::state::scene_of_state;
 
 use crate::wire::{
     status, ActionRequest, ActionResponse, FLAG_AUTO_TERMINAL, FLAG_TERMINAL, KNOWN_FLAGS,
@@ -244,6 +247,8 @@ fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
 pub struct Engine<'a> {
     view: ModelView<'a>,
     network: Network<'a>,
+    /// The training scene as a two-obstacle scene, if it is one (for `FLAG_AUTO_TERMINAL`).
+    scene: Option<Scene<2>>,
     lo: [f32; STATE_LEN],
     hi: [f32; STATE_LEN],
 }
@@ -262,6 +267,7 @@ impl<'a> Engine<'a> {
     pub fn new(bytes: &'a [u8]) -> Result<Self, LoadError> {
         let view = ModelView::from_bytes(bytes).map_err(LoadError::Model)?;
         let header = view.header();
+        let scene = Scene::<2>::try_from(&header.scene).ok();
         let network = Network::from_view(&view).map_err(LoadError::Model)?;
         // Accept each coordinate within the map box widened by half its size on every side:
         // room for a robot that stepped off the map, and far inside the Q16.16 range.
@@ -281,6 +287,7 @@ impl<'a> Engine<'a> {
         Ok(Self {
             view,
             network,
+            scene,
             lo,
             hi,
         })
@@ -356,45 +363,13 @@ impl<'a> Engine<'a> {
     }
 
     /// Region of the robot position, with the training scene's shapes moved to the centres in
-    /// the state; `None` when the scene does not have exactly two obstacles.
+    /// the state (policy-core's `scene_of_state` and `Scene::classify`); `None` when the scene
+    /// does not have exactly two obstacles.
     pub fn classify(&self, s: &[f32; STATE_LEN]) -> Option<Region> {
-        let scene = &self.view.header().scene;
-        if scene.obstacles.len() != 2 {
-            return None;
-        }
-        let p = Point::new(s[0], s[1]);
-        if !scene.bounds.contains(&p) {
-            return Some(Region::Collision);
-        }
-        for (k, obstacle) in scene.obstacles.iter().enumerate() {
-            // p lies in the obstacle moved by `delta` iff `p - delta` lies in the original.
-            let delta = Point::new(s[4 + 2 * k], s[5 + 2 * k]) - obstacle.center();
-            if obstacle.contains(&(p - delta)) {
-                return Some(Region::Collision);
-            }
-        }
-        let goal = Disk {
-            center: Point::new(s[2], s[3]),
-            radius: scene.goal.radius,
-        };
-        Some(if goal.contains(&p) {
-            Region::Goal
-        } else {
-            Region::Free
-        })
+        let scene = self.scene.as_ref()?;
+        let (robot, moved) = scene_of_state(s, scene)?;
+        Some(moved.classify(&robot))
     }
-}
-
-/// Where the robot is, as the server classifies it for [`FLAG_AUTO_TERMINAL`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum Region {
-    /// Not terminal.
-    Free,
-    /// Inside the goal disk.
-    Goal,
-    /// Inside an obstacle or off the map.
-    Collision,
 }
 
 #[cfg(test)]

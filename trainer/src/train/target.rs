@@ -40,17 +40,20 @@ pub fn scene_from_state(generator: &SceneGenerator, s: &[f32]) -> Scene<2> {
     match generator {
         SceneGenerator::Fixed(scene) => scene.clone(),
         _ => {
-            let disk = |x: f32, y: f32| Disk {
-                center: Point::new(x, y),
+            let disk = Disk {
+                center: Point::new(0.0, 0.0),
                 radius: RADIUS,
             };
-            Scene {
+            let template = Scene {
                 bounds: Bounds::default(),
-                goal: disk(s[2], s[3]),
-                obstacles: [
-                    Obstacle::Circle(disk(s[4], s[5])),
-                    Obstacle::Circle(disk(s[6], s[7])),
-                ],
+                goal: disk,
+                obstacles: [Obstacle::Circle(disk), Obstacle::Circle(disk)],
+            };
+            // A training state always has the two-obstacle length; the template is only the
+            // answer to a slice of another length, which no caller passes.
+            match policy_core::state::scene_of_state(s, &template) {
+                Some((_, scene)) => scene,
+                None => template,
             }
         }
     }
