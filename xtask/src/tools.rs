@@ -13,9 +13,9 @@ pub const TARGETS: [&str; 3] = [
     "thumbv7m-none-eabi",
 ];
 
-/// Free space a clean `cargo xtask ci` needs, with margin: one wrote 2.8 GB on 2026-12-14
-/// (2.3 GB in `target/`, 0.5 GB in `firmware/target/`).
-pub const DISK_NEEDED_BYTES: u64 = 4 << 30;
+/// Free space a clean `cargo xtask ci` needs, with margin: one wrote 3.7 GB on 2026-12-17
+/// (with the MSRV check's own `target/msrv` and the faer GEMM crate).
+pub const DISK_NEEDED_BYTES: u64 = 5 << 30;
 
 /// Installs whatever is missing of [`TARGETS`], rustfmt, clippy and `qemu-system-arm`, and
 /// reports the free disk space under `root`.
