@@ -7,7 +7,7 @@
 //! evaluator, the host server, the fuzz harness and the tests all go through [`Network`].
 
 use crate::actions::{policy_action, ACTION_COUNT};
-use crate::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8Network};
+use crate::fixed::{to_q16, FixedMlp, Int16, Int8Network};
 use crate::header::Quantization;
 use crate::mlp::F32Mlp;
 use crate::model::{ModelError, ModelView};
@@ -68,16 +68,6 @@ impl<'a> Network<'a> {
     /// Validates `bytes` ([`ModelView::from_bytes`]) and borrows their network.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
         Self::from_view(&ModelView::from_bytes(bytes)?)
-    }
-
-    /// The integer outputs and their unit; `None` for the float network.
-    pub fn integer_q_values(&self, state: &[f32; INPUTS]) -> Option<(FixedOutput<OUTPUTS>, f32)> {
-        let q16 = state.map(to_q16);
-        match self {
-            Self::F32(_) => None,
-            Self::Int16(net, scale) => Some((net.q_values(&q16), *scale)),
-            Self::Int8(net, scale) => Some((net.q_values(&q16), *scale)),
-        }
     }
 
     /// Q-values, greedy action (the null action when `terminal`) and clamps of `state`.

@@ -77,7 +77,7 @@ fn every_format_answers_as_its_own_inference_path() {
                 (NULL_ACTION, want_q),
                 "{name}"
             );
-            assert_eq!(net.integer_q_values(&s).is_some(), name != "f32");
+            assert_eq!(matches!(net, Network::F32(_)), name == "f32");
         }
     }
 }

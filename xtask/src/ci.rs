@@ -150,18 +150,14 @@ fn clippy(ctx: &Context) -> StepResult {
     // The firmware is its own workspace for the boards' targets; its tests need `std`, so its
     // binaries and library are linted (what it ships).
     if let Some(dir) = firmware::crate_dir(&ctx.root) {
-        for target in firmware::load_runs(&dir)?
-            .iter()
-            .map(|r| r.target.clone())
-            .collect::<std::collections::BTreeSet<_>>()
-        {
+        for target in firmware::run_targets(&firmware::load_runs(&dir)?) {
             cargo(
                 &dir,
                 &[
                     "clippy",
                     "--release",
                     "--target",
-                    &target,
+                    target,
                     "--bins",
                     "--lib",
                     "--",

@@ -43,7 +43,14 @@ pub fn run(root: &Path, python: Option<PathBuf>, install: bool) -> StepResult {
     let peers = root.join("bench/peers");
     let torch = json_of(Command::new(&python).arg(peers.join("torch_peers.py")))?;
     let sb3 = json_of(Command::new(&python).arg(peers.join("sb3_dqn.py")))?;
-    let machine = machine();
+    // The machine as `wdrq bench` described it: the peers ran on the same one.
+    let machine = format!(
+        "{}, {} cores",
+        ours["machine"]["cpu_model"]
+            .as_str()
+            .unwrap_or("unknown CPU"),
+        ours["machine"]["cores"]
+    );
     println!("\nmachine: {machine}; torch {}", torch["torch"]);
     println!(
         "{:<44} {:>12} {:>12} {:>8}",
@@ -158,21 +165,6 @@ fn json_of(cmd: &mut Command) -> Result<Value, String> {
     serde_json::from_str(&text)
         .or_else(|_| serde_json::from_str(text.lines().last().unwrap_or("")))
         .map_err(|e| format!("{shown}: output is not JSON ({e})"))
-}
-
-/// CPU model and core count, for the record.
-fn machine() -> String {
-    let model = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|s| s.trim().to_owned())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, usize::from);
-    format!("{model}, {cores} cores")
 }
 
 #[cfg(test)]

@@ -165,12 +165,17 @@ pub fn run_command(cmd: &mut Command) -> StepResult {
 /// These builds start from nothing and are thrown away, so incremental state is only disk: it
 /// was 1.1 GB of a clean CI run's 6.1 GB. An explicit `CARGO_INCREMENTAL` in the environment wins.
 pub fn cargo<S: AsRef<OsStr>>(dir: &Path, args: &[S]) -> StepResult {
+    run_command(&mut cargo_command(dir, args))
+}
+
+/// The command [`cargo`] runs, for a caller that adds environment variables first.
+pub fn cargo_command<S: AsRef<OsStr>>(dir: &Path, args: &[S]) -> Command {
     let mut cmd = Command::new("cargo");
     cmd.args(args).current_dir(dir);
     if std::env::var_os("CARGO_INCREMENTAL").is_none() {
         cmd.env("CARGO_INCREMENTAL", "0");
     }
-    run_command(&mut cmd)
+    cmd
 }
 
 /// Builds `wdrq` (release) and returns its path.

@@ -42,6 +42,8 @@ pub struct BenchReport {
     pub fitted_next_states_per_second: f64,
     /// Worker threads available.
     pub threads: usize,
+    /// The machine measured (so a report read elsewhere, e.g. beside its peers, names it).
+    pub machine: crate::reproduce::Machine,
     /// Single-thread sgemm rates through the trainer's GEMM wrapper.
     pub gemm: super::bench_gemm::GemmReport,
     /// The DQN step's arithmetic rate, GFLOP/s on its one core.
@@ -266,6 +268,7 @@ pub fn run(a: &BenchArgs) -> CliResult<()> {
         eval_policy_steps: policy_steps,
         eval_seconds_full_episodes: full,
         threads: rayon::current_num_threads(),
+        machine: crate::reproduce::Machine::this(),
         dqn_gflops: dqn * super::bench_gemm::dqn_step_flops(32) / 1e9,
         dr_target_gflops_per_thread: dr * super::bench_gemm::forward_row_flops()
             / rayon::current_num_threads().max(1) as f64

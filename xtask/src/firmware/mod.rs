@@ -130,10 +130,7 @@ pub(crate) struct RunReport {
 pub fn check(dir: &Path) -> StepResult {
     let runs = load_runs(dir)?;
     steps::cargo(dir, &["build", "--release"])?;
-    let targets: BTreeSet<&str> = runs.iter().map(|r| r.target.as_str()).collect();
-    for target in &targets {
-        steps::cargo(dir, &["build", "--release", "--target", target])?;
-    }
+    build_targets(dir, &runs, &[])?;
     if runs.is_empty() {
         println!("firmware: built; no QEMU runs listed in firmware/{RUNS_FILE}");
         return Ok(());
@@ -180,6 +177,22 @@ pub fn check(dir: &Path) -> StepResult {
             failed.join(", ")
         ))
     }
+}
+
+/// The Rust targets the runs need, each once.
+pub(crate) fn run_targets(runs: &[Run]) -> BTreeSet<&str> {
+    runs.iter().map(|r| r.target.as_str()).collect()
+}
+
+/// Builds the firmware (release) for every target the runs need, with `vars` (model
+/// variables such as `WDRQ_MODEL_I8`) set for its build script.
+pub(crate) fn build_targets(dir: &Path, runs: &[Run], vars: &[(&str, PathBuf)]) -> StepResult {
+    for target in run_targets(runs) {
+        let mut cmd = steps::cargo_command(dir, &["build", "--release", "--target", target]);
+        cmd.envs(vars.iter().map(|(var, path)| (*var, path)));
+        steps::run_command(&mut cmd)?;
+    }
+    Ok(())
 }
 
 /// Reads and parses `firmware/qemu-runs.txt`; a missing file means no runs.

@@ -13,7 +13,7 @@ use std::fs;
 use std::path::Path;
 use std::process::Command;
 
-use super::{check_run, load_runs, target_dir, Run};
+use super::{build_targets, check_run, load_runs, target_dir, Run};
 use crate::steps::{self, StepResult};
 
 /// The firmware's model variables and the `wdrq export --quant` that fills each.
@@ -62,24 +62,11 @@ pub fn check_model(root: &Path, firmware: &Path, model: &Path) -> StepResult {
         .current_dir(root)
         .env("WDRQ_GOLDEN_OUT", &golden)
         .env_remove("WDRQ_BLESS");
-    let mut build = Command::new("cargo");
-    build.args(["build", "--release"]).current_dir(firmware);
     for (var, path) in &vars {
         golden_test.env(var, path);
-        build.env(var, path);
     }
     steps::run_command(&mut golden_test)?;
-    let targets: std::collections::BTreeSet<&str> =
-        runs.iter().map(|r| r.target.as_str()).collect();
-    for target in targets {
-        let mut cmd = Command::new("cargo");
-        cmd.args(["build", "--release", "--target", target])
-            .current_dir(firmware);
-        for (var, path) in &vars {
-            cmd.env(var, path);
-        }
-        steps::run_command(&mut cmd)?;
-    }
+    build_targets(firmware, &runs, &vars)?;
     let target_dir = target_dir(firmware);
     let mut failed = Vec::new();
     for run in &runs {
