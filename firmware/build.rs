@@ -11,7 +11,8 @@
 //!   recipe `tests/tests/fixed_vs_float_golden.rs` mirrors), to show the boot-time rejection.
 //! * `fixtures/golden/states.txt` becomes `golden.rs` (Q16.16 and f32 arrays).
 //! * `memory.x` goes to `OUT_DIR` for cortex-m-rt's `link.x`.
-//! * Targets with the DSP extension (`thumbv7em`, `thumbv8m.main`) get `--cfg wdrq_dsp`, and
+//! * The same rule as `policy-core/build.rs`, which selects the kernels these images call:
+//!   targets with the DSP extension (`thumbv7em`, `thumbv8m.main`) get `--cfg wdrq_dsp`, and
 //!   `thumbv7em-none-eabihf` (FPv4-SP) gets `--cfg wdrq_fpu`.
 
 use std::env;

@@ -70,7 +70,7 @@ pub fn reject(e: ModelError) -> ! {
 #[cfg(wdrq_dsp)]
 pub fn dsp_int8_model(
     bytes: &'static [u8],
-) -> Result<Loaded<crate::dsp::PaperDsp<'static>>, ModelError> {
+) -> Result<Loaded<policy_core::arm::dsp::PaperDsp<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     // The shape and scheme checks with policy-core's own errors.
     view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
@@ -81,7 +81,7 @@ pub fn dsp_int8_model(
 #[cfg(wdrq_dsp)]
 pub fn dsp_wide_model(
     bytes: &'static [u8],
-) -> Result<Loaded<crate::dsp::PaperDspWide<'static>>, ModelError> {
+) -> Result<Loaded<policy_core::arm::dsp::PaperDspWide<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     view.wide_output_mlp::<8, 150, 150, 9>()?;
     dsp_loaded(&view)
@@ -91,7 +91,7 @@ pub fn dsp_wide_model(
 #[cfg(wdrq_dsp)]
 fn dsp_loaded<SO: FixedScheme>(
     view: &ModelView<'static>,
-) -> Result<Loaded<crate::dsp::DspInt8<'static, SO>>, ModelError> {
+) -> Result<Loaded<policy_core::arm::dsp::DspInt8<'static, SO>>, ModelError> {
     use policy_core::fixed::FixedLayer;
     use policy_core::model::Quantization;
 
@@ -107,7 +107,7 @@ fn dsp_loaded<SO: FixedScheme>(
         requant: l.requant,
     });
     Ok(Loaded {
-        net: crate::dsp::DspInt8::new(body.input_quant, layers, act_bits)?,
+        net: policy_core::arm::dsp::DspInt8::new(body.input_quant, layers, act_bits)?,
         id: view.model_id(),
         quant: view.header().quant.name(),
     })
@@ -117,12 +117,12 @@ fn dsp_loaded<SO: FixedScheme>(
 #[cfg(wdrq_fpu)]
 pub fn fast_f32_model(
     bytes: &'static [u8],
-) -> Result<Loaded<crate::fpu::FastF32<'static>>, ModelError> {
+) -> Result<Loaded<policy_core::arm::fpu::FastF32<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     let portable = view.f32_mlp()?;
     let l = &view.body().layers;
     Ok(Loaded {
-        net: crate::fpu::FastF32::new(
+        net: policy_core::arm::fpu::FastF32::new(
             portable,
             [
                 (l[0].weights, l[0].bias),

@@ -9,6 +9,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod actions;
+pub mod arm;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod dot_x86;
 pub mod dynamics;
@@ -24,6 +25,7 @@ mod model_error;
 pub mod network;
 #[cfg(feature = "alloc")]
 pub mod quantize;
+pub mod query;
 pub mod radius;
 pub mod reward;
 pub mod scene;

@@ -109,3 +109,27 @@ fn weight_formats_parse_from_and_print_as_their_names() {
         assert!(err.to_string().contains("i8a16o16"), "{bad}");
     }
 }
+
+#[test]
+fn integer_answers_are_the_integers_behind_the_float_answers() {
+    for (name, bytes) in FIXTURES {
+        let net = Network::from_bytes(bytes).unwrap();
+        for s in states() {
+            let q16 = s.map(to_q16);
+            match net.integer_answer(&q16, false) {
+                None => assert_eq!(name, "f32", "only the float network has no integers"),
+                Some(int) => {
+                    let answer = net.answer(&s, false);
+                    assert_eq!(answer.q, int.q.map(|v| v as f32 * int.scale), "{name}");
+                    assert_eq!(answer.action, int.action, "{name}");
+                    assert_eq!(answer.clamps, int.clamps, "{name}");
+                    assert_eq!(net.integer_answer(&q16, true).unwrap().action, NULL_ACTION);
+                }
+            }
+        }
+        // On this host no kernel is picked, so the portable network is the network itself.
+        let portable = net.portable();
+        let s = states()[0];
+        assert_eq!(portable.answer(&s, false), net.answer(&s, false), "{name}");
+    }
+}

@@ -3,28 +3,23 @@
 //!
 //! # Terminal states
 //! The paper's policy takes the null action in terminal states (goal or collision). The server
-//! does not guess: by default a state is non-terminal and the answer is the best of the eight
-//! movement actions. The client either asserts a terminal state with [`FLAG_TERMINAL`], or asks
-//! the server to classify it with [`FLAG_AUTO_TERMINAL`]: the robot position is tested against the
-//! model's training scene (map bounds, goal radius, obstacle shapes) moved to the goal and
-//! obstacle centres carried in the state, with the precedence of `Scene::classify`.
+//! does not guess: the client asserts a terminal state with
+//! [`FLAG_TERMINAL`](crate::wire::FLAG_TERMINAL) or asks for it to be classified with
+//! [`FLAG_AUTO_TERMINAL`](crate::wire::FLAG_AUTO_TERMINAL), and the answer is policy-core's
+//! `query::Policy::answer`, the same rule the C library follows.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::{ACTION_VECTORS, NULL_ACTION};
 use policy_core::model::{ModelError, ModelView, Quantization};
-use policy_core::network::{Answer, Network};
 use policy_core::quantize::{quantize, Target};
+use policy_core::query::{Policy, Reply};
 /// Where the robot is, as the server classifies it for [`FLAG_AUTO_TERMINAL`]: policy-core's.
 pub use policy_core::scene::Region;
-use policy_core::scene::{Scene, SceneSpec};
-use policy_core::state::scene_of_state;
+use policy_core::scene::SceneSpec;
 
-use crate::wire::{
-    status, ActionRequest, ActionResponse, FLAG_AUTO_TERMINAL, FLAG_TERMINAL, KNOWN_FLAGS,
-    RESP_COLLISION, RESP_GOAL, RESP_TERMINAL, STATE_LEN,
-};
+use crate::wire::{status, ActionRequest, ActionResponse, STATE_LEN};
 
 /// Which weights to serve with: the file's own, or a weight format by its policy-core name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -245,12 +240,7 @@ fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
 
 /// A ready-to-serve model borrowing its weights from the model bytes.
 pub struct Engine<'a> {
-    view: ModelView<'a>,
-    network: Network<'a>,
-    /// The training scene as a two-obstacle scene, if it is one (for `FLAG_AUTO_TERMINAL`).
-    scene: Option<Scene<2>>,
-    lo: [f32; STATE_LEN],
-    hi: [f32; STATE_LEN],
+    policy: Policy<'a>,
 }
 
 impl fmt::Debug for Engine<'_> {
@@ -265,110 +255,59 @@ impl fmt::Debug for Engine<'_> {
 impl<'a> Engine<'a> {
     /// Validates the bytes and builds the kernel for the file's own quantisation.
     pub fn new(bytes: &'a [u8]) -> Result<Self, LoadError> {
-        let view = ModelView::from_bytes(bytes).map_err(LoadError::Model)?;
-        let header = view.header();
-        let scene = Scene::<2>::try_from(&header.scene).ok();
-        let network = Network::from_view(&view).map_err(LoadError::Model)?;
-        // Accept each coordinate within the map box widened by half its size on every side:
-        // room for a robot that stepped off the map, and far inside the Q16.16 range.
-        let (blo, bhi) = (header.scene.bounds.lo, header.scene.bounds.hi);
-        let mut lo = [0.0; STATE_LEN];
-        let mut hi = [0.0; STATE_LEN];
-        for i in 0..STATE_LEN {
-            let (a, b) = if i % 2 == 0 {
-                (blo.x, bhi.x)
-            } else {
-                (blo.y, bhi.y)
-            };
-            let margin = (b - a) * 0.5;
-            lo[i] = a - margin;
-            hi[i] = b + margin;
-        }
-        Ok(Self {
-            view,
-            network,
-            scene,
-            lo,
-            hi,
-        })
+        let policy = Policy::from_bytes(bytes).map_err(LoadError::Model)?;
+        Ok(Self { policy })
     }
 
     /// The model id (payload CRC-32).
     pub fn model_id(&self) -> u32 {
-        self.view.model_id()
+        self.policy.model_id()
     }
 
     /// The file's format name (`f32`, `i8`, `i8a16`, `i16`, `i8o16` or `i8a16o16`).
     pub fn quant_name(&self) -> &'static str {
-        self.view.header().quant.name()
+        self.policy.view().header().quant.name()
     }
 
     /// The validated model view.
     pub fn view(&self) -> &ModelView<'a> {
-        &self.view
+        self.policy.view()
     }
 
     /// Inclusive bounds `(lo, hi)` every state coordinate must lie in.
     pub fn state_range(&self) -> ([f32; STATE_LEN], [f32; STATE_LEN]) {
-        (self.lo, self.hi)
+        self.policy.state_range()
     }
 
-    /// Answers one request; never panics, whatever the request holds.
+    /// Answers one request with policy-core's [`Policy::answer`]; never panics, whatever the
+    /// request holds.
     pub fn evaluate(&self, req: &ActionRequest) -> ActionResponse {
         let id = self.model_id();
-        if req.flags & !KNOWN_FLAGS != 0 || req.reserved != 0 {
+        if req.reserved != 0 {
             return ActionResponse::rejected(req.sequence, status::BAD_FLAGS, id);
         }
-        let s = &req.state;
-        if s.iter().any(|v| !v.is_finite()) {
-            return ActionResponse::rejected(req.sequence, status::NON_FINITE_STATE, id);
-        }
-        if (0..STATE_LEN).any(|i| s[i] < self.lo[i] || s[i] > self.hi[i]) {
-            return ActionResponse::rejected(req.sequence, status::STATE_OUT_OF_RANGE, id);
-        }
-        let mut flags = 0;
-        let mut terminal = req.flags & FLAG_TERMINAL != 0;
-        if req.flags & FLAG_AUTO_TERMINAL != 0 {
-            match self.classify(s) {
-                Some(Region::Free) => {}
-                Some(Region::Goal) => {
-                    terminal = true;
-                    flags |= RESP_GOAL;
+        match self.policy.answer(&req.state, req.flags) {
+            Ok(Reply { answer, flags }) => {
+                let action = answer.action.min(NULL_ACTION);
+                ActionResponse {
+                    sequence: req.sequence,
+                    status: status::OK,
+                    action: action as u32,
+                    action_vector: ACTION_VECTORS[action],
+                    q: answer.q,
+                    model_id: id,
+                    flags,
+                    clamps: answer.clamps,
                 }
-                Some(Region::Collision) => {
-                    terminal = true;
-                    flags |= RESP_COLLISION;
-                }
-                None => return ActionResponse::rejected(req.sequence, status::UNSUPPORTED, id),
             }
-        }
-        if terminal {
-            flags |= RESP_TERMINAL;
-        }
-        let Answer { q, action, clamps } = self.network.answer(s, terminal);
-        if q.iter().any(|v| !v.is_finite()) {
-            return ActionResponse::rejected(req.sequence, status::NON_FINITE_OUTPUT, id);
-        }
-        let action = action.min(NULL_ACTION);
-        ActionResponse {
-            sequence: req.sequence,
-            status: status::OK,
-            action: action as u32,
-            action_vector: ACTION_VECTORS[action],
-            q,
-            model_id: id,
-            flags,
-            clamps,
+            Err(refusal) => ActionResponse::rejected(req.sequence, refusal.code(), id),
         }
     }
 
-    /// Region of the robot position, with the training scene's shapes moved to the centres in
-    /// the state (policy-core's `scene_of_state` and `Scene::classify`); `None` when the scene
-    /// does not have exactly two obstacles.
+    /// Region of the robot position (policy-core's [`Policy::classify`]); `None` when the
+    /// scene does not have exactly two obstacles.
     pub fn classify(&self, s: &[f32; STATE_LEN]) -> Option<Region> {
-        let scene = self.scene.as_ref()?;
-        let (robot, moved) = scene_of_state(s, scene)?;
-        Some(moved.classify(&robot))
+        self.policy.classify(s)
     }
 }
 
@@ -377,6 +316,8 @@ mod tests {
     use super::*;
     use policy_core::actions::policy_action;
     use policy_core::fixed::to_q16;
+
+    use crate::wire::{FLAG_AUTO_TERMINAL, FLAG_TERMINAL, RESP_COLLISION, RESP_TERMINAL};
 
     const F32: &[u8] = include_bytes!("../../fixtures/placeholder-f32.wdrq");
     const WIDE: Quantization = Quantization::Int8WideOutput {

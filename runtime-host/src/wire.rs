@@ -8,6 +8,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use policy_core::actions::{ACTION_COUNT, NULL_ACTION};
+use policy_core::query;
 
 /// Number of state values in a request (the paper's `n_S = 8`): the network's inputs, stated
 /// once in policy-core.
@@ -28,45 +29,45 @@ pub const DEFAULT_SERVICE: &str = "wdrq/policy";
 pub const WAKE_SUFFIX: &str = "/wake";
 
 /// Request flag: the caller states that the robot is in a terminal state (null action).
-pub const FLAG_TERMINAL: u32 = 1 << 0;
+pub const FLAG_TERMINAL: u32 = query::TERMINAL;
 /// Request flag: the server classifies terminal states from the state and the model's scene.
-pub const FLAG_AUTO_TERMINAL: u32 = 1 << 1;
+pub const FLAG_AUTO_TERMINAL: u32 = query::AUTO_TERMINAL;
 /// All request flags this version understands.
-pub const KNOWN_FLAGS: u32 = FLAG_TERMINAL | FLAG_AUTO_TERMINAL;
+pub const KNOWN_FLAGS: u32 = query::KNOWN_FLAGS;
 
 /// Response flag: the state was treated as terminal, so the action is the null action.
-pub const RESP_TERMINAL: u32 = 1 << 0;
+pub const RESP_TERMINAL: u32 = query::REPLY_TERMINAL;
 /// Response flag: the server classified the robot position as inside the goal.
-pub const RESP_GOAL: u32 = 1 << 1;
+pub const RESP_GOAL: u32 = query::REPLY_GOAL;
 /// Response flag: the server classified the robot position as a collision (or off the map).
-pub const RESP_COLLISION: u32 = 1 << 2;
+pub const RESP_COLLISION: u32 = query::REPLY_COLLISION;
 
-/// Response status codes.
+/// Response status codes: 0, or policy-core's [`Refusal`](policy_core::query::Refusal) codes.
 pub mod status {
+    use policy_core::query::Refusal;
+
     /// The action and Q-values are valid.
     pub const OK: u32 = 0;
     /// A state value is NaN or infinite.
-    pub const NON_FINITE_STATE: u32 = 1;
+    pub const NON_FINITE_STATE: u32 = Refusal::NonFiniteState.code();
     /// A state value lies outside the range the model accepts (see the README).
-    pub const STATE_OUT_OF_RANGE: u32 = 2;
+    pub const STATE_OUT_OF_RANGE: u32 = Refusal::StateOutOfRange.code();
     /// Unknown request flags are set, or the reserved field is not zero.
-    pub const BAD_FLAGS: u32 = 3;
+    pub const BAD_FLAGS: u32 = Refusal::BadFlags.code();
     /// `FLAG_AUTO_TERMINAL` was requested but the model's scene cannot classify this state.
-    pub const UNSUPPORTED: u32 = 4;
+    pub const UNSUPPORTED: u32 = Refusal::Unsupported.code();
     /// The network's Q-values for this state are not finite (the model cannot answer it).
-    pub const NON_FINITE_OUTPUT: u32 = 5;
+    pub const NON_FINITE_OUTPUT: u32 = Refusal::NonFiniteOutput.code();
 
     /// A short name of a status code, `"unknown"` for codes this version does not define.
     pub fn name(code: u32) -> &'static str {
-        match code {
-            OK => "ok",
-            NON_FINITE_STATE => "non-finite state",
-            STATE_OUT_OF_RANGE => "state out of range",
-            BAD_FLAGS => "bad flags",
-            UNSUPPORTED => "unsupported",
-            NON_FINITE_OUTPUT => "non-finite output",
-            _ => "unknown",
+        if code == OK {
+            return "ok";
         }
+        Refusal::ALL
+            .iter()
+            .find(|r| r.code() == code)
+            .map_or("unknown", |r| r.name())
     }
 }
 

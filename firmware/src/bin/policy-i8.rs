@@ -102,7 +102,7 @@ fn main() -> ! {
             };
             let m = (rng.next_u32() >> 1).max(1) as i32;
             let shift = 1 + (n % 62) as u8;
-            let fast = wdrq_firmware::requant::requantize(v, m, shift);
+            let fast = policy_core::arm::requant::requantize(v, m, shift);
             if fast == policy_core::fixed::requantize_i64(i64::from(v), m, shift) {
                 rq_same += 1;
             }
@@ -126,7 +126,7 @@ fn main() -> ! {
                 (rng.next_u32() >> 1).max(1) as i32
             };
             let shift = 1 + (n % 62) as u8;
-            let fast = wdrq_firmware::requant::quantise_one(s, off, m, shift);
+            let fast = policy_core::arm::requant::quantise_one(s, off, m, shift);
             let reference =
                 policy_core::fixed::requantize_i128(i64::from(s) - i64::from(off), m, shift);
             if fast == reference {

@@ -56,7 +56,7 @@ fn main() -> ! {
             };
             let m = (rng.next_u32() % 32767 + 1) as i32;
             let shift = 1 + (n % 62) as u8;
-            let fast = wdrq_firmware::requant::requantize_wide(acc, m, shift);
+            let fast = policy_core::arm::requant::requantize_wide(acc, m, shift);
             if fast == policy_core::fixed::requantize_i128(acc, m, shift) {
                 rq_same += 1;
             }

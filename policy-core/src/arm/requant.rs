@@ -1,13 +1,14 @@
 //! The rounding identities the DSP kernels compute, each equal to policy-core's one rule
 //! `R(v; m, shift) = (v * m + 2^(shift-1)) >> shift` on the ranges the kernels see.
 //!
-//! `policy-i8` checks [`requantize`] and [`quantise_one`] against policy-core on 100000 random
-//! operands each, on the chip.
+//! Plain Rust, so it builds everywhere: the host tests (`tests/arm_requant.rs`) check every
+//! rule against policy-core's on random and extreme operands, and the firmware's `policy-i8`
+//! repeats the check on 100000 random operands each, on the chip.
 
-use policy_core::fixed::{requantize_i128, requantize_i64, INPUT_RECORD_BYTES};
+use crate::fixed::{requantize_i128, requantize_i64, INPUT_RECORD_BYTES};
 
 /// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
-pub(crate) const FAST_SHIFT_MIN: i32 = 17;
+pub const FAST_SHIFT_MIN: i32 = 17;
 
 /// `floor((p + 2^(shift-1)) / 2^shift)` without forming `p + 2^(shift-1)`, for
 /// `1 <= shift <= 63` and `p < i64::MAX`.
@@ -50,6 +51,7 @@ pub fn quantise_one(s: i32, offset: i32, m: i32, shift: u8) -> i64 {
 /// The assembly's out-of-line path for hidden layers whose shift is below 17 (not produced by
 /// policy-core's quantiser for hidden layers, but valid): `min(R(acc; m, shift), i32::MAX)` for
 /// `acc >= 0`; the caller clamps to the activation range and counts the clamp.
+#[cfg(wdrq_dsp)]
 #[no_mangle]
 extern "C" fn wdrq_requant_slow(acc: i32, m: i32, shift: u32) -> i32 {
     requantize(acc, m, shift as u8).min(i64::from(i32::MAX)) as i32

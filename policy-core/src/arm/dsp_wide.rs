@@ -1,7 +1,7 @@
 //! The int16 output layer of an `i8a16o16` / `i8o16` model with the Cortex-M4 DSP extension:
 //! `SMLALD`, dual 16 x 16-bit multiply with a 64-bit accumulate.
 //!
-//! Such a model keeps int8 hidden layers (run by [`crate::dsp`]'s kernels) and stores its
+//! Such a model keeps int8 hidden layers (run by [`crate::arm::dsp`]'s kernels) and stores its
 //! 150 x 9 output layer as int16 weights with `i64` biases and accumulators, exactly as
 //! policy-core's `Int16` scheme; see `policy_core::header::Quantization::Int8WideOutput`.
 //!
@@ -19,9 +19,9 @@
 
 use core::arch::global_asm;
 
-use policy_core::fixed::{requant_record, FixedScheme, Int16};
+use crate::fixed::{requant_record, FixedScheme, Int16};
 
-use crate::requant::requantize_wide;
+use crate::arm::requant::requantize_wide;
 
 // AAPCS: `wdrq_dot16_r3_i150(w, x, bias, acc)` stores to the three i64 at `acc` (8-byte
 // aligned) the `i64` biases at `bias` (any alignment) plus rows w[0..3) (150 int16 weights

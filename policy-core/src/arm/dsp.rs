@@ -18,10 +18,10 @@
 //! * **Requantisation.** `R(v; m, shift) = floor((v * m + 2^(shift-1)) / 2^shift)` is computed
 //!   as `((P >> (shift - 1)) + 1) >> 1` with `P = v * m`, and for `shift >= 17` from
 //!   `P >> 16` alone, which is what one `SMULWB` (32 x 16-bit signed multiply, top 32 bits of
-//!   the 48-bit product) gives for a multiplier below 2^15 (see [`crate::requant`]).
+//!   the 48-bit product) gives for a multiplier below 2^15 (see [`crate::arm::requant`]).
 //! * **Biases** are `mantissa << exponent` (`LDRSH`, then `LSL` by the layer's exponent).
 //! * **Input quantisation** uses the same identity in `i64` instead of policy-core's `i128`
-//!   (see [`crate::requant::quantise_input`]).
+//!   (see [`crate::arm::requant::quantise_input`]).
 //! * **Clamps** are counted exactly as in the portable path.
 //!
 //! The kernel is assembled for the 8-150-150-9 network; [`DspInt8::new`] goes through
@@ -29,16 +29,16 @@
 //!
 //! `policy-i8` checks on the chip that `q_values` equals `FixedMlp::q_values_portable` on
 //! every golden state and on 512 pseudo-random states, and that the rules of
-//! [`crate::requant`] equal policy-core's on random operands.
+//! [`crate::arm::requant`] equal policy-core's on random operands.
 
 use core::arch::global_asm;
 
-use policy_core::fixed::{
+use crate::fixed::{
     requant_bytes, requant_record, FixedError, FixedLayer, FixedMlp, FixedOutput, FixedScheme,
     Int16, Int8,
 };
 
-use crate::requant::{quantise_input, requantize, FAST_SHIFT_MIN};
+use crate::arm::requant::{quantise_input, requantize, FAST_SHIFT_MIN};
 
 /// Where activation `i` is stored: bits 0 and 1 of the index swapped, so that the 32-bit
 /// words of the buffer hold `(x[4k], x[4k+2])` and `(x[4k+1], x[4k+3])`.
@@ -405,7 +405,8 @@ impl<const N: usize> Acts<N> {
 /// network over the same bytes alongside (the reference of the on-chip cross-check).
 ///
 /// `SO` is the output layer's scheme: `Int8`, or `Int16` for an `i8o16`/`i8a16o16` model (its
-/// output layer runs in [`crate::dsp_wide`]).
+/// output layer runs in [`crate::arm::dsp_wide`]).
+#[derive(Debug, Clone, Copy)]
 pub struct DspInt8<'a, SO: FixedScheme = Int8> {
     portable: FixedMlp<'a, Int8, 8, 150, 150, 9, SO>,
     input: &'a [u8],
@@ -421,7 +422,7 @@ pub type PaperDsp<'a> = DspInt8<'a>;
 pub type PaperDspWide<'a> = DspInt8<'a, Int16>;
 
 impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
-    /// Whether the output layer is int16 (run by [`crate::dsp_wide`]).
+    /// Whether the output layer is int16 (run by [`crate::arm::dsp_wide`]).
     const WIDE_OUTPUT: bool = SO::WEIGHT_BYTES == Int16::WEIGHT_BYTES;
 
     /// Where a 150-unit layer's kernel leaves the two padding entries of its 152 outputs: slot
@@ -472,7 +473,7 @@ impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
         let q = self.output(&a2, &mut clamps);
         FixedOutput {
             q,
-            action: policy_core::mlp::argmax(&q),
+            action: crate::mlp::argmax(&q),
             clamps,
         }
     }
@@ -532,7 +533,7 @@ impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
     fn output(&self, x: &Acts<152>, clamps: &mut u32) -> [i32; 9] {
         let layer = &self.layers[2];
         if SO::WEIGHT_BYTES == Int16::WEIGHT_BYTES {
-            return crate::dsp_wide::output_q(
+            return crate::arm::dsp_wide::output_q(
                 layer.weights,
                 layer.bias,
                 layer.requant,

@@ -15,7 +15,7 @@
 
 use core::arch::global_asm;
 
-use policy_core::mlp::F32Mlp;
+use crate::mlp::F32Mlp;
 
 // Register-blocked kernels: `job` ([`Job`]) = weights of the block's first column (+0),
 // byte offsets of the active inputs' rows (+4), their values (+8), their count (+12), and
@@ -128,13 +128,14 @@ extern "C" {
 }
 
 /// One float layer's bytes, validated by `F32Mlp::new` (lengths and finiteness).
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 struct Layer<'a> {
     weights: &'a [u8],
     bias: &'a [u8],
 }
 
 /// The paper's 8-150-150-9 float network.
+#[derive(Debug, Clone, Copy)]
 pub struct FastF32<'a> {
     portable: F32Mlp<'a, 8, 150, 150, 9>,
     layers: [Layer<'a>; 3],
