@@ -59,6 +59,17 @@ pub struct IntegerAnswer {
     pub scale: f32,
 }
 
+impl IntegerAnswer {
+    /// The answer in the model's units (integers times the output scale).
+    pub fn scaled(&self) -> Answer {
+        Answer {
+            q: self.q.map(|v| v as f32 * self.scale),
+            action: self.action,
+            clamps: self.clamps,
+        }
+    }
+}
+
 /// The paper-shaped network of a validated file, borrowing its weights.
 #[derive(Debug, Clone, Copy)]
 pub enum Network<'a> {
@@ -177,11 +188,7 @@ impl<'a> Network<'a> {
             #[cfg(wdrq_fpu)]
             Self::F32Fpu(net) => float(net.q_values(state)),
             _ => match self.integer_answer(&state.map(to_q16), terminal) {
-                Some(a) => Answer {
-                    q: a.q.map(|v| v as f32 * a.scale),
-                    action: a.action,
-                    clamps: a.clamps,
-                },
+                Some(a) => a.scaled(),
                 // Only the float variants answer `None`, and they are matched above.
                 None => float([f32::NAN; OUTPUTS]),
             },

@@ -19,8 +19,9 @@
 
 use core::fmt;
 
+use crate::fixed::to_q16;
 use crate::model::{ModelError, ModelView};
-use crate::network::{Answer, Network, INPUTS};
+use crate::network::{Answer, Network, INPUTS, OUTPUTS};
 use crate::scene::{Region, Scene};
 use crate::state::scene_of_state;
 
@@ -97,6 +98,9 @@ pub struct Reply {
     pub answer: Answer,
     /// [`REPLY_TERMINAL`], [`REPLY_GOAL`], [`REPLY_COLLISION`].
     pub flags: u32,
+    /// An integer network's own outputs (the Q-values divided by the output scale); `None`
+    /// for a float network.
+    pub integers: Option<[i32; OUTPUTS]>,
 }
 
 /// A validated model ready to answer queries, borrowing its bytes.
@@ -163,9 +167,10 @@ impl<'a> Policy<'a> {
         (self.lo, self.hi)
     }
 
-    /// Whether [`AUTO_TERMINAL`] can be answered: the training scene has two obstacles.
-    pub fn can_classify(&self) -> bool {
-        self.scene.is_some()
+    /// The training scene, when it has the two obstacles a state carries (what
+    /// [`AUTO_TERMINAL`] needs).
+    pub fn scene(&self) -> Option<&Scene<2>> {
+        self.scene.as_ref()
     }
 
     /// Region of the robot position, with the training scene's shapes moved to the centres in
@@ -207,13 +212,17 @@ impl<'a> Policy<'a> {
         if terminal {
             reply_flags |= REPLY_TERMINAL;
         }
-        let answer = self.network.answer(s, terminal);
+        let (answer, integers) = match self.network.integer_answer(&s.map(to_q16), terminal) {
+            Some(int) => (int.scaled(), Some(int.q)),
+            None => (self.network.answer(s, terminal), None),
+        };
         if answer.q.iter().any(|v| !v.is_finite()) {
             return Err(Refusal::NonFiniteOutput);
         }
         Ok(Reply {
             answer,
             flags: reply_flags,
+            integers,
         })
     }
 }

@@ -287,7 +287,7 @@ impl<'a> Engine<'a> {
             return ActionResponse::rejected(req.sequence, status::BAD_FLAGS, id);
         }
         match self.policy.answer(&req.state, req.flags) {
-            Ok(Reply { answer, flags }) => {
+            Ok(Reply { answer, flags, .. }) => {
                 let action = answer.action.min(NULL_ACTION);
                 ActionResponse {
                     sequence: req.sequence,

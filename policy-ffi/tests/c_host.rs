@@ -1,0 +1,502 @@
+//! The C interface from C: `tests/c/host_test.c`, compiled with the system `cc` against the
+//! committed `include/wdrq.h` and this crate's static library, answers 10,000 states per
+//! fixture bit-identically to policy-core, and every status code is provoked from C.
+//!
+//! The test skips with a message when no C compiler is installed.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use policy_core::fixed::to_q16;
+use policy_core::model::{f32_bytes, ModelView, OwnedModel};
+use policy_core::network::INPUTS;
+use policy_core::query::{Policy, AUTO_TERMINAL, TERMINAL};
+use policy_core::scene::{Point, Region};
+use policy_ffi::status::{self, *};
+
+const STATES: usize = 10_000;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn fixture(name: &str) -> PathBuf {
+    repo().join("fixtures").join(name)
+}
+
+/// The static library cargo built beside this test binary (the newest, if several).
+fn static_lib() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    let deps = exe.parent().expect("deps directory");
+    let mut libs: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(deps)
+        .expect("reading the deps directory")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("libpolicy_ffi-") && n.ends_with(".a"))
+        })
+        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
+        .collect();
+    libs.sort();
+    libs.pop()
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| panic!("no libpolicy_ffi-*.a in {}", deps.display()))
+}
+
+/// The compiled C test (built once for all tests), or `None` when there is no C compiler.
+fn compile() -> Option<PathBuf> {
+    static EXE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
+    EXE.get_or_init(compile_once).clone()
+}
+
+fn compile_once() -> Option<PathBuf> {
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    if Command::new(&cc).arg("--version").output().is_err() {
+        eprintln!("skipping: no C compiler ({cc}) on this machine");
+        return None;
+    }
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("wdrq-host-test");
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/c/host_test.c");
+    let status = Command::new(&cc)
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-O1",
+            "-I",
+        ])
+        .arg(repo().join("include"))
+        .arg(&src)
+        .arg(static_lib())
+        .args(["-lpthread", "-ldl", "-lm", "-lrt", "-o"])
+        .arg(&out)
+        .status()
+        .expect("running the C compiler");
+    assert!(status.success(), "compiling {}", src.display());
+    Some(out)
+}
+
+fn run(exe: &Path, args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(exe)
+        .args(args)
+        .output()
+        .expect("running host_test");
+    assert!(
+        out.status.success(),
+        "host_test {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("UTF-8 output")
+}
+
+fn ints(v: &[i32]) -> String {
+    v.iter().map(i32::to_string).collect::<Vec<_>>().join(",")
+}
+
+/// States inside the accepted range, on its edges, outside it and non-finite, with flags.
+fn states(policy: &Policy<'_>) -> Vec<([f32; INPUTS], [i32; INPUTS], u32)> {
+    let (lo, hi) = policy.state_range();
+    let mut x = 0x1234_5678_u32;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        x
+    };
+    (0..STATES)
+        .map(|k| {
+            let mut s = [0.0f32; INPUTS];
+            for i in 0..INPUTS {
+                let u = next() as f32 / u32::MAX as f32;
+                s[i] = lo[i] + (hi[i] - lo[i]) * u;
+            }
+            match k % 50 {
+                0 => s[k % INPUTS] = f32::NAN,
+                1 => s[k % INPUTS] = hi[k % INPUTS] * 1.5,
+                2 => s[k % INPUTS] = lo[k % INPUTS],
+                3 => s = [0.0; INPUTS],
+                _ => {}
+            }
+            // Q16.16 states over the full integer range now and then (clamped inputs).
+            let q16 = if k % 7 == 0 {
+                [(); INPUTS].map(|()| next() as i32)
+            } else {
+                s.map(to_q16)
+            };
+            let flags = match k % 5 {
+                0 => TERMINAL,
+                1 => AUTO_TERMINAL,
+                2 => TERMINAL | AUTO_TERMINAL,
+                _ => 0,
+            };
+            (s, q16, flags)
+        })
+        .collect()
+}
+
+/// The line `host_test run` prints for one state, from policy-core directly.
+fn expected_line(
+    policy: &Policy<'_>,
+    s: &[f32; INPUTS],
+    q16: &[i32; INPUTS],
+    flags: u32,
+) -> String {
+    let mut line = String::new();
+    match policy.answer(s, flags) {
+        Ok(reply) => {
+            let q: Vec<String> = reply
+                .answer
+                .q
+                .iter()
+                .map(|v| format!("{:08x}", v.to_bits()))
+                .collect();
+            write!(
+                line,
+                "run 0 a={} c={} f={} i={} q={} qi={}",
+                reply.answer.action,
+                reply.answer.clamps,
+                reply.flags,
+                u32::from(reply.integers.is_some()),
+                q.join(","),
+                ints(&reply.integers.unwrap_or([0; 9]))
+            )
+            .unwrap();
+        }
+        Err(refusal) => write!(line, "run {}", refusal.code()).unwrap(),
+    }
+    let terminal = flags & TERMINAL != 0;
+    match policy.network().integer_answer(q16, terminal) {
+        Some(int) => write!(
+            line,
+            " | q16 0 a={} c={} f={} qi={}",
+            int.action,
+            int.clamps,
+            u32::from(terminal),
+            ints(&int.q)
+        )
+        .unwrap(),
+        None => write!(line, " | q16 {WDRQ_NOT_INTEGER}").unwrap(),
+    }
+    match policy.scene() {
+        Some(scene) => {
+            let region = match scene.classify(&Point::new(s[0], s[1])) {
+                Region::Free => 0,
+                Region::Goal => 1,
+                Region::Collision => 2,
+            };
+            write!(line, " | region 0 {region}").unwrap();
+        }
+        None => write!(line, " | region {WDRQ_UNSUPPORTED} 99").unwrap(),
+    }
+    line
+}
+
+#[test]
+fn c_answers_every_fixture_like_policy_core() {
+    let Some(exe) = compile() else { return };
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    for name in [
+        "dqn-f32.wdrq",
+        "dqn-i16.wdrq",
+        "dqn-i8.wdrq",
+        "dqn-i8a16.wdrq",
+        "dqn-i8a16o16.wdrq",
+        "placeholder-i8.wdrq",
+    ] {
+        let bytes = std::fs::read(fixture(name)).unwrap();
+        let policy = Policy::from_bytes(&bytes).unwrap();
+        let states = states(&policy);
+        let mut input = String::new();
+        let mut expected = vec![format!(
+            "info id={:08x} format={} name={} bits={} classify={}",
+            policy.model_id(),
+            policy_core::model::Quantization::ALL
+                .iter()
+                .position(|q| *q == policy.view().header().quant)
+                .unwrap(),
+            policy.view().header().quant.name(),
+            match policy.view().header().quant {
+                policy_core::model::Quantization::F32 => 32,
+                policy_core::model::Quantization::Int16 => 16,
+                policy_core::model::Quantization::Int8 { activation_bits }
+                | policy_core::model::Quantization::Int8WideOutput { activation_bits } => {
+                    u32::from(activation_bits)
+                }
+                _ => 0,
+            },
+            u32::from(policy.scene().is_some())
+        )];
+        for (s, q16, flags) in &states {
+            for v in s {
+                write!(input, "{:08x} ", v.to_bits()).unwrap();
+            }
+            for v in q16 {
+                write!(input, "{v} ").unwrap();
+            }
+            writeln!(input, "{flags}").unwrap();
+            expected.push(expected_line(&policy, s, q16, *flags));
+        }
+        let states_file = dir.join(format!("{name}.states"));
+        std::fs::write(&states_file, input).unwrap();
+        let got = run(
+            &exe,
+            &[
+                "run".as_ref(),
+                fixture(name).as_os_str(),
+                states_file.as_os_str(),
+            ],
+        );
+        let got: Vec<&str> = got.lines().collect();
+        assert_eq!(got.len(), expected.len(), "{name}: line count");
+        for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+            assert_eq!(g, e, "{name}: line {k}");
+        }
+        let answered = got.iter().filter(|l| l.starts_with("run 0 ")).count();
+        assert!(
+            answered > STATES / 2,
+            "{name}: only {answered} states answered"
+        );
+    }
+}
+
+/// A valid model file with its payload replaced (and the CRC fixed up).
+fn with_payload(bytes: &[u8], payload: &[u8]) -> Vec<u8> {
+    let mut out = bytes[..6].to_vec();
+    out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    out.extend_from_slice(payload);
+    out.extend_from_slice(&policy_core::model::crc32(payload).to_le_bytes());
+    out
+}
+
+/// A valid 8-16-16-9 float model: a file of another shape than the paper network's.
+fn narrow_network(f32: &[u8]) -> Vec<u8> {
+    let mut header = ModelView::from_bytes(f32).unwrap().header().clone();
+    header.arch.hidden1 = 16;
+    header.arch.hidden2 = 16;
+    let w = |n: usize| vec![0.01f32; n];
+    let (w0, w1, w2) = (w(8 * 16), w(16 * 16), w(16 * 9));
+    let (b0, b1, b2) = (w(16), w(16), w(9));
+    OwnedModel::from_f32(header, [(&w0, &b0), (&w1, &b1), (&w2, &b2)])
+        .encode()
+        .unwrap()
+}
+
+/// Damaged and invalid model files, each with the code it must be refused with.
+fn bad_models() -> Vec<(&'static str, Vec<u8>, WdrqStatus)> {
+    let f32 = std::fs::read(fixture("dqn-f32.wdrq")).unwrap();
+    let i8 = std::fs::read(fixture("dqn-i8.wdrq")).unwrap();
+    // policy-core's writer refuses invalid models, so the edited body is encoded here with
+    // postcard and wrapped in a valid envelope: each edit reaches the reader.
+    let edit = |bytes: &[u8], change: &dyn Fn(&mut OwnedModel)| {
+        let mut m = OwnedModel::from_view(&ModelView::from_bytes(bytes).unwrap());
+        change(&mut m);
+        with_payload(bytes, &postcard::to_allocvec(&m.body()).unwrap())
+    };
+    let mut flipped = f32.clone();
+    flipped[100] ^= 1;
+    let mut magic = f32.clone();
+    magic[0] = b'X';
+    let mut version = f32.clone();
+    version[4] = 99;
+    let mut obsolete = i8.clone();
+    obsolete[4] = 1;
+    let mut trailing = f32.clone();
+    trailing.push(0);
+    let payload_len = f32.len() - 14;
+    vec![
+        (
+            "truncated",
+            f32[..f32.len() - 1].to_vec(),
+            WDRQ_MODEL_TRUNCATED,
+        ),
+        ("magic", magic, WDRQ_MODEL_BAD_MAGIC),
+        ("version", version, WDRQ_MODEL_UNSUPPORTED_VERSION),
+        ("obsolete", obsolete, WDRQ_MODEL_OBSOLETE_LAYOUT),
+        ("trailing", trailing, WDRQ_MODEL_TRAILING_BYTES),
+        ("flipped", flipped, WDRQ_MODEL_CHECKSUM_MISMATCH),
+        (
+            "malformed",
+            with_payload(&f32, &vec![0xff; payload_len]),
+            WDRQ_MODEL_MALFORMED,
+        ),
+        ("shape", narrow_network(&f32), WDRQ_MODEL_SHAPE_MISMATCH),
+        (
+            "normalisation",
+            edit(&f32, &|m| m.header.norm_scale[0] = 0.0),
+            WDRQ_MODEL_BAD_NORMALISATION,
+        ),
+        (
+            "scene",
+            edit(&f32, &|m| m.header.scene.goal.radius = -1.0),
+            WDRQ_MODEL_BAD_SCENE,
+        ),
+        (
+            "reward",
+            edit(&f32, &|m| m.header.reward.r_goal = f32::NAN),
+            WDRQ_MODEL_BAD_REWARD,
+        ),
+        (
+            "dynamics",
+            edit(&f32, &|m| m.header.dynamics.a[(0, 0)] = f32::INFINITY),
+            WDRQ_MODEL_BAD_DYNAMICS,
+        ),
+        (
+            "training",
+            edit(&f32, &|m| m.header.training.gamma = 2.0),
+            WDRQ_MODEL_BAD_TRAINING,
+        ),
+        (
+            "weight",
+            edit(&f32, &|m| {
+                let n = m.layers[1][0].len() / 4;
+                m.layers[1][0] = f32_bytes(&vec![f32::NAN; n]);
+            }),
+            WDRQ_MODEL_WEIGHT_OUT_OF_RANGE,
+        ),
+        (
+            "integer-layer",
+            edit(&i8, &|m| {
+                // The first layer's requant shift (the blob's last byte): 0 is outside 1..=62.
+                let rec = &mut m.layers[0][2];
+                let last = rec.len() - 1;
+                rec[last] = 0;
+            }),
+            WDRQ_MODEL_BAD_INTEGER_LAYER,
+        ),
+    ]
+}
+
+#[test]
+fn every_status_code_is_provoked_from_c() {
+    let Some(exe) = compile() else { return };
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-models");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut provoked = BTreeSet::new();
+
+    let out = run(
+        &exe,
+        &[
+            "misuse".as_ref(),
+            fixture("dqn-f32.wdrq").as_os_str(),
+            fixture("dqn-i8.wdrq").as_os_str(),
+        ],
+    );
+    assert!(!out.contains("MISMATCH"), "{out}");
+    for line in out.lines() {
+        if let Some(rest) = line.strip_prefix("code ") {
+            provoked.insert(rest.split(' ').next().unwrap().parse::<i32>().unwrap());
+        }
+    }
+    assert!(
+        out.contains("detail truncated to \"model f\" (7 bytes)"),
+        "{out}"
+    );
+    assert!(out.contains("format_f32 needs 10, wrote \"-0.\""), "{out}");
+    assert!(out.contains("unknown status: unknown status"), "{out}");
+
+    let bad = bad_models();
+    let mut args: Vec<std::ffi::OsString> = vec!["load".into()];
+    for (name, bytes, _) in &bad {
+        let path = dir.join(format!("{name}.wdrq"));
+        std::fs::write(&path, bytes).unwrap();
+        args.push(path.into());
+    }
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let out = run(&exe, &args);
+    for ((name, _, want), line) in bad.iter().zip(out.lines()) {
+        let code: i32 = line.split(' ').nth(2).unwrap().parse().unwrap();
+        assert_eq!(code, *want, "{name}: {line}");
+        assert!(
+            line.contains(status::message(code).to_str().unwrap()),
+            "{line}"
+        );
+        provoked.insert(code);
+    }
+
+    // NON_FINITE_OUTPUT needs a model whose products overflow: the largest weights a file
+    // may hold and a huge input scale (valid, finite numbers).
+    let f32 = std::fs::read(fixture("dqn-f32.wdrq")).unwrap();
+    let mut m = OwnedModel::from_view(&ModelView::from_bytes(&f32).unwrap());
+    for layer in m.layers.iter_mut() {
+        let n = layer[0].len() / 4;
+        layer[0] = f32_bytes(&vec![policy_core::model::MAX_F32_WEIGHT; n]);
+    }
+    for s in m.header.norm_scale.iter_mut() {
+        *s = 1e30;
+    }
+    let huge = dir.join("huge.wdrq");
+    std::fs::write(&huge, m.encode().unwrap()).unwrap();
+    let states = dir.join("huge.states");
+    let s = [9.0f32, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+    let mut line = String::new();
+    for v in s {
+        write!(line, "{:08x} ", v.to_bits()).unwrap();
+    }
+    writeln!(line, "0 0 0 0 0 0 0 0 0").unwrap();
+    std::fs::write(&states, line).unwrap();
+    let out = run(
+        &exe,
+        &["run".as_ref(), huge.as_os_str(), states.as_os_str()],
+    );
+    let run_line = out.lines().nth(1).unwrap();
+    assert!(
+        run_line.starts_with(&format!("run {WDRQ_NON_FINITE_OUTPUT} ")),
+        "{run_line}"
+    );
+    provoked.insert(WDRQ_NON_FINITE_OUTPUT);
+
+    // Codes no file can produce in this version: a format mismatch (every file is read in its
+    // own format), a float-layer error (the reader's length and finiteness checks, codes 39 and
+    // 46, come first), and the catch-all for model errors a later policy-core adds.
+    let unreachable = [
+        WDRQ_MODEL_WRONG_FORMAT,
+        WDRQ_MODEL_BAD_FLOAT_LAYER,
+        WDRQ_MODEL_INVALID,
+    ];
+    let missing: Vec<i32> = status::ALL
+        .iter()
+        .copied()
+        .filter(|c| !provoked.contains(c) && !unreachable.contains(c))
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "codes never provoked from C: {missing:?}"
+    );
+}
+
+#[test]
+fn the_header_compiles_as_cpp() {
+    let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
+    if Command::new(&cxx).arg("--version").output().is_err() {
+        eprintln!("skipping: no C++ compiler ({cxx}) on this machine");
+        return;
+    }
+    let src = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("wdrq_header_check.cpp");
+    std::fs::write(
+        &src,
+        "#include \"wdrq.h\"\n\
+         static_assert(sizeof(WdrqModel) == 8 * WDRQ_MODEL_WORDS, \"storage size\");\n\
+         int main() { static WdrqModel m; WdrqResult r; float s[WDRQ_INPUTS] = {0};\n\
+         return wdrq_run(&m, s, 0, &r) == WDRQ_NOT_INITIALISED ? 0 : 1; }\n",
+    )
+    .unwrap();
+    let status = Command::new(&cxx)
+        .args([
+            "-std=c++11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-fsyntax-only",
+            "-I",
+        ])
+        .arg(repo().join("include"))
+        .arg(&src)
+        .status()
+        .expect("running the C++ compiler");
+    assert!(status.success(), "include/wdrq.h does not compile as C++11");
+}
