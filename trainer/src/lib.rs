@@ -3,6 +3,7 @@
 
 #![deny(missing_docs)]
 
+pub mod c_array;
 pub mod cli;
 pub mod commands;
 pub mod env;

@@ -182,13 +182,18 @@ pub struct ExportArgs {
     /// Float model file.
     #[arg(long)]
     pub model: PathBuf,
-    /// Weight format of a `.wdrq` output (required unless `--format safetensors`).
+    /// Weight format of a `.wdrq` output (required for `--format wdrq`; for `--format c`,
+    /// omitted means the model file as it is).
     #[arg(long, value_parser = quantization_parser())]
     pub quant: Option<Quantization>,
-    /// Output file format: a policy-core model, or the float network as safetensors
-    /// (PyTorch's `[out, in]` layout, conventions in the metadata).
+    /// Output file format: a policy-core model, the float network as safetensors (PyTorch's
+    /// `[out, in]` layout, conventions in the metadata), or the model file as a C array
+    /// (`--out model.c` also writes `model.h`).
     #[arg(long, value_enum, default_value_t = ExportFormatArg::Wdrq)]
     pub format: ExportFormatArg,
+    /// Name of the C array (`--format c`); its length is `<name>_len`.
+    #[arg(long, default_value = "wdrq_model")]
+    pub c_symbol: String,
     /// Calibration states drawn from the scene generator.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
@@ -222,6 +227,8 @@ pub enum ExportFormatArg {
     Wdrq,
     /// safetensors (float weights only).
     Safetensors,
+    /// C source: the model file as an aligned `const uint8_t` array, and its header.
+    C,
 }
 
 /// Conventions preset of `wdrq import`.

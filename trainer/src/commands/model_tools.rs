@@ -8,6 +8,7 @@ use super::common::{
     calibration_states, load_network, quantise_model, read_model, scene_generator, CliResult,
 };
 use super::train::write_atomic;
+use crate::c_array::c_array;
 use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArg, LipschitzArgs};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
@@ -45,7 +46,11 @@ pub struct ExportReport {
 pub fn export(a: &ExportArgs) -> CliResult<()> {
     let file = read_model(&a.model)?;
     let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
-    if view.header().quant != Quantization::F32 {
+    let own = view.header().quant;
+    if a.format == ExportFormatArg::C && a.quant.is_none_or(|q| q == own) {
+        return write_c(a, &file);
+    }
+    if own != Quantization::F32 {
         return Err(format!(
             "{}: holds {} weights; export quantises float models",
             a.model.display(),
@@ -79,7 +84,9 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         (ExportFormatArg::Wdrq, None) => {
             return Err("--quant is required for a .wdrq export (f32, i16, i8, ...)".into());
         }
-        (ExportFormatArg::Wdrq, Some(q)) => q,
+        (ExportFormatArg::Wdrq | ExportFormatArg::C, Some(q)) => q,
+        // Handled above: the file as it is.
+        (ExportFormatArg::C, None) => own,
     };
     if a.fine_tune_rounds > MAX_FINE_TUNE_ROUNDS {
         return Err(format!(
@@ -149,6 +156,9 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         };
         (bytes, report)
     };
+    if a.format == ExportFormatArg::C {
+        return write_c(a, &bytes);
+    }
     write_atomic(&a.out, &bytes)?;
     if a.json {
         println!(
@@ -182,6 +192,49 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
                 t.validation_states
             );
         }
+    }
+    Ok(())
+}
+
+/// Writes `bytes` (a valid model file) as `--out` (C source) and the header beside it.
+fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<()> {
+    let header_path = a.out.with_extension("h");
+    if header_path == a.out {
+        return Err(format!(
+            "--out {}: the C source needs another name than its header (model.c writes model.h)",
+            a.out.display()
+        ));
+    }
+    let header_name = header_path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| format!("--out {}: not a file name", a.out.display()))?;
+    let c = c_array(bytes, &a.c_symbol, header_name).map_err(|e| format!("--c-symbol: {e}"))?;
+    write_atomic(&header_path, c.header.as_bytes())?;
+    write_atomic(&a.out, c.source.as_bytes())?;
+    let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
+    if a.json {
+        println!(
+            "{}",
+            json!({
+                "out": a.out.display().to_string(),
+                "header": header_path.display().to_string(),
+                "format": "c",
+                "quant": view.header().quant.name(),
+                "model_id": format!("{:08x}", view.model_id()),
+                "bytes": bytes.len(),
+            })
+        );
+    } else {
+        println!(
+            "wrote {} and {} ({} model {:08x}, {} bytes as `{}`)",
+            a.out.display(),
+            header_path.display(),
+            view.header().quant.name(),
+            view.model_id(),
+            bytes.len(),
+            a.c_symbol
+        );
     }
     Ok(())
 }
