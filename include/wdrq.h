@@ -260,6 +260,15 @@ WdrqStatus wdrq_model_info(const WdrqModel *model, WdrqInfo *info);
 // [`WDRQ_INPUTS`] floats (any alignment); `out` is null or writable.
 WdrqStatus wdrq_run(const WdrqModel *model, const float *state, uint32_t flags, WdrqResult *out);
 
+// Runs the network on a state in metres with no checks on the state (the firmware's and the
+// trainer's evaluator's call): no range check, no terminal handling, so a non-finite state
+// gives non-finite Q-values rather than an error. `wdrq_run` is the checked query.
+//
+// # Safety
+// `model` is null or points to a readable [`WdrqModel`]; `state` is null or readable for
+// [`WDRQ_INPUTS`] floats (any alignment); `out` is null or writable.
+WdrqStatus wdrq_q_values(const WdrqModel *model, const float *state, WdrqResult *out);
+
 // Runs an integer network on a Q16.16 state (`round(metres * 65536)`) without floating
 // point, as the integer firmware does; `flags` may hold `WDRQ_TERMINAL` only (classification
 // needs float geometry: `WDRQ_AUTO_TERMINAL` returns `WDRQ_UNSUPPORTED`). Every Q16.16 state

@@ -4,6 +4,7 @@ use core::ffi::{c_char, CStr};
 use core::mem::{align_of, size_of};
 use core::ptr;
 
+use policy_core::fixed::to_q16;
 use policy_core::header::Quantization;
 use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 use policy_core::query::{self, Policy};
@@ -349,6 +350,46 @@ pub unsafe extern "C" fn wdrq_run(
         }
         Err(refusal) => status::of_refusal(refusal),
     }
+}
+
+/// Runs the network on a state in metres with no checks on the state (the firmware's and the
+/// trainer's evaluator's call): no range check, no terminal handling, so a non-finite state
+/// gives non-finite Q-values rather than an error. `wdrq_run` is the checked query.
+///
+/// # Safety
+/// `model` is null or points to a readable [`WdrqModel`]; `state` is null or readable for
+/// [`WDRQ_INPUTS`] floats (any alignment); `out` is null or writable.
+#[no_mangle]
+pub unsafe extern "C" fn wdrq_q_values(
+    model: *const WdrqModel,
+    state: *const f32,
+    out: *mut WdrqResult,
+) -> WdrqStatus {
+    // SAFETY: forwarded caller contract.
+    let policy = match unsafe { policy(model) } {
+        Ok(p) => p,
+        Err(code) => return code,
+    };
+    if state.is_null() || out.is_null() {
+        return WDRQ_NULL_POINTER;
+    }
+    // SAFETY: non-null and readable for `WDRQ_INPUTS` floats (the caller's contract).
+    let s = unsafe { state.cast::<[f32; WDRQ_INPUTS]>().read_unaligned() };
+    let network = policy.network();
+    let (answer, integers) = match network.integer_answer(&s.map(to_q16), false) {
+        Some(int) => (int.scaled(), Some(int.q)),
+        None => (network.answer(&s, false), None),
+    };
+    let value = WdrqResult {
+        q: answer.q,
+        q_int: integers.unwrap_or([0; WDRQ_OUTPUTS]),
+        action: answer.action as u32,
+        clamps: answer.clamps,
+        flags: 0,
+        integer: u32::from(integers.is_some()),
+    };
+    // SAFETY: forwarded caller contract.
+    unsafe { put(out, value) }
 }
 
 /// Runs an integer network on a Q16.16 state (`round(metres * 65536)`) without floating

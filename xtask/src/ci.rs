@@ -14,7 +14,7 @@ pub fn steps() -> Vec<Step> {
     vec![
         Step {
             name: "ensure-tools",
-            about: "install missing rustup targets/components and qemu-system-arm; report free disk",
+            about: "install missing rustup targets/components, qemu-system-arm and arm-none-eabi-gcc; report free disk",
             run: |ctx| tools::ensure_all(&ctx.root),
         },
         Step {
@@ -24,7 +24,7 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "clippy",
-            about: "clippy -D warnings: workspace, all targets; policy-core no_std and alloc-only; firmware/ for both boards",
+            about: "clippy -D warnings: workspace, all targets; policy-core no_std and alloc-only; policy-core and policy-ffi and firmware/ for both boards",
             run: clippy,
         },
         Step {
@@ -49,7 +49,7 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "firmware",
-            about: "build firmware/ and check its QEMU runs (skipped until firmware/ exists)",
+            about: "build firmware/ and firmware-c/ and check their QEMU runs against the golden files",
             run: firmware_step,
         },
         Step {
@@ -107,6 +107,8 @@ fn msrv(ctx: &Context) -> StepResult {
             "check",
             "-p",
             "trainer",
+            "-p",
+            "policy-ffi",
             "--lib",
             "--bins",
             "--target-dir",
@@ -146,6 +148,24 @@ fn clippy(ctx: &Context) -> StepResult {
         ]
         .concat();
         cargo(&ctx.root, &args)?;
+    }
+    // policy-core's Cortex-M kernels and the C library exist only on the boards' targets.
+    for target in ["thumbv7em-none-eabihf", "thumbv7m-none-eabi"] {
+        cargo(
+            &ctx.root,
+            &[
+                "clippy",
+                "-p",
+                "policy-core",
+                "-p",
+                "policy-ffi",
+                "--target",
+                target,
+                "--",
+                "-D",
+                "warnings",
+            ],
+        )?;
     }
     // The firmware is its own workspace for the boards' targets; its tests need `std`, so its
     // binaries and library are linted (what it ships).

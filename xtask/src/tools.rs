@@ -1,4 +1,5 @@
-//! `ensure-tools`: installs the Rust targets, rustup components and QEMU that CI needs, only if missing.
+//! `ensure-tools`: installs the Rust targets, rustup components, QEMU and GCC for Arm that CI
+//! needs, only if missing.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -17,7 +18,8 @@ pub const TARGETS: [&str; 3] = [
 /// (with the MSRV check's own `target/msrv` and the faer GEMM crate).
 pub const DISK_NEEDED_BYTES: u64 = 5 << 30;
 
-/// Installs whatever is missing of [`TARGETS`], rustfmt, clippy and `qemu-system-arm`, and
+/// Installs whatever is missing of [`TARGETS`], rustfmt, clippy, `qemu-system-arm` and
+/// `arm-none-eabi-gcc` (with newlib), and
 /// reports the free disk space under `root`.
 pub fn ensure_all(root: &Path) -> StepResult {
     report_disk(root);
@@ -25,7 +27,12 @@ pub fn ensure_all(root: &Path) -> StepResult {
     ensure_component("rustfmt", "fmt")?;
     ensure_component("clippy", "clippy")?;
     ensure_msrv_toolchain()?;
-    ensure_qemu()
+    ensure_apt_tool("qemu-system-arm", &["qemu-system-arm"])?;
+    // The C firmware images (firmware-c/): GCC for Arm and newlib, from Debian's packages.
+    ensure_apt_tool(
+        "arm-none-eabi-gcc",
+        &["gcc-arm-none-eabi", "libnewlib-arm-none-eabi"],
+    )
 }
 
 /// The workspace's declared minimum Rust version (root `Cargo.toml`), which the `msrv` step
@@ -133,35 +140,36 @@ fn ensure_component(component: &str, subcommand: &str) -> StepResult {
     steps::run(Path::new("."), "rustup", &["component", "add", component])
 }
 
-/// Installs `qemu-system-arm` with apt-get (via sudo when not root) unless it is on PATH.
-fn ensure_qemu() -> StepResult {
-    if let Some(path) = find_on_path("qemu-system-arm") {
-        println!("qemu-system-arm: present ({})", path.display());
+/// Installs `packages` with apt-get (via sudo when not root) unless `binary` is on PATH.
+fn ensure_apt_tool(binary: &str, packages: &[&str]) -> StepResult {
+    if let Some(path) = find_on_path(binary) {
+        println!("{binary}: present ({})", path.display());
         return Ok(());
     }
+    let names = packages.join(" ");
     if find_on_path("apt-get").is_none() {
-        return Err(
-            "qemu-system-arm is not on PATH and apt-get is not available to install it; \
-             install QEMU's ARM system emulator (package `qemu-system-arm`) by hand"
-                .into(),
-        );
+        return Err(format!(
+            "{binary} is not on PATH and apt-get is not available to install it; install \
+             {names} (Debian package names) by hand"
+        ));
     }
     let root = is_root();
     if !root && find_on_path("sudo").is_none() {
-        return Err(
-            "qemu-system-arm is not on PATH; installing it needs root, and sudo is not available"
-                .into(),
-        );
+        return Err(format!(
+            "{binary} is not on PATH; installing {names} needs root, and sudo is not available"
+        ));
     }
-    println!("qemu-system-arm: not on PATH, installing with apt-get");
+    println!("{binary}: not on PATH, installing {names} with apt-get");
     apt_get(root, &["update"])?;
-    apt_get(root, &["install", "-y", "qemu-system-arm"])?;
-    match find_on_path("qemu-system-arm") {
+    apt_get(root, &[&["install", "-y"], packages].concat())?;
+    match find_on_path(binary) {
         Some(path) => {
-            println!("qemu-system-arm: installed ({})", path.display());
+            println!("{binary}: installed ({})", path.display());
             Ok(())
         }
-        None => Err("apt-get installed qemu-system-arm but it is still not on PATH".into()),
+        None => Err(format!(
+            "apt-get installed {names} but {binary} is still not on PATH"
+        )),
     }
 }
 

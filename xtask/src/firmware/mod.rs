@@ -50,6 +50,7 @@ use std::time::Duration;
 
 use crate::steps::{self, StepResult};
 
+mod c_images;
 pub mod elf;
 mod float_check;
 mod models;
@@ -100,6 +101,9 @@ pub struct Run {
     pub max_insns: Option<u64>,
     /// Budget for `metric stack_inference`.
     pub max_stack: Option<u64>,
+    /// Whether soft-float routines may be linked on an FPU-less board (`soft-float=allowed`;
+    /// the C images validate the header's floats at start-up). FP instructions never may.
+    pub soft_float_allowed: bool,
 }
 
 impl Run {
@@ -124,6 +128,8 @@ pub(crate) struct RunReport {
     metrics: BTreeMap<String, String>,
     sizes: Sizes,
     max_ulp: u32,
+    /// Bytes of the `wdrq_*` functions (the C interface layer) in the image.
+    abi_bytes: u64,
 }
 
 /// Builds the firmware crate and checks every run in its run list.
@@ -156,6 +162,10 @@ pub fn check(dir: &Path) -> StepResult {
         }
     }
     print_size_report(&reports);
+    if let Err(msg) = c_images::check(dir, &reports) {
+        println!("FAIL C images: {msg}");
+        failed.push("C images".into());
+    }
     if let Err(msg) = check_snapshot(dir, &reports) {
         println!("FAIL size snapshot: {msg}");
         failed.push("size snapshot".into());
@@ -243,6 +253,7 @@ pub fn parse_runs(text: &str) -> Result<Vec<Run>, String> {
             ulp: 0,
             max_insns: None,
             max_stack: None,
+            soft_float_allowed: false,
         };
         for opt in &fields[4..] {
             let bad = |why: &str| format!("line {}: option `{opt}`: {why}", i + 1);
@@ -261,7 +272,13 @@ pub fn parse_runs(text: &str) -> Result<Vec<Run>, String> {
                 "ulp" => run.ulp = u32::try_from(number()?).map_err(|_| bad("too large"))?,
                 "max-insns" => run.max_insns = Some(number()?),
                 "max-stack" => run.max_stack = Some(number()?),
-                _ => return Err(bad("unknown option (exit, ulp, max-insns, max-stack)")),
+                "soft-float" if value == "allowed" => run.soft_float_allowed = true,
+                "soft-float" => return Err(bad("the only value is `allowed`")),
+                _ => {
+                    return Err(bad(
+                        "unknown option (exit, ulp, max-insns, max-stack, soft-float)",
+                    ))
+                }
             }
         }
         runs.push(run);
@@ -314,6 +331,11 @@ pub(crate) fn check_run(dir: &Path, target_dir: &Path, run: &Run) -> Result<RunR
             run.bin
         ));
     }
+    check_elf(dir, &elf_path, run)
+}
+
+/// [`check_run`] of the image at `elf_path`; `dir` is where the run's paths are relative to.
+pub(crate) fn check_elf(dir: &Path, elf_path: &Path, run: &Run) -> Result<RunReport, String> {
     let expected_path = dir.join(&run.expected);
     let expected = fs::read_to_string(&expected_path)
         .map_err(|e| format!("could not read {}: {e}", expected_path.display()))?;
@@ -323,7 +345,7 @@ pub(crate) fn check_run(dir: &Path, target_dir: &Path, run: &Run) -> Result<RunR
     cmd.args(["-cpu", board.cpu, "-machine", &run.board, "-nographic"])
         .args(["-semihosting-config", "enable=on,target=native"])
         .args(["-icount", "shift=0", "-kernel"])
-        .arg(&elf_path)
+        .arg(elf_path)
         .current_dir(dir);
     let (status, stdout, stderr) = run_with_timeout(&mut cmd, QEMU_TIMEOUT)?;
     let actual = stdout.replace("\r\n", "\n");
@@ -351,7 +373,7 @@ pub(crate) fn check_run(dir: &Path, target_dir: &Path, run: &Run) -> Result<RunR
     let metrics = parse_metrics(&stderr);
     problems.extend(check_metrics(run, &metrics));
 
-    let bytes = fs::read(&elf_path).map_err(|e| format!("{}: {e}", elf_path.display()))?;
+    let bytes = fs::read(elf_path).map_err(|e| format!("{}: {e}", elf_path.display()))?;
     let elf = elf::Elf::parse(&bytes).map_err(|e| format!("{}: {e}", elf_path.display()))?;
     let sizes = Sizes::of(&elf, &metrics);
     for m in &sizes.models {
@@ -380,7 +402,14 @@ pub(crate) fn check_run(dir: &Path, target_dir: &Path, run: &Run) -> Result<RunR
                 elf.code_bytes()
             );
         }
-        if !soft.is_empty() {
+        if !soft.is_empty() && run.soft_float_allowed {
+            println!(
+                "     {}: {} soft-float routines linked (allowed), 0 FP/coprocessor instructions \
+                 required",
+                run.name(),
+                soft.len()
+            );
+        } else if !soft.is_empty() {
             problems.push(format!(
                 "FPU-less board links soft-float routines: {}",
                 soft.join(", ")
@@ -394,10 +423,17 @@ pub(crate) fn check_run(dir: &Path, target_dir: &Path, run: &Run) -> Result<RunR
     }
 
     if problems.is_empty() {
+        let abi_bytes = elf
+            .symbols
+            .iter()
+            .filter(|s| s.name.starts_with("wdrq_") && s.value & 1 == 1)
+            .map(|s| u64::from(s.size))
+            .sum();
         return Ok(RunReport {
             metrics,
             sizes,
             max_ulp,
+            abi_bytes,
         });
     }
     if !stderr.trim().is_empty() {
