@@ -500,3 +500,64 @@ fn the_header_compiles_as_cpp() {
         .expect("running the C++ compiler");
     assert!(status.success(), "include/wdrq.h does not compile as C++11");
 }
+
+#[test]
+fn the_readme_c_example_compiles() {
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    if Command::new(&cc).arg("--version").output().is_err() {
+        eprintln!("skipping: no C compiler ({cc}) on this machine");
+        return;
+    }
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let section = readme
+        .split("## From C")
+        .nth(1)
+        .expect("README has a `## From C` section");
+    let block = section
+        .split("```c\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("a ```c block in `## From C`");
+    let (includes, body): (Vec<&str>, Vec<&str>) =
+        block.lines().partition(|l| l.starts_with("#include"));
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("readme-c");
+    std::fs::create_dir_all(&dir).unwrap();
+    // What `wdrq export --format c --out model.c` declares.
+    std::fs::write(
+        dir.join("model.h"),
+        "#include <stddef.h>\n#include <stdint.h>\n\
+         extern const uint8_t wdrq_model[];\nextern const size_t wdrq_model_len;\n",
+    )
+    .unwrap();
+    let src = dir.join("readme.c");
+    std::fs::write(
+        &src,
+        format!(
+            "{}\nvoid move(uint32_t action);\nvoid control_step(const float state[WDRQ_INPUTS]) {{\n{}\n}}\n",
+            includes.join("\n"),
+            body.join("\n")
+        ),
+    )
+    .unwrap();
+    let status = Command::new(&cc)
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-fsyntax-only",
+            "-I",
+        ])
+        .arg(repo().join("include"))
+        .arg("-I")
+        .arg(&dir)
+        .arg(&src)
+        .status()
+        .unwrap();
+    assert!(
+        status.success(),
+        "the README's C example does not compile: {}",
+        src.display()
+    );
+}
