@@ -195,6 +195,19 @@ impl<'a> Network<'a> {
         }
     }
 
+    /// [`Network::answer`] and, for an integer network, its own output integers (one
+    /// inference either way).
+    pub fn answer_with_integers(
+        &self,
+        state: &[f32; INPUTS],
+        terminal: bool,
+    ) -> (Answer, Option<[i32; OUTPUTS]>) {
+        match self.integer_answer(&state.map(to_q16), terminal) {
+            Some(int) => (int.scaled(), Some(int.q)),
+            None => (self.answer(state, terminal), None),
+        }
+    }
+
     /// An integer network's own outputs for a Q16.16 state, with the greedy action over the
     /// integers (the null action when `terminal`); `None` for a float network. No floating
     /// point is used, so an FPU-less image links none.

@@ -19,7 +19,6 @@
 
 use core::fmt;
 
-use crate::fixed::to_q16;
 use crate::model::{ModelError, ModelView};
 use crate::network::{Answer, Network, INPUTS, OUTPUTS};
 use crate::scene::{Region, Scene};
@@ -212,10 +211,7 @@ impl<'a> Policy<'a> {
         if terminal {
             reply_flags |= REPLY_TERMINAL;
         }
-        let (answer, integers) = match self.network.integer_answer(&s.map(to_q16), terminal) {
-            Some(int) => (int.scaled(), Some(int.q)),
-            None => (self.network.answer(s, terminal), None),
-        };
+        let (answer, integers) = self.network.answer_with_integers(s, terminal);
         if answer.q.iter().any(|v| !v.is_finite()) {
             return Err(Refusal::NonFiniteOutput);
         }

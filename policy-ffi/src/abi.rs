@@ -4,9 +4,8 @@ use core::ffi::{c_char, CStr};
 use core::mem::{align_of, size_of};
 use core::ptr;
 
-use policy_core::fixed::to_q16;
 use policy_core::header::Quantization;
-use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
+use policy_core::network::{Answer, HIDDEN, INPUTS, OUTPUTS};
 use policy_core::query::{self, Policy};
 use policy_core::scene::{Point, Region};
 
@@ -326,28 +325,13 @@ pub unsafe extern "C" fn wdrq_run(
     out: *mut WdrqResult,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let policy = match unsafe { policy(model) } {
-        Ok(p) => p,
+    let (policy, s) = match unsafe { float_call(model, state, out) } {
+        Ok(v) => v,
         Err(code) => return code,
     };
-    if state.is_null() || out.is_null() {
-        return WDRQ_NULL_POINTER;
-    }
-    // SAFETY: non-null and readable for `WDRQ_INPUTS` floats (the caller's contract).
-    let s = unsafe { state.cast::<[f32; WDRQ_INPUTS]>().read_unaligned() };
     match policy.answer(&s, flags) {
-        Ok(reply) => {
-            let value = WdrqResult {
-                q: reply.answer.q,
-                q_int: reply.integers.unwrap_or([0; WDRQ_OUTPUTS]),
-                action: reply.answer.action as u32,
-                clamps: reply.answer.clamps,
-                flags: reply.flags,
-                integer: u32::from(reply.integers.is_some()),
-            };
-            // SAFETY: forwarded caller contract.
-            unsafe { put(out, value) }
-        }
+        // SAFETY: forwarded caller contract.
+        Ok(reply) => unsafe { put(out, result(reply.answer, reply.integers, reply.flags)) },
         Err(refusal) => status::of_refusal(refusal),
     }
 }
@@ -366,30 +350,45 @@ pub unsafe extern "C" fn wdrq_q_values(
     out: *mut WdrqResult,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let policy = match unsafe { policy(model) } {
-        Ok(p) => p,
+    let (policy, s) = match unsafe { float_call(model, state, out) } {
+        Ok(v) => v,
         Err(code) => return code,
     };
+    let (answer, integers) = policy.network().answer_with_integers(&s, false);
+    // SAFETY: forwarded caller contract.
+    unsafe { put(out, result(answer, integers, 0)) }
+}
+
+/// The policy and the state of a call on a float state, after the pointer checks.
+///
+/// # Safety
+/// As [`wdrq_run`]'s arguments.
+unsafe fn float_call<'a, T>(
+    model: *const WdrqModel,
+    state: *const f32,
+    out: *mut T,
+) -> Result<(&'a Policy<'static>, [f32; WDRQ_INPUTS]), WdrqStatus> {
+    // SAFETY: forwarded caller contract.
+    let policy = unsafe { policy(model) }?;
     if state.is_null() || out.is_null() {
-        return WDRQ_NULL_POINTER;
+        return Err(WDRQ_NULL_POINTER);
     }
     // SAFETY: non-null and readable for `WDRQ_INPUTS` floats (the caller's contract).
-    let s = unsafe { state.cast::<[f32; WDRQ_INPUTS]>().read_unaligned() };
-    let network = policy.network();
-    let (answer, integers) = match network.integer_answer(&s.map(to_q16), false) {
-        Some(int) => (int.scaled(), Some(int.q)),
-        None => (network.answer(&s, false), None),
-    };
-    let value = WdrqResult {
+    Ok((policy, unsafe {
+        state.cast::<[f32; WDRQ_INPUTS]>().read_unaligned()
+    }))
+}
+
+/// The C struct of an answer.
+fn result(answer: Answer, integers: Option<[i32; WDRQ_OUTPUTS]>, flags: u32) -> WdrqResult {
+    WdrqResult {
         q: answer.q,
         q_int: integers.unwrap_or([0; WDRQ_OUTPUTS]),
         action: answer.action as u32,
         clamps: answer.clamps,
-        flags: 0,
+        flags,
         integer: u32::from(integers.is_some()),
-    };
-    // SAFETY: forwarded caller contract.
-    unsafe { put(out, value) }
+    }
 }
 
 /// Runs an integer network on a Q16.16 state (`round(metres * 65536)`) without floating

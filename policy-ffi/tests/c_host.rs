@@ -52,12 +52,18 @@ fn compile() -> Option<PathBuf> {
     EXE.get_or_init(compile_once).clone()
 }
 
-fn compile_once() -> Option<PathBuf> {
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+/// The compiler `$var` names (or `default`), if it runs; says why a test skips otherwise.
+fn compiler(var: &str, default: &str) -> Option<String> {
+    let cc = std::env::var(var).unwrap_or_else(|_| default.into());
     if Command::new(&cc).arg("--version").output().is_err() {
-        eprintln!("skipping: no C compiler ({cc}) on this machine");
+        eprintln!("skipping: no compiler `{cc}` (${var}) on this machine");
         return None;
     }
+    Some(cc)
+}
+
+fn compile_once() -> Option<PathBuf> {
+    let cc = compiler("CC", "cc")?;
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("wdrq-host-test");
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/c/host_test.c");
     let status = Command::new(&cc)
@@ -471,11 +477,9 @@ fn every_status_code_is_provoked_from_c() {
 
 #[test]
 fn the_header_compiles_as_cpp() {
-    let cxx = std::env::var("CXX").unwrap_or_else(|_| "c++".into());
-    if Command::new(&cxx).arg("--version").output().is_err() {
-        eprintln!("skipping: no C++ compiler ({cxx}) on this machine");
+    let Some(cxx) = compiler("CXX", "c++") else {
         return;
-    }
+    };
     let src = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("wdrq_header_check.cpp");
     std::fs::write(
         &src,
@@ -503,11 +507,9 @@ fn the_header_compiles_as_cpp() {
 
 #[test]
 fn the_readme_c_example_compiles() {
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    if Command::new(&cc).arg("--version").output().is_err() {
-        eprintln!("skipping: no C compiler ({cc}) on this machine");
+    let Some(cc) = compiler("CC", "cc") else {
         return;
-    }
+    };
     let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
     let section = readme
         .split("## From C")
