@@ -32,9 +32,10 @@
 use core::marker::PhantomData;
 
 pub use crate::fixed_error::FixedError;
+use crate::layout::InputRecord;
 
-/// Bytes of one input-quantisation record: offset `i32`, multiplier `i32`, shift `u8`.
-pub const INPUT_RECORD_BYTES: usize = 9;
+/// Bytes of one input-quantisation record (layout: [`crate::layout::input_record`]).
+pub const INPUT_RECORD_BYTES: usize = crate::layout::input_record::LEN;
 /// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
 pub const MAX_BIAS_EXPONENT: u8 = 15;
 
@@ -231,13 +232,6 @@ pub struct FixedMlp<
     _scheme: PhantomData<(S, SO)>,
 }
 
-#[inline(always)]
-fn read_i32(bytes: &[u8], at: usize) -> i32 {
-    let mut b = [0u8; 4];
-    b.copy_from_slice(&bytes[at..at + 4]);
-    i32::from_le_bytes(b)
-}
-
 fn check_len(
     layer: usize,
     part: &'static str,
@@ -278,9 +272,10 @@ fn check_multiplier(layer: usize, channel: usize, m: i32) -> Result<(), FixedErr
 
 /// Input records: offset, multiplier and shift per input.
 fn check_input_records(records: &[u8]) -> Result<(), FixedError> {
-    for (channel, rec) in records.chunks_exact(INPUT_RECORD_BYTES).enumerate() {
-        check_shift(usize::MAX, channel, rec[INPUT_RECORD_BYTES - 1])?;
-        check_multiplier(usize::MAX, channel, read_i32(rec, 4))?;
+    for channel in 0..InputRecord::count(records) {
+        let rec = InputRecord::read(records, channel);
+        check_shift(usize::MAX, channel, rec.shift)?;
+        check_multiplier(usize::MAX, channel, rec.multiplier)?;
     }
     Ok(())
 }
@@ -364,13 +359,9 @@ impl<
     pub fn quantise_input(&self, state_q16: &[i32; I], clamps: &mut u32) -> [i16; I] {
         let mut x = [0i16; I];
         let max = self.act_max as i64;
-        for ((xi, &s), rec) in x
-            .iter_mut()
-            .zip(state_q16)
-            .zip(self.input.chunks_exact(INPUT_RECORD_BYTES))
-        {
-            let offset = read_i32(rec, 0) as i64;
-            let v = requantize_i128(s as i64 - offset, read_i32(rec, 4), rec[8]);
+        for (i, (xi, &s)) in x.iter_mut().zip(state_q16).enumerate() {
+            let rec = InputRecord::read(self.input, i);
+            let v = requantize_i128(s as i64 - rec.offset as i64, rec.multiplier, rec.shift);
             *xi = clamp_count(v, -max, max, clamps) as i16;
         }
         x

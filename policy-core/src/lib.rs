@@ -17,6 +17,7 @@ pub mod fixed;
 mod fixed_error;
 pub mod header;
 pub mod hull;
+pub mod layout;
 pub mod mlp;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod mlp_x86;

@@ -5,7 +5,8 @@
 //! rule against policy-core's on random and extreme operands, and the firmware's `policy-i8`
 //! repeats the check on 100000 random operands each, on the chip.
 
-use crate::fixed::{requantize_i128, requantize_i64, INPUT_RECORD_BYTES};
+use crate::fixed::{requantize_i128, requantize_i64};
+use crate::layout::InputRecord;
 
 /// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
 pub const FAST_SHIFT_MIN: i32 = 17;
@@ -57,11 +58,6 @@ extern "C" fn wdrq_requant_slow(acc: i32, m: i32, shift: u32) -> i32 {
     requantize(acc, m, shift as u8).min(i64::from(i32::MAX)) as i32
 }
 
-#[inline(always)]
-fn le_i32(b: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
-
 /// Quantises a Q16.16 state like `FixedMlp::quantise_input` (same records, same clamps).
 pub fn quantise_input(
     records: &[u8],
@@ -71,8 +67,8 @@ pub fn quantise_input(
 ) -> [i16; 8] {
     let max = i64::from(act_max);
     core::array::from_fn(|i| {
-        let rec = &records[i * INPUT_RECORD_BYTES..(i + 1) * INPUT_RECORD_BYTES];
-        let v = quantise_one(state_q16[i], le_i32(rec, 0), le_i32(rec, 4), rec[8]);
+        let rec = InputRecord::read(records, i);
+        let v = quantise_one(state_q16[i], rec.offset, rec.multiplier, rec.shift);
         if v > max {
             *clamps = clamps.saturating_add(1);
             max as i16

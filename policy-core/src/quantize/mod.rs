@@ -44,6 +44,7 @@ use crate::fixed::{
     requant_bytes, requantize_i128, to_q16, FixedScheme, Int16, Int8, INPUT_RECORD_BYTES,
     MAX_BIAS_EXPONENT,
 };
+use crate::layout::InputRecord;
 use crate::model::{ModelError, ModelView, OwnedModel, QuantScales, Quantization};
 use fit::{activation_scale, fit_row, refine_outputs, FitMode, IntLayer, LayerStats};
 
@@ -188,11 +189,6 @@ impl QuantOptions {
 
 fn requant_record(real: f64) -> Result<(i32, u8), ModelError> {
     multiplier(real).ok_or(ModelError::Encode { needed: 0 })
-}
-
-fn push_record(out: &mut Vec<u8>, (m, shift): (i32, u8)) {
-    out.extend_from_slice(&m.to_le_bytes());
-    out.push(shift);
 }
 
 /// Float activations of every calibration state, `states x n` row-major per tensor.
@@ -366,8 +362,12 @@ pub fn quantize_with(
     {
         let offset = to_q16(*o);
         let rec = requant_record(*sc as f64 / (65536.0 * s_in))?;
-        input_quant.extend_from_slice(&offset.to_le_bytes());
-        push_record(&mut input_quant, rec);
+        let record = InputRecord {
+            offset,
+            multiplier: rec.0,
+            shift: rec.1,
+        };
+        input_quant.extend_from_slice(&record.to_bytes());
         input_records.push((offset, rec));
     }
     // The integer net's own inputs, exactly as `FixedMlp::quantise_input` computes them.

@@ -16,7 +16,8 @@
 //! against the f32 Q-values the float policy acts on, and the test checks that it holds for
 //! every state and output and that every certified state agrees.
 
-use policy_core::fixed::{requant_record, FixedScheme, INPUT_RECORD_BYTES};
+use policy_core::fixed::{requant_record, FixedScheme};
+use policy_core::layout::InputRecord;
 use policy_core::model::{ModelView, Quantization};
 
 fn le_f32(b: &[u8], i: usize) -> f64 {
@@ -106,13 +107,11 @@ impl FixedRef {
             _ => 32767.0,
         };
         let body = view.body();
-        let input: Vec<f64> = body
-            .input_quant
-            .chunks_exact(INPUT_RECORD_BYTES)
+        let input: Vec<f64> = (0..InputRecord::count(body.input_quant))
+            .map(|i| InputRecord::read(body.input_quant, i))
             .zip(&float.scale_abs)
             .map(|(rec, sc)| {
-                let m = f64::from(i32::from_le_bytes([rec[4], rec[5], rec[6], rec[7]]));
-                sc * 2f64.powi(i32::from(rec[8])) / (65536.0 * m)
+                sc * 2f64.powi(i32::from(rec.shift)) / (65536.0 * f64::from(rec.multiplier))
             })
             .collect();
         let mut s: [Vec<f64>; 4] = [
