@@ -36,8 +36,7 @@ use crate::layout::InputRecord;
 
 /// Bytes of one input-quantisation record (layout: [`crate::layout::input_record`]).
 pub const INPUT_RECORD_BYTES: usize = crate::layout::input_record::LEN;
-/// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
-pub const MAX_BIAS_EXPONENT: u8 = 15;
+pub use crate::layout::MAX_BIAS_EXPONENT;
 
 /// The exponent byte that ends an int8 bias blob, as a shift count (0 for an empty blob; the
 /// mask keeps an unvalidated byte from overflowing the shift).

@@ -1,6 +1,6 @@
 //! Why integer parameters cannot form a valid network ([`crate::fixed::FixedMlp::new`]).
 
-use crate::fixed::MAX_BIAS_EXPONENT;
+use crate::layout::MAX_BIAS_EXPONENT;
 
 /// Why integer parameters cannot form a valid network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

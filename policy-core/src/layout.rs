@@ -1,8 +1,61 @@
 //! Byte layouts of the integer model blobs, stated once (smoltcp's `field` style).
 //!
-//! The quantiser writes these records, the model reader validates them, and the portable
-//! inference, the Cortex-M kernels and the error-bound tests read them; all of them go
-//! through this module.
+//! The model writer and reader share the envelope; the quantiser writes the input records,
+//! the model reader validates them, and the portable inference, the Cortex-M kernels and the
+//! error-bound tests read them; all of them go through this module, which depends on no
+//! other (so the error types can name its limits without an import cycle).
+
+/// Fields of the `.wdrq` envelope around the postcard payload (see [`crate::model`]).
+pub mod envelope {
+    use core::ops::Range;
+
+    /// First four bytes of every model file.
+    pub const MAGIC: [u8; 4] = *b"WDRQ";
+    /// The format version this crate writes.
+    ///
+    /// Version 2 changed only integer models (one requant shift per layer, `i16` int8
+    /// biases); a version 1 file is still read when it holds an `f32` model, whose layout is
+    /// unchanged.
+    pub const FORMAT_VERSION: u16 = 2;
+    /// The oldest version read, for `f32` models only.
+    pub const OLDEST_FLOAT_VERSION: u16 = 1;
+
+    /// The magic number.
+    pub const MAGIC_FIELD: Range<usize> = 0..4;
+    /// Format version, `u16` little-endian.
+    pub const VERSION: Range<usize> = 4..6;
+    /// Payload length `P`, `u32` little-endian.
+    pub const LENGTH: Range<usize> = 6..10;
+    /// Bytes before the payload.
+    pub const HEAD: usize = 10;
+    /// Bytes after the payload: its CRC-32 (ISO-HDLC), `u32` little-endian.
+    pub const TAIL: usize = 4;
+
+    /// The head of a file whose payload is `payload_len` bytes, at [`FORMAT_VERSION`].
+    pub fn head(payload_len: u32) -> [u8; HEAD] {
+        let mut h = [0u8; HEAD];
+        h[MAGIC_FIELD].copy_from_slice(&MAGIC);
+        h[VERSION].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+        h[LENGTH].copy_from_slice(&payload_len.to_le_bytes());
+        h
+    }
+
+    /// The version and payload length of a head.
+    pub fn read_head(h: &[u8; HEAD]) -> (u16, u32) {
+        (
+            u16::from_le_bytes([h[VERSION.start], h[VERSION.start + 1]]),
+            u32::from_le_bytes([
+                h[LENGTH.start],
+                h[LENGTH.start + 1],
+                h[LENGTH.start + 2],
+                h[LENGTH.start + 3],
+            ]),
+        )
+    }
+}
+
+/// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
+pub const MAX_BIAS_EXPONENT: u8 = 15;
 
 /// Field ranges of one input-quantisation record (one per network input, in input order).
 ///
@@ -68,6 +121,17 @@ impl InputRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn envelope_head_round_trips() {
+        let h = envelope::head(0x0102_0304);
+        assert_eq!(&h[envelope::MAGIC_FIELD], b"WDRQ");
+        assert_eq!(
+            envelope::read_head(&h),
+            (envelope::FORMAT_VERSION, 0x0102_0304)
+        );
+        assert_eq!(envelope::LENGTH.end, envelope::HEAD);
+    }
 
     #[test]
     fn records_round_trip_and_fields_tile_the_record() {

@@ -28,25 +28,18 @@ use crate::mlp::{F32Layer, F32Mlp};
 pub use crate::header::{
     Algorithm, Architecture, ModelHeader, QuantScales, Quantization, TrainingMeta, MAX_INPUTS,
 };
+use crate::layout::envelope;
 pub use crate::model_error::{ModelError, MAX_F32_WEIGHT};
 
-/// First four bytes of every model file.
-pub const MAGIC: [u8; 4] = *b"WDRQ";
-/// The format version this crate writes.
-///
-/// Version 2 changed only integer models (one requant shift per layer, `i16` int8 biases); a
-/// version 1 file is still read when it holds an `f32` model, whose layout is unchanged.
-pub const FORMAT_VERSION: u16 = 2;
-/// The oldest version read, for `f32` models only.
-pub const OLDEST_FLOAT_VERSION: u16 = 1;
+pub use crate::layout::envelope::{FORMAT_VERSION, MAGIC, OLDEST_FLOAT_VERSION};
 /// File extension of model files.
 pub const EXTENSION: &str = "wdrq";
 /// Most units a layer may declare (keeps size arithmetic far from overflow).
 pub const MAX_UNITS: usize = 4096;
 /// Bytes of the envelope before the payload.
-pub const ENVELOPE_HEAD: usize = 10;
+pub const ENVELOPE_HEAD: usize = envelope::HEAD;
 /// Bytes of the envelope after the payload.
-pub const ENVELOPE_TAIL: usize = 4;
+pub const ENVELOPE_TAIL: usize = envelope::TAIL;
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
@@ -398,15 +391,18 @@ fn open_envelope(bytes: &[u8]) -> Result<(&[u8], u16), ModelError> {
         needed,
         found: bytes.len(),
     };
-    let head = bytes.get(..ENVELOPE_HEAD).ok_or(truncated(ENVELOPE_HEAD))?;
-    if head[..4] != MAGIC {
+    let head: &[u8; ENVELOPE_HEAD] = bytes
+        .get(..ENVELOPE_HEAD)
+        .and_then(|h| h.try_into().ok())
+        .ok_or(truncated(ENVELOPE_HEAD))?;
+    if head[envelope::MAGIC_FIELD] != MAGIC {
         return Err(ModelError::BadMagic);
     }
-    let version = u16::from_le_bytes([head[4], head[5]]);
+    let (version, len) = envelope::read_head(head);
     if !(OLDEST_FLOAT_VERSION..=FORMAT_VERSION).contains(&version) {
         return Err(ModelError::UnsupportedVersion { found: version });
     }
-    let len = u32::from_le_bytes([head[6], head[7], head[8], head[9]]) as usize;
+    let len = len as usize;
     let total = ENVELOPE_HEAD
         .saturating_add(len)
         .saturating_add(ENVELOPE_TAIL);
@@ -445,9 +441,7 @@ pub fn encode_into(body: &ModelBody<'_>, out: &mut [u8]) -> Result<usize, ModelE
         Err(_) => return Err(ModelError::Encode { needed: 0 }),
     };
     let len32 = u32::try_from(len).map_err(|_| ModelError::Encode { needed: len })?;
-    out[..4].copy_from_slice(&MAGIC);
-    out[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out[6..10].copy_from_slice(&len32.to_le_bytes());
+    out[..ENVELOPE_HEAD].copy_from_slice(&envelope::head(len32));
     let crc = crc32(&out[ENVELOPE_HEAD..ENVELOPE_HEAD + len]);
     out[ENVELOPE_HEAD + len..ENVELOPE_HEAD + len + 4].copy_from_slice(&crc.to_le_bytes());
     Ok(ENVELOPE_HEAD + len + ENVELOPE_TAIL)
@@ -462,9 +456,7 @@ pub fn encode(body: &ModelBody<'_>) -> Result<alloc::vec::Vec<u8>, ModelError> {
         needed: payload.len(),
     })?;
     let mut out = alloc::vec::Vec::with_capacity(payload.len() + ENVELOPE_HEAD + ENVELOPE_TAIL);
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&len32.to_le_bytes());
+    out.extend_from_slice(&envelope::head(len32));
     out.extend_from_slice(&payload);
     out.extend_from_slice(&crc32(&payload).to_le_bytes());
     Ok(out)

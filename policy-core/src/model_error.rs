@@ -2,8 +2,8 @@
 
 use crate::dynamics::DynamicsError;
 use crate::fixed::FixedError;
+use crate::layout::envelope::FORMAT_VERSION;
 use crate::mlp::ShapeError;
-use crate::model::FORMAT_VERSION;
 use crate::reward::RewardError;
 use crate::scene::SceneError;
 

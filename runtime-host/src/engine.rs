@@ -15,7 +15,8 @@ use policy_core::actions::{ACTION_VECTORS, NULL_ACTION};
 use policy_core::model::{ModelError, ModelView, Quantization};
 use policy_core::quantize::{quantize, Target};
 use policy_core::query::{Policy, Reply};
-/// Where the robot is, as the server classifies it for [`FLAG_AUTO_TERMINAL`]: policy-core's.
+/// Where the robot is, as the server classifies it for
+/// [`FLAG_AUTO_TERMINAL`](crate::wire::FLAG_AUTO_TERMINAL): policy-core's.
 pub use policy_core::scene::Region;
 use policy_core::scene::SceneSpec;
 
