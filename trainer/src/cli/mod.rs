@@ -36,6 +36,8 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Turn a network trained elsewhere (safetensors) into a float model file.
     Import(ImportArgs),
+    /// Q-values and greedy actions of a model for states read from a CSV file.
+    QValues(QValuesArgs),
     /// Lipschitz bounds of a model's Q-network.
     Lipschitz(LipschitzArgs),
     /// Measure training, DR-target and evaluation throughput.
@@ -310,6 +312,21 @@ pub struct InspectArgs {
     /// Include every weight (JSON arrays, for numpy).
     #[arg(long)]
     pub weights: bool,
+}
+
+/// `wdrq q-values`.
+#[derive(Debug, Clone, Args)]
+pub struct QValuesArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// CSV of raw states in metres, 8 values a line (robot x, y, goal x, y, obstacle 1 x, y,
+    /// obstacle 2 x, y); `#` starts a comment.
+    #[arg(long)]
+    pub states: PathBuf,
+    /// JSON output (Q-values, output integers of integer networks, actions).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `wdrq lipschitz`.

@@ -14,14 +14,69 @@ use crate::cli::{AlgoArg, ImportArgs, ImportInputArg, ImportPresetArg, RewardArg
 use crate::export::ExportMeta;
 use crate::interchange::{exported_header, import_model, parse_output_order, ImportSpec};
 
+/// A network read from safetensors under `wdrq import`'s options.
+#[derive(Debug, Clone)]
+pub struct Imported {
+    /// The float model file.
+    pub model: Vec<u8>,
+    /// The conventions the file was read with.
+    pub spec: ImportSpec,
+    /// What the model's header records.
+    pub meta: ExportMeta,
+}
+
 /// Runs `wdrq import`.
 pub fn run(a: &ImportArgs) -> CliResult<()> {
     check_out_path(&a.out)?;
+    let bytes = std::fs::read(&a.file).map_err(|e| format!("{}: {e}", a.file.display()))?;
+    let Imported {
+        model: out,
+        spec,
+        meta,
+    } = import_bytes(&bytes, a)?;
+    write_atomic(&a.out, &out)?;
+    let report = json!({
+        "out": a.out.display().to_string(),
+        "bytes": out.len(),
+        "layers": spec.layers,
+        "dueling": spec.dueling,
+        "output_order": spec.output_order,
+        "raw_inputs": spec.raw_inputs,
+        "algorithm": format!("{:?}", meta.algorithm),
+        "epsilon": meta.epsilon,
+        "label": meta.label,
+    });
+    if a.json {
+        println!("{report}");
+    } else {
+        println!(
+            "imported {} -> {} ({} bytes; outputs -> actions {:?}{}{})",
+            a.file.display(),
+            a.out.display(),
+            out.len(),
+            spec.output_order,
+            if spec.dueling.is_some() {
+                ", dueling head folded"
+            } else {
+                ""
+            },
+            if spec.raw_inputs {
+                ", input normalisation folded"
+            } else {
+                ""
+            },
+        );
+    }
+    Ok(())
+}
+
+/// The model `wdrq import` makes of safetensors `bytes` (named `a.file` in errors) under `a`'s
+/// options; nothing is read or written.
+pub fn import_bytes(bytes: &[u8], a: &ImportArgs) -> CliResult<Imported> {
     let at = |e: &dyn std::fmt::Display| format!("{}: {e}", a.file.display());
-    let bytes = std::fs::read(&a.file).map_err(|e| at(&e))?;
     let exported = match a.preset {
         Some(ImportPresetArg::Authors) => None,
-        _ => exported_header(&bytes).map_err(|e| at(&e))?,
+        _ => exported_header(bytes).map_err(|e| at(&e))?,
     };
     if a.preset == Some(ImportPresetArg::Wdrq) && exported.is_none() {
         return Err(at(
@@ -31,7 +86,7 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
     }
     let (mut spec, preset_reward) = match (a.preset, &exported) {
         (Some(ImportPresetArg::Authors), _) => {
-            let dueling = a.dueling.is_some() || names_tensor(&bytes, "value.weight");
+            let dueling = a.dueling.is_some() || names_tensor(bytes, "value.weight");
             (ImportSpec::authors(dueling), Some(RewardParams::authors()))
         }
         (_, Some(_)) => (ImportSpec::wdrq(), None),
@@ -101,41 +156,8 @@ pub fn run(a: &ImportArgs) -> CliResult<()> {
             (meta, norm)
         }
     };
-    let out = import_model(&bytes, &spec, &norm, &meta).map_err(|e| at(&e))?;
-    write_atomic(&a.out, &out)?;
-    let report = json!({
-        "out": a.out.display().to_string(),
-        "bytes": out.len(),
-        "layers": spec.layers,
-        "dueling": spec.dueling,
-        "output_order": spec.output_order,
-        "raw_inputs": spec.raw_inputs,
-        "algorithm": format!("{:?}", meta.algorithm),
-        "epsilon": meta.epsilon,
-        "label": meta.label,
-    });
-    if a.json {
-        println!("{report}");
-    } else {
-        println!(
-            "imported {} -> {} ({} bytes; outputs -> actions {:?}{}{})",
-            a.file.display(),
-            a.out.display(),
-            out.len(),
-            spec.output_order,
-            if spec.dueling.is_some() {
-                ", dueling head folded"
-            } else {
-                ""
-            },
-            if spec.raw_inputs {
-                ", input normalisation folded"
-            } else {
-                ""
-            },
-        );
-    }
-    Ok(())
+    let model = import_model(bytes, &spec, &norm, &meta).map_err(|e| at(&e))?;
+    Ok(Imported { model, spec, meta })
 }
 
 /// What an imported file's header records: untrained (seed 0, 0 steps), labelled

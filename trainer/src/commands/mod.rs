@@ -9,6 +9,7 @@ pub mod import;
 pub mod model_tools;
 pub mod oracle;
 pub mod plot;
+pub mod q_values;
 pub mod reproduce;
 mod reproduce_authors;
 mod reproduce_extras;
@@ -25,6 +26,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::Export(a) => model_tools::export(a),
         Command::Inspect(a) => model_tools::inspect(a),
         Command::Import(a) => import::run(a),
+        Command::QValues(a) => q_values::run(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run(a),

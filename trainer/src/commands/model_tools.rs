@@ -42,9 +42,35 @@ pub struct ExportReport {
     pub fine_tune: Option<QatReport>,
 }
 
+/// What `wdrq export` wrote: its `--json` report and its text lines.
+#[derive(Debug, Clone)]
+pub struct Written {
+    /// The `--json` output.
+    pub report: serde_json::Value,
+    /// The text output, a line each.
+    pub lines: Vec<String>,
+}
+
 /// Runs `wdrq export`.
 pub fn export(a: &ExportArgs) -> CliResult<()> {
     let file = read_model(&a.model)?;
+    let written = export_model(&file, a)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&written.report).map_err(|e| e.to_string())?
+        );
+    } else {
+        for line in &written.lines {
+            println!("{line}");
+        }
+    }
+    Ok(())
+}
+
+/// Exports the model `file` (named `a.model` in errors) as `a` asks and writes `a.out`.
+pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
+    let file = file.to_vec();
     let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
     let own = view.header().quant;
     if a.format == ExportFormatArg::C && a.quant.is_none_or(|q| q == own) {
@@ -61,19 +87,14 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         (ExportFormatArg::Safetensors, None | Some(Quantization::F32)) => {
             let bytes = to_safetensors(&file).map_err(|e| format!("{}: {e}", a.model.display()))?;
             write_atomic(&a.out, &bytes)?;
-            if a.json {
-                println!(
-                    "{}",
-                    json!({"out": a.out.display().to_string(), "format": "safetensors", "bytes": bytes.len()})
-                );
-            } else {
-                println!(
+            return Ok(Written {
+                report: json!({"out": a.out.display().to_string(), "format": "safetensors", "bytes": bytes.len()}),
+                lines: vec![format!(
                     "wrote {} (safetensors, f32, {} bytes)",
                     a.out.display(),
                     bytes.len()
-                );
-            }
-            return Ok(());
+                )],
+            });
         }
         (ExportFormatArg::Safetensors, Some(q)) => {
             return Err(format!(
@@ -160,44 +181,38 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
         return write_c(a, &bytes);
     }
     write_atomic(&a.out, &bytes)?;
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
-        );
-    } else {
-        println!(
-            "wrote {} ({}, {} bytes); calibration {} states: {} weight / {} bias clamps, \
-             {} saturations in {} states at inference",
-            report.out,
-            report.quant,
-            report.bytes,
-            report.calibration_states,
-            report.weight_clamps,
-            report.bias_clamps,
-            report.inference_clamps,
-            report.states_with_clamps
-        );
-        if let Some(t) = &report.fine_tune {
-            println!(
-                "fine-tuned {} rounds (best at {}, {} weights changed): validation agreement \
-                 {:.3}% -> {:.3}%, mean regret {:.2e} -> {:.2e} on {} states",
-                a.fine_tune_rounds,
-                t.best_round,
-                t.weights_changed,
-                100.0 * t.before.agreement,
-                100.0 * t.after.agreement,
-                t.before.mean_regret,
-                t.after.mean_regret,
-                t.validation_states
-            );
-        }
+    let mut lines = vec![format!(
+        "wrote {} ({}, {} bytes); calibration {} states: {} weight / {} bias clamps, \
+         {} saturations in {} states at inference",
+        report.out,
+        report.quant,
+        report.bytes,
+        report.calibration_states,
+        report.weight_clamps,
+        report.bias_clamps,
+        report.inference_clamps,
+        report.states_with_clamps
+    )];
+    if let Some(t) = &report.fine_tune {
+        lines.push(format!(
+            "fine-tuned {} rounds (best at {}, {} weights changed): validation agreement \
+             {:.3}% -> {:.3}%, mean regret {:.2e} -> {:.2e} on {} states",
+            a.fine_tune_rounds,
+            t.best_round,
+            t.weights_changed,
+            100.0 * t.before.agreement,
+            100.0 * t.after.agreement,
+            t.before.mean_regret,
+            t.after.mean_regret,
+            t.validation_states
+        ));
     }
-    Ok(())
+    let report = serde_json::to_value(&report).map_err(|e| e.to_string())?;
+    Ok(Written { report, lines })
 }
 
 /// Writes `bytes` (a valid model file) as `--out` (C source) and the header beside it.
-fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<()> {
+fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<Written> {
     let header_path = a.out.with_extension("h");
     if header_path == a.out {
         return Err(format!(
@@ -213,20 +228,16 @@ fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<()> {
     write_atomic(&header_path, c.header.as_bytes())?;
     write_atomic(&a.out, c.source.as_bytes())?;
     let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
-    if a.json {
-        println!(
-            "{}",
-            json!({
-                "out": a.out.display().to_string(),
-                "header": header_path.display().to_string(),
-                "format": "c",
-                "quant": view.header().quant.name(),
-                "model_id": format!("{:08x}", view.model_id()),
-                "bytes": bytes.len(),
-            })
-        );
-    } else {
-        println!(
+    Ok(Written {
+        report: json!({
+            "out": a.out.display().to_string(),
+            "header": header_path.display().to_string(),
+            "format": "c",
+            "quant": view.header().quant.name(),
+            "model_id": format!("{:08x}", view.model_id()),
+            "bytes": bytes.len(),
+        }),
+        lines: vec![format!(
             "wrote {} and {} ({} model {:08x}, {} bytes as `{}`)",
             a.out.display(),
             header_path.display(),
@@ -234,9 +245,8 @@ fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<()> {
             view.model_id(),
             bytes.len(),
             a.c_symbol
-        );
-    }
-    Ok(())
+        )],
+    })
 }
 
 /// Runs `--fine-tune-rounds` on the quantised `bytes`, printing validation progress to stderr.

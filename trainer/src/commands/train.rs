@@ -1,5 +1,6 @@
 //! `wdrq train`: the main job.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -17,10 +18,10 @@ use crate::export::{to_model, ExportMeta};
 use crate::lipschitz::LipschitzMethod;
 use crate::nn::loss::LossKind;
 use crate::train::checkpoint;
-use crate::train::TrainLog;
 use crate::train::{
     Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig, Trainer,
 };
+use crate::train::{TrainError, TrainLog};
 
 /// Steps of the main job's DRDQN run (about ten minutes on two cores; see the README).
 pub const MAIN_JOB_DRDQN_STEPS: u64 = 60_000;
@@ -256,10 +257,63 @@ pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
     }
 }
 
+/// Where a run stands, as a program that embeds the trainer (the Python package) sees it
+/// after every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainProgress {
+    /// Steps done.
+    pub step: u64,
+    /// Steps the run will take.
+    pub steps: u64,
+    /// Goal rate of the recent training episodes (paper recipe) or of the last validation
+    /// (fitted recipe), once there is one.
+    pub goal_rate: Option<f64>,
+}
+
+/// Called after every training step; [`ControlFlow::Break`] stops the run at the next point a
+/// checkpoint resumes exactly (the end of the episode for the paper recipe, at once for the
+/// fitted one), which writes its checkpoint and fails with [`TrainError::Stopped`].
+pub type ProgressHook<'a> = dyn FnMut(&TrainProgress) -> ControlFlow<()> + Send + 'a;
+
+/// What a finished run reports (also written next to the model as JSON).
+#[derive(Debug)]
+pub enum Finished {
+    /// `--recipe paper`.
+    Paper(Box<TrainSummary>),
+    /// `--recipe fitted`.
+    Fitted(Box<super::train_fitted::FittedSummary>),
+}
+
+impl Finished {
+    /// The summary as `--json` prints it.
+    pub fn to_json(&self) -> CliResult<String> {
+        match self {
+            Self::Paper(s) => serde_json::to_string_pretty(s),
+            Self::Fitted(s) => serde_json::to_string_pretty(s),
+        }
+        .map_err(|e| e.to_string())
+    }
+}
+
 /// Runs `wdrq train`: the fitted recipe by default, the paper's with `--recipe paper`.
 pub fn run(a: &TrainArgs) -> CliResult<()> {
+    let finished = run_with(a, &mut |_| ControlFlow::Continue(()))?;
+    if a.json {
+        println!("{}", finished.to_json()?);
+    } else {
+        match &finished {
+            Finished::Paper(s) => print_summary(s),
+            Finished::Fitted(s) => super::train_fitted::print_summary(s),
+        }
+    }
+    Ok(())
+}
+
+/// Trains, writes the model and its side files, and returns the summary without printing
+/// it; `hook` is told of every step and may stop the run (keeping its checkpoint).
+pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finished> {
     if a.recipe == RecipeArg::Fitted {
-        return super::train_fitted::run(a);
+        return super::train_fitted::run_with(a, hook);
     }
     let used = super::train_fitted::fitted_only_flags(a);
     if !used.is_empty() {
@@ -308,6 +362,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
 
     let bar = progress_bar(a, config.steps, trainer.state().step)?;
     let mut last_ckpt = Instant::now();
+    let mut stopping = false;
     let result = super::common::in_pool(a.threads, || {
         trainer.run(|t, outcome| {
             bar.inc(1);
@@ -322,6 +377,18 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
             if outcome.at_boundary && last_ckpt.elapsed() >= every {
                 checkpoint::save(&ckpt, &t.checkpoint_state())?;
                 last_ckpt = Instant::now();
+            }
+            let s = t.state();
+            let progress = TrainProgress {
+                step: s.step,
+                steps: config.steps,
+                goal_rate: (!s.log.episodes.is_empty()).then(|| s.log.recent_goal_rate(5)),
+            };
+            // A checkpoint resumes exactly only at an episode boundary: stop at the next one.
+            stopping |= hook(&progress).is_break();
+            if stopping && outcome.at_boundary {
+                checkpoint::save(&ckpt, &t.checkpoint_state())?;
+                return Err(TrainError::Stopped { step: s.step });
             }
             Ok(())
         })
@@ -382,16 +449,11 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         config: config.clone(),
         log: state.log.clone(),
     };
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
-    if a.json {
-        println!("{json}");
-    } else {
-        print_summary(&summary);
-    }
+    let finished = Finished::Paper(Box::new(summary));
+    write_atomic(&side_file(&a.out, "json"), finished.to_json()?.as_bytes())?;
     // The finished model supersedes the checkpoint.
     let _ = std::fs::remove_file(&ckpt);
-    Ok(())
+    Ok(finished)
 }
 
 fn print_summary(s: &TrainSummary) {

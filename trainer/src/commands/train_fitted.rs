@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
 use super::train::{
     check_out_path, final_eval, progress_bar, radius_from_args, same_settings, side_file,
-    write_atomic,
+    write_atomic, Finished, ProgressHook, TrainProgress,
 };
 use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs, TrainPresetArg};
 use crate::env::EvalReport;
@@ -19,6 +19,7 @@ use crate::fitted::{
     FeatureMap, FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
 };
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
+use crate::train::TrainError;
 
 pub use crate::fitted::config::{LONG_FITTED_STEPS, MAIN_JOB_FITTED_STEPS};
 
@@ -205,8 +206,8 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
     Ok(c)
 }
 
-/// Runs `wdrq train --recipe fitted`.
-pub fn run(a: &TrainArgs) -> CliResult<()> {
+/// Runs `wdrq train --recipe fitted` with `hook` told of every step (it may stop the run).
+pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finished> {
     let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let mut config = fitted_config_from_args(a)?;
     if let Some(d) = scene_dynamics {
@@ -251,6 +252,17 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
                 save_with(&ckpt, FITTED_MAGIC, &t.state())?;
                 last_ckpt = Instant::now();
             }
+            let progress = TrainProgress {
+                step: t.step_count(),
+                steps: config.steps,
+                goal_rate: t.log().validations.last().map(|v| v.reached),
+            };
+            if hook(&progress).is_break() {
+                save_with(&ckpt, FITTED_MAGIC, &t.state())?;
+                return Err(TrainError::Stopped {
+                    step: t.step_count(),
+                });
+            }
             Ok(())
         })
     })?;
@@ -294,16 +306,11 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
         config: config.clone(),
         log: trainer.log().clone(),
     };
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
-    if a.json {
-        println!("{json}");
-    } else {
-        print_summary(&summary);
-    }
+    let finished = Finished::Fitted(Box::new(summary));
+    write_atomic(&side_file(&a.out, "json"), finished.to_json()?.as_bytes())?;
     // The finished model supersedes the checkpoint.
     let _ = std::fs::remove_file(&ckpt);
-    Ok(())
+    Ok(finished)
 }
 
 fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {
@@ -315,7 +322,8 @@ fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {
     Ok(())
 }
 
-fn print_summary(s: &FittedSummary) {
+/// Prints the summary of a fitted run the way `wdrq train` does.
+pub fn print_summary(s: &FittedSummary) {
     println!(
         "trained drdqn (fitted recipe) for {} steps in {:.1} s -> {}",
         s.steps,

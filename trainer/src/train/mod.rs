@@ -55,6 +55,12 @@ pub enum TrainError {
     Lipschitz(crate::lipschitz::LipschitzError),
     /// Reading or writing a checkpoint failed.
     Checkpoint(String),
+    /// The caller stopped the run (an embedding program's progress hook, e.g. Ctrl-C in
+    /// Python) after `step` steps; the checkpoint written then keeps the work.
+    Stopped {
+        /// Steps done when the run stopped.
+        step: u64,
+    },
 }
 
 impl std::fmt::Display for TrainError {
@@ -67,6 +73,7 @@ impl std::fmt::Display for TrainError {
             Self::Radius(e) => write!(f, "Wasserstein radius: {e}"),
             Self::Lipschitz(e) => write!(f, "Lipschitz estimate: {e}"),
             Self::Checkpoint(m) => write!(f, "checkpoint: {m}"),
+            Self::Stopped { step } => write!(f, "stopped by the caller after {step} steps"),
         }
     }
 }
