@@ -43,6 +43,11 @@ pub fn steps() -> Vec<Step> {
             run: test,
         },
         Step {
+            name: "python",
+            about: "pip install ./python into a fresh venv (with stable-baselines3), then its pytest suite",
+            run: |ctx| crate::python::check(&ctx.root, crate::python::Options::CI),
+        },
+        Step {
             name: "no-std",
             about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release",
             run: no_std,

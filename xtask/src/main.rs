@@ -6,10 +6,13 @@
 //! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`;
 //!   `cargo xtask bench --peer [--python PY | --install]` runs `wdrq bench` beside its PyTorch
 //!   and Stable-Baselines3 peers and prints the ratios.
+//! * `cargo xtask python [--no-sb3] [--release | --bench]` installs the Python package into a
+//!   fresh venv and runs its pytest suite (or its benchmarks against onnxruntime and torch).
 
 mod ci;
 mod firmware;
 mod peers;
+mod python;
 mod steps;
 mod tools;
 
@@ -46,6 +49,18 @@ enum Cmd {
         /// the host computes for it.
         #[arg(long, value_name = "F32_MODEL")]
         model: Option<PathBuf>,
+    },
+    /// Install the Python package into a fresh venv (target/python-venv) and run its tests.
+    Python {
+        /// Leave out stable-baselines3 (and torch); its smoke test then skips.
+        #[arg(long)]
+        no_sb3: bool,
+        /// Build the native module in release, as a user's `pip install ./python` does.
+        #[arg(long)]
+        release: bool,
+        /// Run the benchmarks against onnxruntime and torch (release build) instead of tests.
+        #[arg(long)]
+        bench: bool,
     },
     /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through;
     /// with --peer, `wdrq bench` beside its PyTorch and Stable-Baselines3 peers instead.
@@ -101,6 +116,18 @@ fn run(command: Cmd) -> Result<(), String> {
                 ctx.root.join("firmware/Cargo.toml").display()
             )),
         },
+        Cmd::Python {
+            no_sb3,
+            release,
+            bench,
+        } => python::check(
+            &ctx.root,
+            python::Options {
+                sb3: !no_sb3,
+                release,
+                bench,
+            },
+        ),
         Cmd::Bench {
             peer: true,
             python,

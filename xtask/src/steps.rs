@@ -184,11 +184,22 @@ pub fn build_wdrq(root: &Path) -> Result<PathBuf, String> {
         root,
         &["build", "--release", "-p", "trainer", "--bin", "wdrq"],
     )?;
-    let target = match std::env::var_os("CARGO_TARGET_DIR") {
+    Ok(target_dir(root).join("release").join("wdrq"))
+}
+
+/// Builds `wdrq` with the `dev` profile (what the `test` step already compiled) and returns
+/// its path.
+pub fn build_debug_wdrq(root: &Path) -> Result<PathBuf, String> {
+    cargo(root, &["build", "-p", "trainer", "--bin", "wdrq"])?;
+    Ok(target_dir(root).join("debug").join("wdrq"))
+}
+
+/// Cargo's target directory: `CARGO_TARGET_DIR` or `target/` under the root.
+fn target_dir(root: &Path) -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
         Some(t) if !t.is_empty() => root.join(t),
         _ => root.join("target"),
-    };
-    Ok(target.join("release").join("wdrq"))
+    }
 }
 
 #[cfg(test)]
