@@ -3,8 +3,7 @@
 //! Everything here is a thin binding: the network is policy-core's [`Network`], the simulator
 //! and the evaluator are the trainer's `env`, the quantiser and the importer are the trainer's,
 //! and training is `wdrq train` itself, driven with the CLI's own options. The pure-Python half
-//! (`python/wdrq/`) adds the Gymnasium classes around [`env::EnvCore`] and
-//! [`env::VectorEnvCore`].
+//! (`python/wdrq/`) adds the Gymnasium classes around `EnvCore` and `VectorEnvCore`.
 //!
 //! [`Network`]: policy_core::network::Network
 

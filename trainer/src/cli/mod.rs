@@ -93,6 +93,21 @@ pub struct ReproduceArgs {
     /// else their rows are left out with a note.
     #[arg(long, value_name = "DIR")]
     pub authors_weights: Option<PathBuf>,
+    /// Train every model with N seeds (--seed, --seed + 1, ...); the tables then give the
+    /// mean and a 95% confidence interval across seeds.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seeds: usize,
+    /// Write the study to DIR as independent jobs (plan.json, jobs.txt) and print their
+    /// estimated cost, critical path and makespans; nothing is trained.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["run_job", "merge"])]
+    pub plan: Option<PathBuf>,
+    /// Run one job of the plan in DIR (skipped when its outputs are there; a killed
+    /// training resumes from its checkpoint).
+    #[arg(long, num_args = 2, value_names = ["DIR", "ID"], conflicts_with = "merge")]
+    pub run_job: Option<Vec<String>>,
+    /// Gather the finished jobs of the plan in DIR into DIR/results.json and DIR/tables.md.
+    #[arg(long, value_name = "DIR")]
+    pub merge: Option<PathBuf>,
 }
 
 /// `wdrq report`.

@@ -13,6 +13,7 @@ pub mod q_values;
 pub mod reproduce;
 mod reproduce_authors;
 mod reproduce_extras;
+pub mod reproduce_jobs;
 pub mod train;
 pub mod train_fitted;
 
@@ -29,7 +30,7 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::QValues(a) => q_values::run(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
-        Command::Reproduce(a) => reproduce::run(a),
+        Command::Reproduce(a) => reproduce_jobs::run(a),
         Command::Report(a) => reproduce::report(a),
         Command::Oracle(a) => oracle::run(a),
         Command::Plot(a) => plot::run(a),

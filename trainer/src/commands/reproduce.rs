@@ -1,22 +1,19 @@
 //! `wdrq reproduce` and `wdrq report`: the paper's study in one command, and its results page.
 
 use std::path::{Path, PathBuf};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use clap::Parser;
 use policy_core::model::ModelView;
 
-use super::common::{in_pool, read_model, with_policy, CliResult};
+use super::common::{in_pool, with_policy, CliResult};
 use super::train::{write_atomic, TrainSummary};
 use super::train_fitted::FittedSummary;
 use crate::cli::RecipeArg;
-use crate::cli::{Cli, Command, PresetArg, ReportArgs, ReproduceArgs};
-use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::cli::{Cli, Command, PresetArg, ReportArgs};
+use crate::env::{evaluate, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
-use crate::reproduce::render::{gaussian_label, results_md, tables_md};
-use crate::reproduce::{
-    EvalNoise, EvalRow, Machine, ModelResult, ModelSpec, Preset, PresetSpec, Results,
-};
+use crate::reproduce::render::{gaussian_label, results_md};
+use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, Preset, PresetSpec, Results};
 use crate::train::log::WINDOW;
 
 /// Pixel size of the study's policy figure (three models side by side).
@@ -35,7 +32,8 @@ impl From<PresetArg> for Preset {
     }
 }
 
-fn shell_words(words: &[String]) -> String {
+/// `words` as one shell command line, quoting what needs it.
+pub fn shell_words(words: &[String]) -> String {
     words
         .iter()
         .map(|w| {
@@ -51,14 +49,19 @@ fn shell_words(words: &[String]) -> String {
         .join(" ")
 }
 
-/// The `wdrq train` argument vector for one model of the study.
-fn train_argv(m: &ModelSpec, model_path: &Path, a: &ReproduceArgs) -> Vec<String> {
+/// The `wdrq train` argument vector for one model of the study trained with `seed`.
+pub fn train_argv(
+    m: &ModelSpec,
+    model_path: &Path,
+    seed: u64,
+    threads: Option<usize>,
+) -> Vec<String> {
     let mut argv = vec!["wdrq".to_string(), "train".to_string()];
     argv.extend(m.train_flags.iter().cloned());
     argv.extend(
         [
             "--seed",
-            &a.seed.to_string(),
+            &seed.to_string(),
             "--out",
             &model_path.display().to_string(),
             "--eval-episodes",
@@ -70,36 +73,38 @@ fn train_argv(m: &ModelSpec, model_path: &Path, a: &ReproduceArgs) -> Vec<String
         .iter()
         .map(|s| s.to_string()),
     );
-    if let Some(t) = a.threads {
+    if let Some(t) = threads {
         argv.extend(["--threads".to_string(), t.to_string()]);
     }
     argv
 }
 
+/// Where the study keeps the model of `instance`, relative to its directory.
+pub fn model_file(instance: &str) -> String {
+    format!("models/{instance}.wdrq")
+}
+
 /// What a study row's training left: the paper recipe's summary or the fitted one's.
-enum Trained {
+pub enum Trained {
+    /// `--recipe paper`.
     Paper(TrainSummary),
+    /// `--recipe fitted`.
     Fitted(FittedSummary),
 }
 
-impl Trained {
-    fn train_seconds(&self) -> f64 {
-        match self {
-            Self::Paper(s) => s.train_seconds,
-            Self::Fitted(s) => s.train_seconds,
-        }
-    }
-}
-
-/// Trains one model unless a finished model and its summary are already there.
-fn train_model(
+/// Trains `m` with `seed` as `instance` unless a finished model and its summary are already
+/// there (a killed run resumes from its checkpoint); with `train` false it only reads them.
+pub fn train_model(
     m: &ModelSpec,
+    instance: &str,
+    seed: u64,
+    threads: Option<usize>,
     dir: &Path,
-    a: &ReproduceArgs,
+    train: bool,
 ) -> CliResult<(Trained, String, PathBuf)> {
-    let model_path = dir.join("models").join(format!("{}.wdrq", m.id));
+    let model_path = dir.join(model_file(instance));
     let summary_path = model_path.with_extension("json");
-    let argv = train_argv(m, &model_path, a);
+    let argv = train_argv(m, &model_path, seed, threads);
     let command = shell_words(&argv);
     let mut resumable = argv.clone();
     resumable.push("--resume".into());
@@ -108,11 +113,19 @@ fn train_model(
         return Err(format!("{}: not a train command", m.id));
     };
     let reuse = model_path.exists() && summary_path.exists();
+    if !reuse && !train {
+        return Err(format!(
+            "{}: not trained yet (run its train job first)",
+            model_path.display()
+        ));
+    }
     if reuse {
-        eprintln!("reproduce: {} already trained, reusing it", m.id);
+        if train {
+            eprintln!("reproduce: {instance} already trained, reusing it");
+        }
     } else {
-        eprintln!("reproduce: training {} ({command})", m.id);
-        super::train::run(args)?;
+        eprintln!("reproduce: training {instance} ({command})");
+        super::train::run_with(args, &mut |_| std::ops::ControlFlow::Continue(()))?;
     }
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
@@ -165,7 +178,7 @@ fn noise_source(n: &EvalNoise) -> CliResult<NoiseSource> {
 }
 
 /// Every evaluation column: the paper's Gaussian covariances, then the robustness settings.
-fn columns(spec: &PresetSpec) -> Vec<EvalNoise> {
+pub fn columns(spec: &PresetSpec) -> Vec<EvalNoise> {
     let mut cols: Vec<EvalNoise> = spec
         .paper_covs
         .iter()
@@ -183,42 +196,69 @@ fn columns(spec: &PresetSpec) -> Vec<EvalNoise> {
     cols
 }
 
+/// The column whose episodes column `k` shares: equal specs (Sigma 0.15 and "Gaussian 0.15")
+/// are the same episodes, evaluated once.
+pub fn first_equal_column(cols: &[EvalNoise], k: usize) -> usize {
+    cols.iter()
+        .position(|c| c.spec == cols[k].spec)
+        .unwrap_or(k)
+}
+
+/// Column `k` of the study for one model file.
+pub fn evaluate_column(
+    bytes: &[u8],
+    spec: &PresetSpec,
+    k: usize,
+    threads: Option<usize>,
+) -> CliResult<EvalRow> {
+    let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
+    let header = view.header().clone();
+    let cols = columns(spec);
+    let col = cols
+        .get(k)
+        .ok_or_else(|| format!("no evaluation column {k}"))?;
+    let noise = noise_source(col)?;
+    let report = with_policy(bytes, |policy| {
+        in_pool(threads, || {
+            evaluate(
+                policy,
+                spec.eval_episodes,
+                &SceneGenerator::Authors,
+                &noise,
+                &header.reward,
+                &header.dynamics,
+                spec.eval_seed,
+            )
+        })
+    })??
+    .map_err(|e| e.to_string())?;
+    Ok(EvalRow {
+        noise: col.label.clone(),
+        spec: col.spec.clone(),
+        report,
+    })
+}
+
 /// Every column of the study for one model file.
 pub fn evaluate_model(
     bytes: &[u8],
     spec: &PresetSpec,
     threads: Option<usize>,
 ) -> CliResult<Vec<EvalRow>> {
-    let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
-    let header = view.header().clone();
+    let cols = columns(spec);
     let mut rows: Vec<EvalRow> = Vec::new();
-    for col in columns(spec) {
-        // Equal specs (Sigma 0.15 and "Gaussian 0.15") are the same episodes: run them once.
-        let report: EvalReport = match rows.iter().find(|r| r.spec == col.spec) {
-            Some(r) => r.report.clone(),
-            None => {
-                let noise = noise_source(&col)?;
-                with_policy(bytes, |policy| {
-                    in_pool(threads, || {
-                        evaluate(
-                            policy,
-                            spec.eval_episodes,
-                            &SceneGenerator::Authors,
-                            &noise,
-                            &header.reward,
-                            &header.dynamics,
-                            spec.eval_seed,
-                        )
-                    })
-                })??
-                .map_err(|e| e.to_string())?
+    for k in 0..cols.len() {
+        let first = first_equal_column(&cols, k);
+        let row = if first < k {
+            EvalRow {
+                noise: cols[k].label.clone(),
+                spec: cols[k].spec.clone(),
+                report: rows[first].report.clone(),
             }
+        } else {
+            evaluate_column(bytes, spec, k, threads)?
         };
-        rows.push(EvalRow {
-            noise: col.label.clone(),
-            spec: col.spec.clone(),
-            report,
-        });
+        rows.push(row);
     }
     Ok(rows)
 }
@@ -236,17 +276,35 @@ fn late_mean(s: &TrainSummary, f: impl Fn(&crate::train::log::DrRecord) -> f64) 
     (!late.is_empty()).then(|| late.iter().sum::<f64>() / late.len() as f64)
 }
 
-fn model_result(
+/// The study row of a trained model; `seed` is set when the study trained several seeds.
+pub fn model_result(
     m: &ModelSpec,
     trained: &Trained,
     command: String,
     model_file: String,
     evals: Vec<EvalRow>,
+    seed: Option<u64>,
 ) -> ModelResult {
-    let s = match trained {
-        Trained::Paper(s) => s,
-        Trained::Fitted(f) => return fitted_result(m, f, command, model_file, evals),
+    let mut row = match trained {
+        Trained::Paper(s) => paper_result(m, s, command, model_file, evals),
+        Trained::Fitted(f) => fitted_result(m, f, command, model_file, evals),
     };
+    if let Some(s) = seed {
+        row.id = format!("{}-s{s}", m.id);
+        row.label = format!("{}, seed {s}", m.label);
+        row.group = Some(m.id.clone());
+        row.seed = Some(s);
+    }
+    row
+}
+
+fn paper_result(
+    m: &ModelSpec,
+    s: &TrainSummary,
+    command: String,
+    model_file: String,
+    evals: Vec<EvalRow>,
+) -> ModelResult {
     let dr = s.algo == "drdqn";
     let c = &s.config;
     ModelResult {
@@ -276,6 +334,8 @@ fn model_result(
         train_seconds: s.train_seconds,
         model_file,
         evals,
+        group: None,
+        seed: None,
     }
 }
 
@@ -320,83 +380,9 @@ fn fitted_result(
         train_seconds: s.train_seconds,
         model_file,
         evals,
+        group: None,
+        seed: None,
     }
-}
-
-/// Runs `wdrq reproduce`.
-pub fn run(a: &ReproduceArgs) -> CliResult<()> {
-    let started = Instant::now();
-    let mut spec = PresetSpec::of(a.preset.into());
-    for f in &a.eval_noise_file {
-        NoiseSamples::load(f).map_err(|e| e.to_string())?;
-        spec.robustness.push(EvalNoise {
-            label: format!("file {}", f.display()),
-            spec: f.display().to_string(),
-            is_file: true,
-        });
-    }
-    let dir = &a.out;
-    for sub in ["models", "figures"] {
-        let d = dir.join(sub);
-        std::fs::create_dir_all(&d).map_err(|e| format!("{}: {e}", d.display()))?;
-    }
-    let mut models = Vec::new();
-    let mut train_total = 0.0;
-    for m in &spec.models {
-        let (summary, command, path) = train_model(m, dir, a)?;
-        train_total += summary.train_seconds();
-        let bytes = read_model(&path)?;
-        eprintln!("reproduce: evaluating {}", m.id);
-        let evals = evaluate_model(&bytes, &spec, a.threads)?;
-        let rel = format!("models/{}.wdrq", m.id);
-        models.push(model_result(m, &summary, command, rel, evals));
-    }
-    let weights = super::reproduce_authors::weights_dir(a.authors_weights.as_deref())?;
-    let (authors, notes) =
-        super::reproduce_authors::rows(weights.as_deref(), dir, &spec, a.threads)?;
-    for n in &notes {
-        eprintln!("reproduce: {n}");
-    }
-    models.extend(authors);
-    let oracle = if a.no_oracle {
-        None
-    } else {
-        Some(super::reproduce_extras::oracle(
-            &spec, &models, dir, a.threads,
-        )?)
-    };
-    let figures = super::reproduce_extras::figures(&spec, &models, dir)?;
-    let now = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    // The program as `wdrq`, not this machine's path to it.
-    let mut argv: Vec<String> = std::env::args().collect();
-    if let Some(first) = argv.first_mut() {
-        *first = "wdrq".into();
-    }
-    let command = shell_words(&argv);
-    let results = Results {
-        spec,
-        command,
-        finished_utc: crate::reproduce::results::utc_string(now),
-        wall_seconds: started.elapsed().as_secs_f64(),
-        train_seconds_total: train_total,
-        machine: Machine::this(),
-        models,
-        oracle,
-        figures,
-        notes,
-    };
-    let json = serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?;
-    write_atomic(&dir.join("results.json"), json.as_bytes())?;
-    write_atomic(&dir.join("tables.md"), tables_md(&results).as_bytes())?;
-    println!(
-        "reproduce: wrote {} and {} in {:.0} s",
-        dir.join("results.json").display(),
-        dir.join("tables.md").display(),
-        results.wall_seconds
-    );
-    Ok(())
 }
 
 /// Runs `wdrq report`: `docs/RESULTS.md` (or `--out`) from a `results.json`, with its PNG

@@ -67,72 +67,90 @@ pub fn weights_dir(given: Option<&Path>) -> CliResult<Option<PathBuf>> {
     }
 }
 
-/// Imports and evaluates every published network found in `weights` (models go to
-/// `dir/models/`); a note for each one that is missing.
-pub fn rows(
-    weights: Option<&Path>,
-    dir: &Path,
-    spec: &PresetSpec,
-    threads: Option<usize>,
-) -> CliResult<(Vec<ModelResult>, Vec<String>)> {
+/// The study id of the row of network `stem`.
+pub fn row_id(stem: &str) -> Option<&'static str> {
+    NETS.iter().find(|n| n.stem == stem).map(|n| n.id)
+}
+
+/// The networks found in `weights` (stems in table order) and a note for each one missing.
+pub fn available(weights: Option<&Path>) -> (Vec<&'static str>, Vec<String>) {
     let Some(weights) = weights else {
-        return Ok((
+        return (
             Vec::new(),
             vec![format!(
                 "The authors' published networks were not found ({DEFAULT_AUTHORS_WEIGHTS} is \
                  missing and --authors-weights was not given); their rows are left out."
             )],
-        ));
+        );
     };
-    let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
-    let (mut out, mut notes) = (Vec::new(), Vec::new());
+    let (mut found, mut notes) = (Vec::new(), Vec::new());
     for net in &NETS {
         let file = weights.join(format!("{}.safetensors", net.stem));
-        if !file.exists() {
+        if file.exists() {
+            found.push(net.stem);
+        } else {
             notes.push(format!(
                 "{} is missing; row {} left out.",
                 file.display(),
                 net.id
             ));
-            continue;
         }
-        let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-        let meta = super::import::authors_meta(&file, net.dueling, net.epsilon);
-        let encoded = import_model(&bytes, &ImportSpec::authors(net.dueling), &norm, &meta)
-            .map_err(|e| format!("{}: {e}", file.display()))?;
-        let rel = format!("models/{}.wdrq", net.id);
-        write_atomic(&dir.join(&rel), &encoded)?;
-        eprintln!("reproduce: evaluating {}", net.id);
-        let evals = super::reproduce::evaluate_model(&encoded, spec, threads)?;
-        out.push(ModelResult {
-            id: net.id.into(),
-            label: net.label.into(),
-            short: net.short.into(),
-            paper_row: None,
-            train_command: format!(
-                "wdrq import {} --preset authors --epsilon {} --out {rel}",
-                file.display(),
-                net.epsilon
-            ),
-            algo: if net.dueling {
-                "authors-dqn"
-            } else {
-                "authors-drdqn"
-            }
-            .into(),
-            dr_target: None,
-            lipschitz_method: None,
-            radius_rule: None,
-            epsilon: net.epsilon as f64,
-            final_l_h: None,
-            final_penalty: None,
-            late_robust_gap: None,
-            late_lambda: None,
-            steps: 0,
-            train_seconds: 0.0,
-            model_file: rel,
-            evals,
-        });
     }
-    Ok((out, notes))
+    (found, notes)
+}
+
+/// Imports the published network `stem` from `weights` (the model goes to `dir/models/`) and
+/// evaluates it on every column of `spec`.
+pub fn row(
+    weights: &Path,
+    stem: &str,
+    dir: &Path,
+    spec: &PresetSpec,
+    threads: Option<usize>,
+) -> CliResult<ModelResult> {
+    let net = NETS
+        .iter()
+        .find(|n| n.stem == stem)
+        .ok_or_else(|| format!("no published network {stem:?}"))?;
+    let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
+    let file = weights.join(format!("{}.safetensors", net.stem));
+    let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let meta = super::import::authors_meta(&file, net.dueling, net.epsilon);
+    let encoded = import_model(&bytes, &ImportSpec::authors(net.dueling), &norm, &meta)
+        .map_err(|e| format!("{}: {e}", file.display()))?;
+    let rel = format!("models/{}.wdrq", net.id);
+    write_atomic(&dir.join(&rel), &encoded)?;
+    eprintln!("reproduce: evaluating {}", net.id);
+    let evals = super::reproduce::evaluate_model(&encoded, spec, threads)?;
+    Ok(ModelResult {
+        id: net.id.into(),
+        label: net.label.into(),
+        short: net.short.into(),
+        paper_row: None,
+        train_command: format!(
+            "wdrq import {} --preset authors --epsilon {} --out {rel}",
+            file.display(),
+            net.epsilon
+        ),
+        algo: if net.dueling {
+            "authors-dqn"
+        } else {
+            "authors-drdqn"
+        }
+        .into(),
+        dr_target: None,
+        lipschitz_method: None,
+        radius_rule: None,
+        epsilon: net.epsilon as f64,
+        final_l_h: None,
+        final_penalty: None,
+        late_robust_gap: None,
+        late_lambda: None,
+        steps: 0,
+        train_seconds: 0.0,
+        model_file: rel,
+        evals,
+        group: None,
+        seed: None,
+    })
 }

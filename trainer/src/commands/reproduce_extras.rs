@@ -153,7 +153,7 @@ const FIGURE_MODELS: [&str; 3] = ["dqn", "drdqn-lipschitz-lipsdp", "drdqn-dual"]
 pub fn figures(spec: &PresetSpec, models: &[ModelResult], dir: &Path) -> CliResult<Vec<String>> {
     let chosen: Vec<&ModelResult> = FIGURE_MODELS
         .iter()
-        .filter_map(|id| models.iter().find(|m| m.id == *id))
+        .filter_map(|id| models.iter().find(|m| m.is(id)))
         .collect();
     let files: Vec<Vec<u8>> = chosen
         .iter()

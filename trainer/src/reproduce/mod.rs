@@ -5,9 +5,13 @@
 //! [`Results`] as `results.json`; [`render`] turns that file, and only that file, into
 //! `tables.md` and `docs/RESULTS.md`.
 
+pub mod intervals;
+pub mod plan;
 pub mod preset;
 pub mod render;
 pub mod results;
+pub mod stats;
 
+pub use plan::{Job, JobKind, Plan};
 pub use preset::{EvalNoise, ModelSpec, Preset, PresetSpec};
 pub use results::{EvalRow, FlatCostRow, Machine, ModelResult, OracleResults, OracleRow, Results};

@@ -280,13 +280,15 @@ pub fn tables_md(r: &Results) -> String {
     robustness_table(r, &mut out);
     out.push_str("\n## DRDQN rows: how each was made\n\n");
     drdqn_table(r, &mut out);
+    out.push_str("\n## Intervals and significance\n\n");
+    super::intervals::intervals_md(r, &mut out);
     out.push_str("\n## Oracle\n\n");
     oracle_tables(r, &mut out);
     out
 }
 
 fn model<'a>(r: &'a Results, id: &str) -> Option<&'a ModelResult> {
-    r.models.iter().find(|m| m.id == id)
+    r.models.iter().find(|m| m.is(id))
 }
 
 /// Measured statements for the discussion, each built from the results.

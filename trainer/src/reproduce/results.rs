@@ -90,9 +90,20 @@ pub struct ModelResult {
     pub model_file: String,
     /// Evaluations: the paper's Gaussian columns first, then the robustness columns.
     pub evals: Vec<EvalRow>,
+    /// The preset model this row trained, when the study trained several seeds of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
+    /// The training seed, when the study trained several seeds of each model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
 }
 
 impl ModelResult {
+    /// Whether this row is preset model `id` (any of its seeds, when there are several).
+    pub fn is(&self, id: &str) -> bool {
+        self.id == id || self.group.as_deref() == Some(id)
+    }
+
     /// The evaluation with column label `noise`.
     pub fn eval(&self, noise: &str) -> Option<&EvalReport> {
         self.evals

@@ -19,11 +19,15 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP3";
 /// First bytes of a checkpoint of the fitted recipe ([`crate::fitted::FittedState`]).
 pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT2";
 
-/// The temporary name a checkpoint is written under: the full name plus `.tmp`, so it can
-/// never be the checkpoint itself or the file it sits next to.
+/// The temporary name a file is written under before its rename: the full name plus
+/// `.<pid>.<n>.tmp`, so it can never be the file itself or one it sits next to.
 pub fn temporary_path(path: &Path) -> PathBuf {
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut name = path.as_os_str().to_owned();
-    name.push(".tmp");
+    // Unique per process and write: two workers finishing the same job each rename a whole
+    // file of their own into place, never one they both wrote into.
+    name.push(format!(".{}.{n}.tmp", std::process::id()));
     PathBuf::from(name)
 }
 
