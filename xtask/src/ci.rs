@@ -48,6 +48,11 @@ pub fn steps() -> Vec<Step> {
             run: |ctx| crate::python::check(&ctx.root, crate::python::Options::CI),
         },
         Step {
+            name: "deploy",
+            about: "deploy/: sh -n on the Slurm and Kubernetes scripts, kubernetes-validate --strict on the rendered manifests",
+            run: |ctx| crate::deploy::check(&ctx.root),
+        },
+        Step {
             name: "no-std",
             about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release",
             run: no_std,

@@ -6,10 +6,13 @@
 //! * `cargo xtask bench [ARGS]...` runs `cargo bench -p policy-core [ARGS]...`;
 //!   `cargo xtask bench --peer [--python PY | --install]` runs `wdrq bench` beside its PyTorch
 //!   and Stable-Baselines3 peers and prints the ratios.
+//! * `cargo xtask slurm` runs the tiny study through `deploy/slurm/submit.sh` on a single-node
+//!   Slurm it starts here.
 //! * `cargo xtask python [--no-sb3] [--release | --bench]` installs the Python package into a
 //!   fresh venv and runs its pytest suite (or its benchmarks against onnxruntime and torch).
 
 mod ci;
+mod deploy;
 mod firmware;
 mod peers;
 mod python;
@@ -62,6 +65,9 @@ enum Cmd {
         #[arg(long)]
         bench: bool,
     },
+    /// Start a single-node Slurm here (root, Debian) and run the tiny study through
+    /// deploy/slurm/submit.sh.
+    Slurm,
     /// Run policy-core's benchmarks (`cargo bench -p policy-core`), passing extra args through;
     /// with --peer, `wdrq bench` beside its PyTorch and Stable-Baselines3 peers instead.
     Bench {
@@ -116,6 +122,7 @@ fn run(command: Cmd) -> Result<(), String> {
                 ctx.root.join("firmware/Cargo.toml").display()
             )),
         },
+        Cmd::Slurm => deploy::slurm(&ctx.root),
         Cmd::Python {
             no_sb3,
             release,

@@ -222,7 +222,8 @@ pub fn stage(kind: &JobKind) -> &'static str {
     }
 }
 
-/// Writes `plan.json` and `jobs-<stage>.txt` (one job id a line, for job arrays and xargs).
+/// Writes `plan.json`, `jobs-<stage>.txt` (one job id a line, for job arrays and xargs) and
+/// `jobs.tsv` (each job's stage, cores, estimated CPU seconds and dependencies).
 fn save_plan(plan: &Plan, dir: &Path) -> CliResult<()> {
     for sub in ["models", "figures", "evals"] {
         let d = dir.join(sub);
@@ -241,7 +242,19 @@ fn save_plan(plan: &Plan, dir: &Path) -> CliResult<()> {
         text.push('\n');
         write_atomic(&dir.join(format!("jobs-{s}.txt")), text.as_bytes())?;
     }
-    Ok(())
+    // For schedulers that size each job: stage, id, cores, estimated CPU seconds, deps.
+    let mut tsv = String::from("stage\tid\tthreads\tcpu_seconds\tdeps\n");
+    for j in &plan.jobs {
+        tsv.push_str(&format!(
+            "{}\t{}\t{}\t{:.0}\t{}\n",
+            stage(&j.job),
+            j.id,
+            j.threads,
+            j.cpu_seconds.ceil(),
+            j.deps.join(",")
+        ));
+    }
+    write_atomic(&dir.join("jobs.tsv"), tsv.as_bytes())
 }
 
 /// Reads `DIR/plan.json`.
