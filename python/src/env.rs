@@ -91,13 +91,57 @@ fn region_name(r: Region) -> &'static str {
     }
 }
 
-/// One environment: `reset` and `step` as Gymnasium calls them (see `wdrq.Env`).
-#[pyclass(module = "wdrq._wdrq")]
-pub struct EnvCore {
+/// Where episodes come from: the simulation, and the seed and index of the next episode.
+struct EpisodeSource {
     sim: Simulation,
     template: Env,
     seed: Option<u64>,
     next_index: u64,
+}
+
+impl EpisodeSource {
+    fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let sim = Simulation::from_kwargs(kwargs, &[])?;
+        let template = sim.template()?;
+        Ok(Self {
+            sim,
+            template,
+            seed: None,
+            next_index: 0,
+        })
+    }
+
+    /// A reset: with a seed, numbering starts again at episode 0 of it.
+    fn reseed(&mut self, seed: Option<u64>) -> PyResult<()> {
+        if let Some(s) = seed {
+            self.seed = Some(s);
+            self.next_index = 0;
+        }
+        match self.seed {
+            Some(_) => Ok(()),
+            None => Err(wdrq_error("the first reset needs a seed")),
+        }
+    }
+
+    /// The next episode.
+    fn next(&mut self) -> PyResult<Episode> {
+        let seed = self.seed.ok_or_else(|| wdrq_error("step before reset"))?;
+        let episode = Episode::start(&self.sim, &self.template, seed, self.next_index)?;
+        self.next_index += 1;
+        Ok(episode)
+    }
+
+    /// The map box `((x_lo, y_lo), (x_hi, y_hi))` every scene lies in.
+    fn map_bounds(&self) -> ((f32, f32), (f32, f32)) {
+        let b = self.sim.generator.header_scene().bounds;
+        ((b.lo.x, b.lo.y), (b.hi.x, b.hi.y))
+    }
+}
+
+/// One environment: `reset` and `step` as Gymnasium calls them (see `wdrq.Env`).
+#[pyclass(module = "wdrq._wdrq")]
+pub struct EnvCore {
+    source: EpisodeSource,
     episode: Option<Episode>,
 }
 
@@ -107,13 +151,8 @@ impl EnvCore {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let sim = Simulation::from_kwargs(kwargs, &[])?;
-        let template = sim.template()?;
         Ok(Self {
-            sim,
-            template,
-            seed: None,
-            next_index: 0,
+            source: EpisodeSource::new(kwargs)?,
             episode: None,
         })
     }
@@ -126,15 +165,8 @@ impl EnvCore {
         py: Python<'py>,
         seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
-        if let Some(s) = seed {
-            self.seed = Some(s);
-            self.next_index = 0;
-        }
-        let seed = self
-            .seed
-            .ok_or_else(|| wdrq_error("the first reset needs a seed"))?;
-        let episode = Episode::start(&self.sim, &self.template, seed, self.next_index)?;
-        self.next_index += 1;
+        self.source.reseed(seed)?;
+        let episode = self.source.next()?;
         let state = rows_out(py, episode.env.state().to_vec(), INPUTS, true)?;
         let info = episode.info(py)?;
         self.episode = Some(episode);
@@ -152,7 +184,7 @@ impl EnvCore {
             .episode
             .as_mut()
             .ok_or_else(|| wdrq_error("step before reset"))?;
-        let s = episode.step(&self.sim, action)?;
+        let s = episode.step(&self.source.sim, action)?;
         let state = rows_out(py, s.state.to_vec(), INPUTS, true)?;
         Ok((
             state,
@@ -177,24 +209,20 @@ impl EnvCore {
 
     /// The map box `((x_lo, y_lo), (x_hi, y_hi))` every scene of this simulator lies in.
     fn map_bounds(&self) -> ((f32, f32), (f32, f32)) {
-        let b = self.sim.generator.header_scene().bounds;
-        ((b.lo.x, b.lo.y), (b.hi.x, b.hi.y))
+        self.source.map_bounds()
     }
 
     /// The step limit of an episode.
     #[getter]
     fn max_steps(&self) -> usize {
-        self.sim.max_steps
+        self.source.sim.max_steps
     }
 }
 
 /// `n` environments stepped in one call, each reset in the same step it ends.
 #[pyclass(module = "wdrq._wdrq")]
 pub struct VectorEnvCore {
-    sim: Simulation,
-    template: Env,
-    seed: Option<u64>,
-    next_index: u64,
+    source: EpisodeSource,
     episodes: Vec<Episode>,
     n: usize,
 }
@@ -213,13 +241,8 @@ impl VectorEnvCore {
                 "num_envs: need 1 to {MAX_ENVS}, got {num_envs}"
             )));
         }
-        let sim = Simulation::from_kwargs(kwargs, &[])?;
-        let template = sim.template()?;
         Ok(Self {
-            sim,
-            template,
-            seed: None,
-            next_index: 0,
+            source: EpisodeSource::new(kwargs)?,
             episodes: Vec::new(),
             n: num_envs,
         })
@@ -233,24 +256,10 @@ impl VectorEnvCore {
         py: Python<'py>,
         seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        if let Some(s) = seed {
-            self.seed = Some(s);
-            self.next_index = 0;
-        }
-        let seed = self
-            .seed
-            .ok_or_else(|| wdrq_error("the first reset needs a seed"))?;
-        let mut episodes = Vec::with_capacity(self.n);
-        for _ in 0..self.n {
-            episodes.push(Episode::start(
-                &self.sim,
-                &self.template,
-                seed,
-                self.next_index,
-            )?);
-            self.next_index += 1;
-        }
-        self.episodes = episodes;
+        self.source.reseed(seed)?;
+        self.episodes = (0..self.n)
+            .map(|_| self.source.next())
+            .collect::<PyResult<_>>()?;
         Ok((self.states(py)?, self.indices(py)))
     }
 
@@ -272,7 +281,9 @@ impl VectorEnvCore {
         Bound<'py, PyAny>,
         Bound<'py, PyAny>,
     )> {
-        let seed = self.seed.ok_or_else(|| wdrq_error("step before reset"))?;
+        if self.episodes.is_empty() {
+            return Err(wdrq_error("step before reset"));
+        }
         let actions = actions.as_slice().map_err(to_py)?;
         if actions.len() != self.n {
             return Err(wdrq_error(format!(
@@ -286,15 +297,13 @@ impl VectorEnvCore {
         let mut truncated = Vec::with_capacity(self.n);
         let mut finals = Vec::with_capacity(self.n * INPUTS);
         for (e, &a) in actions.iter().enumerate() {
-            let s = self.episodes[e].step(&self.sim, a)?;
+            let s = self.episodes[e].step(&self.source.sim, a)?;
             rewards.push(s.reward);
             terminated.push(s.terminated);
             truncated.push(s.truncated);
             finals.extend_from_slice(&s.state);
             if s.terminated || s.truncated {
-                self.episodes[e] =
-                    Episode::start(&self.sim, &self.template, seed, self.next_index)?;
-                self.next_index += 1;
+                self.episodes[e] = self.source.next()?;
             }
         }
         Ok((
@@ -315,8 +324,7 @@ impl VectorEnvCore {
 
     /// The map box `((x_lo, y_lo), (x_hi, y_hi))` every scene of this simulator lies in.
     fn map_bounds(&self) -> ((f32, f32), (f32, f32)) {
-        let b = self.sim.generator.header_scene().bounds;
-        ((b.lo.x, b.lo.y), (b.hi.x, b.hi.y))
+        self.source.map_bounds()
     }
 }
 

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use trainer::commands::common::in_pool;
 use trainer::commands::eval::EvalOutput;
-use trainer::env::{evaluate_batched, EvalConfig};
+use trainer::env::{evaluate_batched, BatchPolicy, EvalConfig, EvalReport};
 
 use crate::arrays::rows_out;
 use crate::errors::{to_py, wdrq_error};
@@ -62,19 +62,7 @@ pub fn evaluate<'py>(
                     *a = net.action(s);
                 }
             };
-            let report = py.detach(|| {
-                in_pool(threads, || {
-                    evaluate_batched(
-                        &batch,
-                        &config,
-                        &sim.generator,
-                        &sim.noise,
-                        &sim.reward,
-                        &sim.dynamics,
-                    )
-                })
-            });
-            let report = report.map_err(wdrq_error)?.map_err(to_py)?;
+            let report = run(py, &batch, threads, &config, &sim)?;
             (m.name(), m.header().quant.name(), report)
         }
         None => {
@@ -97,22 +85,11 @@ pub fn evaluate<'py>(
                     actions.fill(NULL_ACTION);
                 }
             };
-            let report = py.detach(|| {
-                in_pool(Some(threads.unwrap_or(1)), || {
-                    evaluate_batched(
-                        &batch,
-                        &config,
-                        &sim.generator,
-                        &sim.noise,
-                        &sim.reward,
-                        &sim.dynamics,
-                    )
-                })
-            });
+            let report = run(py, &batch, Some(threads.unwrap_or(1)), &config, &sim);
             if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
                 return Err(e);
             }
-            let report = report.map_err(wdrq_error)?.map_err(to_py)?;
+            let report = report?;
             ("<callable>".to_string(), "python", report)
         }
     };
@@ -123,6 +100,30 @@ pub fn evaluate<'py>(
         report,
     };
     json_to_py(py, &serde_json::to_value(&out).map_err(to_py)?)
+}
+
+/// The evaluator on `threads` threads with the GIL released.
+fn run(
+    py: Python<'_>,
+    policy: &BatchPolicy<'_>,
+    threads: Option<usize>,
+    config: &EvalConfig,
+    sim: &Simulation,
+) -> PyResult<EvalReport> {
+    py.detach(|| {
+        in_pool(threads, || {
+            evaluate_batched(
+                policy,
+                config,
+                &sim.generator,
+                &sim.noise,
+                &sim.reward,
+                &sim.dynamics,
+            )
+        })
+    })
+    .map_err(wdrq_error)?
+    .map_err(to_py)
 }
 
 /// Calls the Python policy on `states` and checks its `n` answers.
