@@ -133,6 +133,7 @@ fn run(command: Cmd) -> Result<(), String> {
                 sb3: !no_sb3,
                 release,
                 bench,
+                after_tests: false,
             },
         ),
         Cmd::Bench {

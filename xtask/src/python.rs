@@ -12,7 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::steps::{build_debug_wdrq, run_command, StepResult};
+use crate::steps::{build_debug_wdrq, run_command, test_build_wdrq, StepResult};
 
 /// Where the throwaway virtual environment goes, under the workspace root.
 pub const VENV: &str = "target/python-venv";
@@ -27,6 +27,8 @@ pub struct Options {
     /// Run `python/bench/bench.py` against its peers (onnxruntime, and torch with `sb3`)
     /// instead of the tests; implies `release`.
     pub bench: bool,
+    /// Take the `wdrq` CLI the `test` step built instead of building it for this step.
+    pub after_tests: bool,
 }
 
 impl Options {
@@ -35,43 +37,77 @@ impl Options {
         sb3: true,
         release: false,
         bench: false,
+        after_tests: true,
     };
 }
 
 /// Builds the venv, installs the package and its test dependencies, and runs pytest.
+///
+/// The peers' download (stable-baselines3 brings torch, about 2 minutes) runs while the
+/// package's wheel is built, so the two overlap; the wheel is installed once both are done.
 pub fn check(root: &Path, options: Options) -> StepResult {
     let python = fresh_venv(root)?;
     let pip = |args: &[&str]| {
         let mut cmd = Command::new(&python);
-        cmd.args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-        ])
-        .args(args)
-        .current_dir(root)
-        // The dev build shares the `test` step's artifacts, which were built this way.
-        .env("CARGO_INCREMENTAL", "0");
+        cmd.args(["-m", "pip", "--disable-pip-version-check"])
+            .args(args)
+            .current_dir(root)
+            // The dev build shares the `test` step's artifacts, which were built this way.
+            .env("CARGO_INCREMENTAL", "0");
         if !(options.release || options.bench) {
             cmd.env("MATURIN_PEP517_ARGS", "--profile dev");
         }
-        run_command(&mut cmd)
+        cmd
     };
-    pip(&["./python[test]"])?;
+    let mut peers: Vec<&str> = vec!["install", "--quiet", "numpy", "gymnasium", "pytest"];
     if options.sb3 {
-        pip(&["stable-baselines3"])?;
+        peers.push("stable-baselines3");
     }
     if options.bench {
-        pip(&["onnx", "onnxruntime"])?;
+        peers.extend(["onnx", "onnxruntime"]);
+    }
+    println!("$ (in the background) pip {}", peers.join(" "));
+    let mut download = pip(&peers)
+        .spawn()
+        .map_err(|e| format!("could not start pip: {e}"))?;
+    let wheels = root.join("target/python-wheel");
+    if wheels.exists() {
+        std::fs::remove_dir_all(&wheels).map_err(|e| format!("{}: {e}", wheels.display()))?;
+    }
+    let built = run_command(
+        pip(&["wheel", "--quiet", "--no-deps", "--wheel-dir"])
+            .arg(&wheels)
+            .arg("./python"),
+    );
+    let downloaded = download
+        .wait()
+        .map_err(|e| format!("pip: {e}"))
+        .and_then(|s| {
+            s.success()
+                .then_some(())
+                .ok_or_else(|| format!("pip {} exited with {s}", peers.join(" ")))
+        });
+    built?;
+    downloaded?;
+    let wheel = std::fs::read_dir(&wheels)
+        .map_err(|e| format!("{}: {e}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .ok_or_else(|| format!("no wheel in {}", wheels.display()))?;
+    // The wheel's own dependencies (numpy, gymnasium) are installed by now: this checks them.
+    run_command(pip(&["install", "--quiet"]).arg(&wheel))?;
+    if options.bench {
         let mut bench = Command::new(&python);
         bench
             .args(["python/bench/bench.py", "--json"])
             .current_dir(root);
         return run_command(&mut bench);
     }
-    let cli = build_debug_wdrq(root)?;
+    let cli = if options.after_tests {
+        test_build_wdrq(root)?
+    } else {
+        build_debug_wdrq(root)?
+    };
     // From the workspace root, so `import wdrq` finds the installed package, not python/wdrq.
     let mut pytest = Command::new(&python);
     pytest

@@ -187,10 +187,17 @@ pub fn build_wdrq(root: &Path) -> Result<PathBuf, String> {
     Ok(target_dir(root).join("release").join("wdrq"))
 }
 
-/// Builds `wdrq` with the `dev` profile (what the `test` step already compiled) and returns
-/// its path.
+/// Builds `wdrq` with the `dev` profile and returns its path.
 pub fn build_debug_wdrq(root: &Path) -> Result<PathBuf, String> {
     cargo(root, &["build", "-p", "trainer", "--bin", "wdrq"])?;
+    Ok(target_dir(root).join("debug").join("wdrq"))
+}
+
+/// The `wdrq` the `test` step built (`cargo test --workspace --all-targets`, which is a no-op
+/// after that step). Any other selection resolves the dependencies' features differently
+/// (dev-dependencies and other members unify them) and recompiles some 30 crates.
+pub fn test_build_wdrq(root: &Path) -> Result<PathBuf, String> {
+    cargo(root, &["test", "--workspace", "--all-targets", "--no-run"])?;
     Ok(target_dir(root).join("debug").join("wdrq"))
 }
 
