@@ -14,9 +14,9 @@ pub const TARGETS: [&str; 3] = [
     "thumbv7m-none-eabi",
 ];
 
-/// Free space a clean `cargo xtask ci` needs, with margin: one wrote 3.7 GB on 2026-12-17
-/// (with the MSRV check's own `target/msrv` and the faer GEMM crate).
-pub const DISK_NEEDED_BYTES: u64 = 5 << 30;
+/// Free space a clean `cargo xtask ci` needs, with margin: one wrote 10 GB on 2026-12-22, 5.7 GB
+/// of it the Python step's venv (torch comes with stable-baselines3).
+pub const DISK_NEEDED_BYTES: u64 = 12 << 30;
 
 /// Installs whatever is missing of [`TARGETS`], rustfmt, clippy, `qemu-system-arm` and
 /// `arm-none-eabi-gcc` (with newlib), and
