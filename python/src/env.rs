@@ -13,8 +13,8 @@ use pyo3::types::PyDict;
 use trainer::env::{episode_rng, Env, SimRng};
 
 use crate::arrays::rows_out;
+use crate::cli::json_to_py;
 use crate::errors::{to_py, wdrq_error};
-use crate::model::json_to_py;
 use crate::settings::Simulation;
 
 /// One running episode: its environment, its random stream and its index.

@@ -12,8 +12,9 @@ use trainer::commands::eval::EvalOutput;
 use trainer::env::{evaluate_batched, BatchPolicy, EvalConfig, EvalReport};
 
 use crate::arrays::rows_out;
+use crate::cli::json_to_py;
 use crate::errors::{to_py, wdrq_error};
-use crate::model::{json_to_py, Model};
+use crate::model::Model;
 use crate::settings::Simulation;
 
 /// Evaluates `policy` greedily over `episodes` episodes and returns what `wdrq eval --json`

@@ -10,6 +10,7 @@
 use pyo3::prelude::*;
 
 mod arrays;
+mod cli;
 mod env;
 mod errors;
 mod evaluate;

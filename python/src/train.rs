@@ -18,8 +18,9 @@ use pyo3::types::PyDict;
 use trainer::cli::Command;
 use trainer::commands::train::{run_with, side_file, TrainProgress};
 
+use crate::cli::{cli_args, parse_cli};
 use crate::errors::wdrq_error;
-use crate::model::{cli_args, parse_cli, Model};
+use crate::model::Model;
 
 /// How often the waiting main thread looks for Ctrl-C.
 const SIGNAL_POLL: Duration = Duration::from_millis(50);

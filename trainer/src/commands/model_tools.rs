@@ -70,11 +70,10 @@ pub fn export(a: &ExportArgs) -> CliResult<()> {
 
 /// Exports the model `file` (named `a.model` in errors) as `a` asks and writes `a.out`.
 pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
-    let file = file.to_vec();
-    let view = ModelView::from_bytes(&file).map_err(|e| e.to_string())?;
+    let view = ModelView::from_bytes(file).map_err(|e| e.to_string())?;
     let own = view.header().quant;
     if a.format == ExportFormatArg::C && a.quant.is_none_or(|q| q == own) {
-        return write_c(a, &file);
+        return write_c(a, file);
     }
     if own != Quantization::F32 {
         return Err(format!(
@@ -85,7 +84,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
     }
     let quant = match (a.format, a.quant) {
         (ExportFormatArg::Safetensors, None | Some(Quantization::F32)) => {
-            let bytes = to_safetensors(&file).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            let bytes = to_safetensors(file).map_err(|e| format!("{}: {e}", a.model.display()))?;
             write_atomic(&a.out, &bytes)?;
             return Ok(Written {
                 report: json!({"out": a.out.display().to_string(), "format": "safetensors", "bytes": bytes.len()}),
@@ -144,7 +143,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
             states_with_clamps: 0,
             fine_tune: None,
         };
-        (file.clone(), report)
+        (file.to_vec(), report)
     } else {
         let (model, q, calib) = quantise_model(
             &view,

@@ -6,7 +6,7 @@ use clap::Parser;
 use policy_core::model::ModelView;
 
 use super::common::{in_pool, with_policy, CliResult};
-use super::train::{write_atomic, TrainSummary};
+use super::train::{write_atomic, Finished, TrainSummary};
 use super::train_fitted::FittedSummary;
 use crate::cli::RecipeArg;
 use crate::cli::{Cli, Command, PresetArg, ReportArgs};
@@ -84,14 +84,6 @@ pub fn model_file(instance: &str) -> String {
     format!("models/{instance}.wdrq")
 }
 
-/// What a study row's training left: the paper recipe's summary or the fitted one's.
-pub enum Trained {
-    /// `--recipe paper`.
-    Paper(TrainSummary),
-    /// `--recipe fitted`.
-    Fitted(FittedSummary),
-}
-
 /// Trains `m` with `seed` as `instance` unless a finished model and its summary are already
 /// there (a killed run resumes from its checkpoint); with `train` false it only reads them.
 pub fn train_model(
@@ -101,7 +93,7 @@ pub fn train_model(
     threads: Option<usize>,
     dir: &Path,
     train: bool,
-) -> CliResult<(Trained, String, PathBuf)> {
+) -> CliResult<(Finished, String, PathBuf)> {
     let model_path = dir.join(model_file(instance));
     let summary_path = model_path.with_extension("json");
     let argv = train_argv(m, &model_path, seed, threads);
@@ -147,7 +139,7 @@ pub fn train_model(
         if summary.config != expected {
             return Err(other());
         }
-        Trained::Fitted(summary)
+        Finished::Fitted(Box::new(summary))
     } else {
         let summary: TrainSummary =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
@@ -159,7 +151,7 @@ pub fn train_model(
         if summary.config != expected {
             return Err(other());
         }
-        Trained::Paper(summary)
+        Finished::Paper(Box::new(summary))
     };
     Ok((trained, command, model_path))
 }
@@ -276,21 +268,23 @@ fn late_mean(s: &TrainSummary, f: impl Fn(&crate::train::log::DrRecord) -> f64) 
     (!late.is_empty()).then(|| late.iter().sum::<f64>() / late.len() as f64)
 }
 
-/// The study row of a trained model; `seed` is set when the study trained several seeds.
+/// The study row of `m` trained as `instance` (its model in [`model_file`]`(instance)`);
+/// `seed` is set when the study trained several seeds.
 pub fn model_result(
     m: &ModelSpec,
-    trained: &Trained,
+    instance: &str,
+    trained: &Finished,
     command: String,
-    model_file: String,
     evals: Vec<EvalRow>,
     seed: Option<u64>,
 ) -> ModelResult {
+    let file = model_file(instance);
     let mut row = match trained {
-        Trained::Paper(s) => paper_result(m, s, command, model_file, evals),
-        Trained::Fitted(f) => fitted_result(m, f, command, model_file, evals),
+        Finished::Paper(s) => paper_result(m, s, command, file, evals),
+        Finished::Fitted(f) => fitted_result(m, f, command, file, evals),
     };
+    row.id = instance.to_string();
     if let Some(s) = seed {
-        row.id = format!("{}-s{s}", m.id);
         row.label = format!("{}, seed {s}", m.label);
         row.group = Some(m.id.clone());
         row.seed = Some(s);

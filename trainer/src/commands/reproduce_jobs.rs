@@ -87,6 +87,10 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
             .collect()
     };
     let cols = columns(&spec);
+    // Columns with the same noise share their episodes: one evaluation job for each.
+    let distinct: Vec<usize> = (0..cols.len())
+        .filter(|&k| first_equal_column(&cols, k) == k)
+        .collect();
     let eval_cpu = spec.eval_episodes as f64 * Cost::EVAL_EPISODE;
     let eval_threads = spec.eval_episodes.div_ceil(64).clamp(1, 256);
     let mut jobs = Vec::new();
@@ -114,7 +118,7 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
                 threads,
             });
             modelling.push(train_id.clone());
-            for k in (0..cols.len()).filter(|&k| first_equal_column(&cols, k) == k) {
+            for &k in &distinct {
                 let id = format!("eval-{inst}-{k}");
                 jobs.push(Job {
                     id: id.clone(),
@@ -133,9 +137,6 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
             }
         }
     }
-    let distinct = (0..cols.len())
-        .filter(|&k| first_equal_column(&cols, k) == k)
-        .count();
     for stem in &nets {
         let id = format!("authors-{stem}");
         let row = authors::row_id(stem).unwrap_or(stem);
@@ -149,7 +150,7 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
             inputs: Vec::new(),
             outputs: vec![model_file(row), format!("evals/{row}.json")],
             deps: Vec::new(),
-            cpu_seconds: eval_cpu * distinct as f64,
+            cpu_seconds: eval_cpu * distinct.len() as f64,
             threads: eval_threads,
         });
         modelling.push(id);
@@ -415,9 +416,9 @@ fn assemble_models(plan: &Plan, dir: &Path, evals: bool) -> CliResult<Vec<ModelR
             }
             models.push(model_result(
                 m,
+                &inst,
                 &trained,
                 command,
-                model_file(&inst),
                 rows,
                 several.then_some(seed),
             ));
