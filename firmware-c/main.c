@@ -1,6 +1,10 @@
 /* A C image of the wdrq policy: the model is a `const` array from `wdrq export --format c`,
- * validated once with wdrq_model_init and run through the C interface (include/wdrq.h) on the
- * golden states, printing the lines of fixtures/golden/<image>.txt, as the Rust image does.
+ * checked once at start-up and run through the C interface (include/wdrq.h) on the golden
+ * states, printing the lines of fixtures/golden/<image>.txt, as the Rust image does.
+ *
+ * The start-up check is wdrq_model_init_trusted (envelope, CRC-32, structure), as the Rust
+ * images' from_trusted_bytes: `wdrq export --format c` validated the whole file on the host.
+ * -DWDRQ_FULL_INIT validates the header's float fields on the chip as well (wdrq_model_init).
  *
  * Built by `cargo xtask firmware` with
  *   -DWDRQ_IMAGE="policy-i8"        the image name (the golden file's first line)
@@ -24,6 +28,12 @@
 #define REPS 16u
 
 static WdrqModel model;
+
+#if defined(WDRQ_FULL_INIT)
+#define MODEL_INIT wdrq_model_init
+#else
+#define MODEL_INIT wdrq_model_init_trusted
+#endif
 
 static int reject(WdrqStatus st, const char *detail) {
     Line *l = out_line();
@@ -56,7 +66,7 @@ int main(void) {
     put_str(l, " flipped");
     put_end(l);
     char detail[160];
-    WdrqStatus st = wdrq_model_init(&model, damaged, sizeof damaged, detail, sizeof detail);
+    WdrqStatus st = MODEL_INIT(&model, damaged, sizeof damaged, detail, sizeof detail);
     if (st == WDRQ_OK) {
         put_str(l, "model accepted (the corruption went unnoticed)");
         put_end(l);
@@ -176,7 +186,7 @@ int main(void) {
     insn_init();
     metric_u64("insn_per_tick_x1000", insn_milli_per_tick());
     char detail[160];
-    WdrqStatus st = wdrq_model_init(&model, MODEL, MODEL_LEN, detail, sizeof detail);
+    WdrqStatus st = MODEL_INIT(&model, MODEL, MODEL_LEN, detail, sizeof detail);
     if (st != WDRQ_OK) return reject(st, detail);
     WdrqInfo info;
     wdrq_model_info(&model, &info);

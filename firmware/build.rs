@@ -21,8 +21,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::exit;
 
-use policy_core::fixed::{Int16, Int8};
 use policy_core::model::{ModelError, ModelView, ENVELOPE_HEAD};
+use policy_core::network::{F32Net, Int16Net, Int8Net, Int8WideNet};
 
 /// Which network a model must form.
 #[derive(Clone, Copy)]
@@ -91,16 +91,16 @@ fn validate(kind: Kind, bytes: &[u8]) -> Result<String, ModelError> {
     let view = ModelView::from_bytes(bytes)?;
     match kind {
         Kind::F32 => {
-            view.f32_mlp::<8, 150, 150, 9>()?;
+            let _: F32Net<'_> = view.f32_mlp()?;
         }
         Kind::I8 => {
-            view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
+            let _: Int8Net<'_> = view.fixed_mlp()?;
         }
         Kind::I16 => {
-            view.fixed_mlp::<Int16, 8, 150, 150, 9>()?;
+            let _: Int16Net<'_> = view.fixed_mlp()?;
         }
         Kind::I8WideOutput => {
-            view.wide_output_mlp::<8, 150, 150, 9>()?;
+            let _: Int8WideNet<'_> = view.wide_output_mlp()?;
         }
     }
     Ok(format!(

@@ -85,7 +85,7 @@ typedef struct {
   uint32_t format;
   // The format's name (`"f32"`, `"i16"`, `"i8"`, `"i8a16"`, `"i8o16"`, `"i8a16o16"`).
   const char *format_name;
-  // Bits of the hidden activations (32 for f32, 0 for a format this library does not name).
+  // Bits of the hidden activations (32 for f32, 16 for i16, 8 or 16 for the int8 family).
   uint32_t activation_bits;
   // [`WDRQ_INPUTS`].
   uint32_t inputs;
@@ -107,10 +107,6 @@ typedef struct {
   uint32_t obstacles;
   // 1 when [`WDRQ_AUTO_TERMINAL`] and [`wdrq_classify`] work (two obstacles), else 0.
   uint32_t can_classify;
-  // Lowest value [`wdrq_run`] accepts for each state coordinate.
-  float state_lo[WDRQ_INPUTS];
-  // Highest value [`wdrq_run`] accepts for each state coordinate.
-  float state_hi[WDRQ_INPUTS];
 } WdrqInfo;
 
 // The answer for one float state.
@@ -148,7 +144,7 @@ typedef struct {
 // A state value is NaN or infinite.
 #define WDRQ_NON_FINITE_STATE 1
 
-// A state value lies outside the range the model accepts (`WdrqInfo::state_lo`/`state_hi`).
+// A state value lies outside the range the model accepts (`wdrq_state_range`).
 #define WDRQ_STATE_OUT_OF_RANGE 2
 
 // Unknown query flags are set.
@@ -226,6 +222,10 @@ typedef struct {
 // The model is invalid for a reason this version has no code for.
 #define WDRQ_MODEL_INVALID 49
 
+// The model's weight format is valid but not built into this library (its `format-*`
+// feature was off when the library was built).
+#define WDRQ_MODEL_FORMAT_NOT_BUILT 50
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -246,11 +246,36 @@ WdrqStatus wdrq_model_init(WdrqModel *model,
                            char *detail,
                            size_t detail_len);
 
-// Fills `info` with the model's format, sizes, scene and accepted state range.
+// [`wdrq_model_init`] for a model that was fully validated before it was put in flash
+// (`wdrq export --format c` validates the file it converts): checks the envelope, the CRC-32
+// and the structure (shapes, weight format, integer layers) but not the header's float fields
+// (scene, reward, dynamics, f32 weight ranges), so the header validation and, on an FPU-less
+// core, its soft-float routines are not linked. A damaged copy is still refused (CRC); a
+// header the host never checked can make `wdrq_run` refuse states, never misbehave.
+//
+// # Safety
+// As [`wdrq_model_init`].
+WdrqStatus wdrq_model_init_trusted(WdrqModel *model,
+                                   const uint8_t *bytes,
+                                   size_t len,
+                                   char *detail,
+                                   size_t detail_len);
+
+// Fills `info` with the model's format, sizes and scene (the accepted state range is
+// [`wdrq_state_range`]'s).
 //
 // # Safety
 // `model` is null or points to a readable [`WdrqModel`]; `info` is null or writable.
 WdrqStatus wdrq_model_info(const WdrqModel *model, WdrqInfo *info);
+
+// Fills `lo` and `hi` with the lowest and highest value [`wdrq_run`] accepts for each state
+// coordinate (the map box widened by half its size on every side). Kept apart from
+// [`wdrq_model_info`], which reads no floats, so an integer-only image links no float code.
+//
+// # Safety
+// `model` is null or points to a readable [`WdrqModel`]; `lo` and `hi` are null or writable
+// for [`WDRQ_INPUTS`] floats (any alignment).
+WdrqStatus wdrq_state_range(const WdrqModel *model, float *lo, float *hi);
 
 // Answers one state in metres, as the wdrq server does: `flags` are `WDRQ_TERMINAL` and
 // `WDRQ_AUTO_TERMINAL`; a refused state returns codes 1 to 5 and leaves `out` unwritten.

@@ -5,20 +5,20 @@
 //! the image re-checks envelope, CRC and structure with `from_trusted_bytes`, which links no
 //! float code (the integer images run on an FPU-less Cortex-M3).
 
-use policy_core::fixed::{FixedMlp, FixedScheme, Int16, Int8};
-use policy_core::mlp::F32Mlp;
+use policy_core::fixed::{FixedMlp, FixedScheme};
 use policy_core::model::{ModelError, ModelView};
+use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 
 /// The float network.
-pub type F32Net = F32Mlp<'static, 8, 150, 150, 9>;
+pub type F32Net = policy_core::network::F32Net<'static>;
 /// The int8 network.
-pub type Int8Net = FixedMlp<'static, Int8, 8, 150, 150, 9>;
+pub type Int8Net = policy_core::network::Int8Net<'static>;
 /// The int16 network.
-pub type Int16Net = FixedMlp<'static, Int16, 8, 150, 150, 9>;
+pub type Int16Net = policy_core::network::Int16Net<'static>;
 /// The int8 network with an int16 output layer.
-pub type Int8WideNet = FixedMlp<'static, Int8, 8, 150, 150, 9, Int16>;
+pub type Int8WideNet = policy_core::network::Int8WideNet<'static>;
 
-/// A validated network with its model id (payload CRC-32) and quantisation name.
+/// A validated network with its model id (payload CRC-32) and quantization name.
 pub struct Loaded<N> {
     /// The network.
     pub net: N,
@@ -41,7 +41,7 @@ pub fn f32_model(bytes: &'static [u8]) -> Result<Loaded<F32Net>, ModelError> {
 /// Validates an integer model.
 pub fn int_model<S: FixedScheme>(
     bytes: &'static [u8],
-) -> Result<Loaded<FixedMlp<'static, S, 8, 150, 150, 9>>, ModelError> {
+) -> Result<Loaded<FixedMlp<'static, S, INPUTS, HIDDEN, HIDDEN, OUTPUTS>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     Ok(Loaded {
         net: view.fixed_mlp()?,
@@ -73,7 +73,7 @@ pub fn dsp_int8_model(
 ) -> Result<Loaded<policy_core::arm::dsp::PaperDsp<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     // The shape and scheme checks with policy-core's own errors.
-    view.fixed_mlp::<Int8, 8, 150, 150, 9>()?;
+    let _: Int8Net = view.fixed_mlp()?;
     dsp_loaded(&view)
 }
 
@@ -83,7 +83,7 @@ pub fn dsp_wide_model(
     bytes: &'static [u8],
 ) -> Result<Loaded<policy_core::arm::dsp::PaperDspWide<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
-    view.wide_output_mlp::<8, 150, 150, 9>()?;
+    let _: Int8WideNet = view.wide_output_mlp()?;
     dsp_loaded(&view)
 }
 
@@ -92,22 +92,8 @@ pub fn dsp_wide_model(
 fn dsp_loaded<SO: FixedScheme>(
     view: &ModelView<'static>,
 ) -> Result<Loaded<policy_core::arm::dsp::DspInt8<'static, SO>>, ModelError> {
-    use policy_core::fixed::FixedLayer;
-    use policy_core::model::Quantization;
-
-    let act_bits = match view.header().quant {
-        Quantization::Int8 { activation_bits }
-        | Quantization::Int8WideOutput { activation_bits } => activation_bits,
-        _ => 0,
-    };
-    let body = view.body();
-    let layers = body.layers.map(|l| FixedLayer {
-        weights: l.weights,
-        bias: l.bias,
-        requant: l.requant,
-    });
     Ok(Loaded {
-        net: policy_core::arm::dsp::DspInt8::new(body.input_quant, layers, act_bits)?,
+        net: policy_core::arm::dsp::DspInt8::from_view(view)?,
         id: view.model_id(),
         quant: view.header().quant.name(),
     })
@@ -120,16 +106,8 @@ pub fn fast_f32_model(
 ) -> Result<Loaded<policy_core::arm::fpu::FastF32<'static>>, ModelError> {
     let view = ModelView::from_trusted_bytes(bytes)?;
     let portable = view.f32_mlp()?;
-    let l = &view.body().layers;
     Ok(Loaded {
-        net: policy_core::arm::fpu::FastF32::new(
-            portable,
-            [
-                (l[0].weights, l[0].bias),
-                (l[1].weights, l[1].bias),
-                (l[2].weights, l[2].bias),
-            ],
-        ),
+        net: policy_core::arm::fpu::FastF32::from_view(&view, portable),
         id: view.model_id(),
         quant: view.header().quant.name(),
     })

@@ -82,7 +82,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .collect();
     let calib_refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
-    // The plain quantiser (max-abs scales, nearest rounding): these states come from one scene,
+    // The plain quantizer (max-abs scales, nearest rounding): these states come from one scene,
     // and the fitted steps overfit them. Measured on 5000 generator states, the fitted int16
     // placeholder agreed with float on 85.7% of actions, the plain one on 99.99%.
     let plain = QuantOptions::NAIVE;

@@ -58,7 +58,7 @@ impl core::fmt::Display for FixedError {
                 0 => "layer 0",
                 1 => "layer 1",
                 2 => "layer 2",
-                _ => "input quantisation",
+                _ => "input quantization",
             }
         };
         match self {

@@ -2,6 +2,8 @@
 //! networks.
 
 use super::*;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+use crate::fixed_scheme::requant_hidden_wide;
 
 #[test]
 fn rounding_rule_is_nearest_ties_up() {

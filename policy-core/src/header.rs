@@ -98,6 +98,18 @@ impl Quantization {
             Self::Int8WideOutput { .. } => "i8o16",
         }
     }
+
+    /// Bits of the hidden activations: 32 for `f32`, 16 for `i16`, the file's 8 or 16 for the
+    /// int8 family.
+    pub const fn activation_bits(&self) -> u8 {
+        match *self {
+            Self::F32 => 32,
+            Self::Int16 => 16,
+            Self::Int8 { activation_bits } | Self::Int8WideOutput { activation_bits } => {
+                activation_bits
+            }
+        }
+    }
 }
 
 impl Quantization {

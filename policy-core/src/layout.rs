@@ -1,6 +1,6 @@
 //! Byte layouts of the integer model blobs, stated once (smoltcp's `field` style).
 //!
-//! The model writer and reader share the envelope; the quantiser writes the input records,
+//! The model writer and reader share the envelope; the quantizer writes the input records,
 //! the model reader validates them, and the portable inference, the Cortex-M kernels and the
 //! error-bound tests read them; all of them go through this module, which depends on no
 //! other (so the error types can name its limits without an import cycle).
@@ -57,7 +57,7 @@ pub mod envelope {
 /// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
 pub const MAX_BIAS_EXPONENT: u8 = 15;
 
-/// Field ranges of one input-quantisation record (one per network input, in input order).
+/// Field ranges of one input-quantization record (one per network input, in input order).
 ///
 /// The first layer's input `i` is `clamp(R(s_i - offset; multiplier, shift), -max, max)` for a
 /// Q16.16 state value `s_i` (see [`crate::fixed`]).
@@ -66,22 +66,22 @@ pub mod input_record {
 
     /// Q16.16 offset subtracted from the state value, `i32` little-endian.
     pub const OFFSET: Range<usize> = 0..4;
-    /// Requantisation multiplier (positive once validated), `i32` little-endian.
+    /// Requantization multiplier (positive once validated), `i32` little-endian.
     pub const MULTIPLIER: Range<usize> = 4..8;
-    /// Requantisation shift (`1..=62` once validated).
+    /// Requantization shift (`1..=62` once validated).
     pub const SHIFT: usize = 8;
     /// Bytes of a record.
     pub const LEN: usize = 9;
 }
 
-/// One input's quantisation record.
+/// One input's quantization record.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InputRecord {
     /// Q16.16 offset subtracted from the state value.
     pub offset: i32,
-    /// Requantisation multiplier.
+    /// Requantization multiplier.
     pub multiplier: i32,
-    /// Requantisation shift.
+    /// Requantization shift.
     pub shift: u8,
 }
 

@@ -9,18 +9,16 @@ extern crate alloc;
 extern crate std;
 
 pub mod actions;
+pub mod arch;
 pub mod arm;
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-mod dot_x86;
 pub mod dynamics;
 pub mod fixed;
 mod fixed_error;
+mod fixed_scheme;
 pub mod header;
 pub mod hull;
 pub mod layout;
 pub mod mlp;
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-mod mlp_x86;
 pub mod model;
 mod model_error;
 pub mod network;
@@ -30,6 +28,9 @@ pub mod query;
 pub mod radius;
 pub mod reward;
 pub mod scene;
+mod scene_error;
 pub mod shapes;
 pub mod state;
 pub mod witness;
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod x86;

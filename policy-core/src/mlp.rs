@@ -6,9 +6,6 @@
 //! contributes one contiguous `axpy` over the outputs: that vectorises without reassociating float
 //! sums, and lets the kernel skip inputs that ReLU set to zero (about half of the hidden units).
 
-/// The architecture the paper uses: 8 inputs, two hidden layers of 150, 9 Q-values.
-pub type PaperMlp<'a> = F32Mlp<'a, 8, 150, 150, 9>;
-
 /// One dense layer as borrowed little-endian `f32` words.
 #[derive(Debug, Clone, Copy)]
 pub struct F32Layer<'a> {
@@ -202,7 +199,7 @@ impl MulAdd for Separate {
     }
 }
 
-/// The forward pass through the explicit AVX2/FMA kernels of `mlp_x86`: active inputs only,
+/// The forward pass through the explicit AVX2/FMA kernels of `x86::mlp`: active inputs only,
 /// register-blocked, fused (see that module for the order of summation).
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[target_feature(enable = "avx2,fma,popcnt")]
@@ -210,7 +207,7 @@ fn forward_avx2_fma<const I: usize, const H1: usize, const H2: usize, const O: u
     layers: &[F32Layer<'_>; 3],
     x: &[f32; I],
 ) -> [f32; O] {
-    use crate::mlp_x86::{active, dense};
+    use crate::x86::mlp::{active, dense};
     let (mut rows0, mut vals0) = ([0u32; I], [0.0f32; I]);
     let mut h1 = [0.0f32; H1];
     dense(

@@ -10,9 +10,9 @@
 //! 10+P    4     CRC-32 (ISO-HDLC, as zlib) of the payload, u32 little-endian
 //! ```
 //! The fixed-width envelope lets any tool find the version and verify the checksum without a
-//! postcard decoder. The payload holds the [`ModelHeader`] (architecture, quantisation, input
+//! postcard decoder. The payload holds the [`ModelHeader`] (architecture, quantization, input
 //! normalisation, scene, reward, dynamics, training metadata) followed by byte blobs for the
-//! input quantisation records and three layers. [`ModelView::from_bytes`] borrows those blobs in
+//! input quantization records and three layers. [`ModelView::from_bytes`] borrows those blobs in
 //! place, so firmware reads weights straight from flash (`include_bytes!`) and never copies them.
 //!
 //! Weight layouts: `f32` layers are input-major little-endian words (see [`crate::mlp`]);
@@ -51,13 +51,13 @@ pub fn crc32(payload: &[u8]) -> u32 {
 /// One layer's byte blobs as stored in the payload.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LayerBytes<'a> {
-    /// Weights in the layout of the quantisation scheme.
+    /// Weights in the layout of the quantization scheme.
     #[serde(borrow)]
     pub weights: &'a [u8],
     /// Biases.
     #[serde(borrow)]
     pub bias: &'a [u8],
-    /// Requantisation records (empty for `f32`).
+    /// Requantization records (empty for `f32`).
     #[serde(borrow)]
     pub requant: &'a [u8],
 }
@@ -67,7 +67,7 @@ pub struct LayerBytes<'a> {
 pub struct ModelBody<'a> {
     /// Metadata.
     pub header: ModelHeader,
-    /// Input quantisation records (empty for `f32`).
+    /// Input quantization records (empty for `f32`).
     #[serde(borrow)]
     pub input_quant: &'a [u8],
     /// The three layers.
@@ -140,7 +140,7 @@ fn validate_structure(body: &ModelBody<'_>) -> Result<(), ModelError> {
     }
     let integer = h.quant != Quantization::F32;
     let in_bytes = if integer { INPUT_RECORD_BYTES } else { 0 };
-    expect_len("input quantisation", body.input_quant, inputs * in_bytes)?;
+    expect_len("input quantization", body.input_quant, inputs * in_bytes)?;
     for (k, ((layer, (n_in, n_out)), names)) in body
         .layers
         .iter()
@@ -468,13 +468,13 @@ pub fn f32_bytes(values: &[f32]) -> alloc::vec::Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
-/// A model whose blobs are owned, for writers that assemble a file (trainer, quantiser, tests).
+/// A model whose blobs are owned, for writers that assemble a file (trainer, quantizer, tests).
 #[cfg(feature = "alloc")]
 #[derive(Debug, Clone, PartialEq)]
 pub struct OwnedModel {
     /// Metadata.
     pub header: ModelHeader,
-    /// Input quantisation records (empty for `f32`).
+    /// Input quantization records (empty for `f32`).
     pub input_quant: alloc::vec::Vec<u8>,
     /// `[weights, bias, requant]` of each layer.
     pub layers: [[alloc::vec::Vec<u8>; 3]; 3],

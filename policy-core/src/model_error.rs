@@ -94,6 +94,12 @@ pub enum ModelError {
     Float(ShapeError),
     /// An integer layer is invalid.
     Fixed(FixedError),
+    /// The file's weight format is valid, but this build leaves its inference path out (its
+    /// `format-*` Cargo feature is off).
+    FormatNotBuilt {
+        /// The format's name (`Quantization::name`).
+        format: &'static str,
+    },
     /// The output buffer is too small or the body could not be encoded.
     Encode {
         /// Bytes the encoding needs, when known.
@@ -110,7 +116,7 @@ impl core::fmt::Display for ModelError {
             Self::BadMagic => write!(f, "not a wdrq model file (bad magic number)"),
             Self::ObsoleteIntegerLayout { found } => write!(
                 f,
-                "integer model in format version {found}, whose requantisation layout this build \
+                "integer model in format version {found}, whose requantization layout this build \
                  no longer reads (it reads {FORMAT_VERSION}); re-export it from its f32 model \
                  with `wdrq export`"
             ),
@@ -158,6 +164,10 @@ impl core::fmt::Display for ModelError {
             ),
             Self::Float(e) => write!(f, "float layers: {e}"),
             Self::Fixed(e) => write!(f, "integer layers: {e}"),
+            Self::FormatNotBuilt { format } => write!(
+                f,
+                "weight format {format} is not built into this library (its Cargo feature is off)"
+            ),
             Self::Encode { needed } => write!(f, "cannot encode model ({needed} bytes needed)"),
         }
     }

@@ -11,29 +11,22 @@
 //! FPU f32), which give the portable paths' results bit for bit; [`Network::portable`] is the
 //! portable network over the same bytes, for cross-checks.
 
-use crate::actions::{policy_action, ACTION_COUNT};
-use crate::fixed::{to_q16, FixedMlp, Int16, Int8Network};
+use crate::actions::policy_action;
+use crate::fixed::{to_q16, FixedMlp, FixedOutput, Int16, Int8};
 use crate::header::Quantization;
 use crate::mlp::F32Mlp;
 use crate::model::{ModelError, ModelView};
-use crate::state::state_len;
 
-/// Inputs of the paper network: the state of a scene with two obstacles (robot, goal and
-/// obstacle centres, as `state::assemble` lays them out).
-pub const INPUTS: usize = state_len(2);
-/// Units of each of the paper network's two hidden layers.
-pub const HIDDEN: usize = 150;
-/// Outputs of the paper network: one Q-value per action.
-pub const OUTPUTS: usize = ACTION_COUNT;
-/// Layer widths of the paper network, input first.
-pub const ARCH: [usize; 4] = [INPUTS, HIDDEN, HIDDEN, OUTPUTS];
+pub use crate::arch::{ARCH, HIDDEN, INPUTS, OUTPUTS};
 
 /// The paper network with float weights.
 pub type F32Net<'a> = F32Mlp<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS>;
 /// The paper network with int16 weights.
 pub type Int16Net<'a> = FixedMlp<'a, Int16, INPUTS, HIDDEN, HIDDEN, OUTPUTS>;
-/// The paper network with int8 hidden layers.
-pub type Int8Net<'a> = Int8Network<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS>;
+/// The paper network with every layer int8.
+pub type Int8Net<'a> = FixedMlp<'a, Int8, INPUTS, HIDDEN, HIDDEN, OUTPUTS>;
+/// The paper network with int8 hidden layers and an int16 output layer.
+pub type Int8WideNet<'a> = FixedMlp<'a, Int8, INPUTS, HIDDEN, HIDDEN, OUTPUTS, Int16>;
 
 /// One state's answer: Q-values in the model's units, the greedy action, and clamps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,32 +64,63 @@ impl IntegerAnswer {
 }
 
 /// The paper-shaped network of a validated file, borrowing its weights.
+///
+/// Each weight format's variants exist only when its Cargo feature is on (`format-f32`,
+/// `format-i16`, `format-i8` for `i8`/`i8a16`, `format-i8o16` for `i8o16`/`i8a16o16`; all by
+/// default), so a firmware build that names one format links one inference path.
 #[derive(Debug, Clone, Copy)]
+#[non_exhaustive]
 pub enum Network<'a> {
     /// Float weights.
+    #[cfg(feature = "format-f32")]
     F32(F32Net<'a>),
     /// int16 weights and activations, with the file's output scale.
+    #[cfg(feature = "format-i16")]
     Int16(Int16Net<'a>, f32),
-    /// int8 hidden layers (int8 or int16 output layer), with the file's output scale.
+    /// Every layer int8, with the file's output scale.
+    #[cfg(feature = "format-i8")]
     Int8(Int8Net<'a>, f32),
+    /// int8 hidden layers and an int16 output layer, with the file's output scale.
+    #[cfg(feature = "format-i8o16")]
+    Int8Wide(Int8WideNet<'a>, f32),
     /// Float weights run by the FPv4-SP kernel.
-    #[cfg(wdrq_fpu)]
+    #[cfg(all(wdrq_fpu, feature = "format-f32"))]
     F32Fpu(crate::arm::fpu::FastF32<'a>),
     /// int8 weights run by the DSP kernel, with the file's output scale.
-    #[cfg(wdrq_dsp)]
+    #[cfg(all(wdrq_dsp, feature = "format-i8"))]
     Int8Dsp(crate::arm::dsp::PaperDsp<'a>, f32),
     /// int8 hidden layers and an int16 output layer run by the DSP kernels, with the file's
     /// output scale.
-    #[cfg(wdrq_dsp)]
+    #[cfg(all(wdrq_dsp, feature = "format-i8o16"))]
     Int8WideDsp(crate::arm::dsp::PaperDspWide<'a>, f32),
+    /// No format is built in: no value of this variant exists.
+    #[cfg(not(any(
+        feature = "format-f32",
+        feature = "format-i16",
+        feature = "format-i8",
+        feature = "format-i8o16"
+    )))]
+    #[doc(hidden)]
+    Unbuilt(core::convert::Infallible, core::marker::PhantomData<&'a ()>),
 }
 
 // Both fit: the kernels are built for exactly these widths.
 #[cfg(any(wdrq_dsp, wdrq_fpu))]
 const _: () = assert!(INPUTS == 8 && HIDDEN == 150 && OUTPUTS == 9);
 
+/// Whether this build carries the inference path of `quant` (its `format-*` feature is on).
+pub const fn is_built(quant: Quantization) -> bool {
+    match quant {
+        Quantization::F32 => cfg!(feature = "format-f32"),
+        Quantization::Int16 => cfg!(feature = "format-i16"),
+        Quantization::Int8 { .. } => cfg!(feature = "format-i8"),
+        Quantization::Int8WideOutput { .. } => cfg!(feature = "format-i8o16"),
+    }
+}
+
 impl<'a> Network<'a> {
-    /// The inference path of `view`'s weight format.
+    /// The inference path of `view`'s weight format; [`ModelError::FormatNotBuilt`] when this
+    /// build leaves that format out.
     pub fn from_view(view: &ModelView<'a>) -> Result<Self, ModelError> {
         let portable = Self::portable_of(view)?;
         #[cfg(any(wdrq_dsp, wdrq_fpu))]
@@ -107,47 +131,52 @@ impl<'a> Network<'a> {
 
     /// The portable inference path of `view`'s weight format.
     fn portable_of(view: &ModelView<'a>) -> Result<Self, ModelError> {
-        let scale = view.header().scales.output;
-        Ok(match view.header().quant {
-            Quantization::F32 => Self::F32(view.f32_mlp()?),
-            Quantization::Int16 => Self::Int16(view.fixed_mlp()?, scale),
-            Quantization::Int8 { .. } | Quantization::Int8WideOutput { .. } => {
-                Self::Int8(view.int8_network()?, scale)
-            }
-        })
+        let header = view.header();
+        // Each arm exists only with its format's feature; the rest fall to the refusal.
+        #[allow(unreachable_patterns)]
+        match header.quant {
+            #[cfg(feature = "format-f32")]
+            Quantization::F32 => view.f32_mlp().map(Self::F32),
+            #[cfg(feature = "format-i16")]
+            Quantization::Int16 => view
+                .fixed_mlp()
+                .map(|net| Self::Int16(net, header.scales.output)),
+            #[cfg(feature = "format-i8")]
+            Quantization::Int8 { .. } => view
+                .fixed_mlp()
+                .map(|net| Self::Int8(net, header.scales.output)),
+            #[cfg(feature = "format-i8o16")]
+            Quantization::Int8WideOutput { .. } => view
+                .wide_output_mlp()
+                .map(|net| Self::Int8Wide(net, header.scales.output)),
+            other => Err(ModelError::FormatNotBuilt {
+                format: other.name(),
+            }),
+        }
     }
 
     /// The target's kernel for a validated `portable` network over `view`'s bytes.
     #[cfg(any(wdrq_dsp, wdrq_fpu))]
+    #[cfg_attr(
+        not(any(
+            feature = "format-f32",
+            feature = "format-i8",
+            feature = "format-i8o16"
+        )),
+        allow(unused_variables)
+    )]
     fn kernel_of(view: &ModelView<'a>, portable: Self) -> Result<Self, ModelError> {
-        let layers = &view.body().layers;
+        #[allow(unreachable_patterns)]
         Ok(match portable {
-            #[cfg(wdrq_fpu)]
-            Self::F32(net) => Self::F32Fpu(crate::arm::fpu::FastF32::new(
-                net,
-                [0, 1, 2].map(|k| (layers[k].weights, layers[k].bias)),
-            )),
-            #[cfg(wdrq_dsp)]
-            Self::Int8(net, scale) => {
-                let fixed = [0, 1, 2].map(|k| crate::fixed::FixedLayer {
-                    weights: layers[k].weights,
-                    bias: layers[k].bias,
-                    requant: layers[k].requant,
-                });
-                let bits = match view.header().quant {
-                    Quantization::Int8 { activation_bits }
-                    | Quantization::Int8WideOutput { activation_bits } => activation_bits,
-                    _ => 0,
-                };
-                let input = view.body().input_quant;
-                match net {
-                    crate::fixed::Int8Network::Int8(_) => {
-                        Self::Int8Dsp(crate::arm::dsp::DspInt8::new(input, fixed, bits)?, scale)
-                    }
-                    crate::fixed::Int8Network::WideOutput(_) => {
-                        Self::Int8WideDsp(crate::arm::dsp::DspInt8::new(input, fixed, bits)?, scale)
-                    }
-                }
+            #[cfg(all(wdrq_fpu, feature = "format-f32"))]
+            Self::F32(net) => Self::F32Fpu(crate::arm::fpu::FastF32::from_view(view, net)),
+            #[cfg(all(wdrq_dsp, feature = "format-i8"))]
+            Self::Int8(_, scale) => {
+                Self::Int8Dsp(crate::arm::dsp::DspInt8::from_view(view)?, scale)
+            }
+            #[cfg(all(wdrq_dsp, feature = "format-i8o16"))]
+            Self::Int8Wide(_, scale) => {
+                Self::Int8WideDsp(crate::arm::dsp::DspInt8::from_view(view)?, scale)
             }
             other => other,
         })
@@ -155,18 +184,14 @@ impl<'a> Network<'a> {
 
     /// The portable network over the same bytes (itself when no kernel was picked).
     pub fn portable(&self) -> Self {
+        #[allow(unreachable_patterns)]
         match *self {
-            #[cfg(wdrq_fpu)]
+            #[cfg(all(wdrq_fpu, feature = "format-f32"))]
             Self::F32Fpu(ref net) => Self::F32(*net.portable()),
-            #[cfg(wdrq_dsp)]
-            Self::Int8Dsp(ref net, scale) => {
-                Self::Int8(crate::fixed::Int8Network::Int8(*net.portable()), scale)
-            }
-            #[cfg(wdrq_dsp)]
-            Self::Int8WideDsp(ref net, scale) => Self::Int8(
-                crate::fixed::Int8Network::WideOutput(*net.portable()),
-                scale,
-            ),
+            #[cfg(all(wdrq_dsp, feature = "format-i8"))]
+            Self::Int8Dsp(ref net, scale) => Self::Int8(*net.portable(), scale),
+            #[cfg(all(wdrq_dsp, feature = "format-i8o16"))]
+            Self::Int8WideDsp(ref net, scale) => Self::Int8Wide(*net.portable(), scale),
             other => other,
         }
     }
@@ -178,20 +203,34 @@ impl<'a> Network<'a> {
 
     /// Q-values, greedy action (the null action when `terminal`) and clamps of `state`.
     pub fn answer(&self, state: &[f32; INPUTS], terminal: bool) -> Answer {
-        let float = |q: [f32; OUTPUTS]| Answer {
-            q,
-            action: policy_action(&q, terminal),
-            clamps: 0,
-        };
-        match self {
-            Self::F32(net) => float(net.q_values(state)),
-            #[cfg(wdrq_fpu)]
-            Self::F32Fpu(net) => float(net.q_values(state)),
-            _ => match self.integer_answer(&state.map(to_q16), terminal) {
-                Some(a) => a.scaled(),
-                // Only the float variants answer `None`, and they are matched above.
-                None => float([f32::NAN; OUTPUTS]),
+        match self.float_q_values(state) {
+            Some(q) => Answer {
+                q,
+                action: policy_action(&q, terminal),
+                clamps: 0,
             },
+            None => match self.integer_answer(&state.map(to_q16), terminal) {
+                Some(a) => a.scaled(),
+                // Every network is float or integer, so this arm is never taken.
+                None => Answer {
+                    q: [f32::NAN; OUTPUTS],
+                    action: policy_action(&[f32::NAN; OUTPUTS], terminal),
+                    clamps: 0,
+                },
+            },
+        }
+    }
+
+    /// A float network's Q-values; `None` for an integer network.
+    #[cfg_attr(not(feature = "format-f32"), allow(unused_variables))]
+    fn float_q_values(&self, state: &[f32; INPUTS]) -> Option<[f32; OUTPUTS]> {
+        #[allow(unreachable_patterns, unused_variables)]
+        match self {
+            #[cfg(feature = "format-f32")]
+            Self::F32(net) => Some(net.q_values(state)),
+            #[cfg(all(wdrq_fpu, feature = "format-f32"))]
+            Self::F32Fpu(net) => Some(net.q_values(state)),
+            _ => None,
         }
     }
 
@@ -216,23 +255,39 @@ impl<'a> Network<'a> {
         state_q16: &[i32; INPUTS],
         terminal: bool,
     ) -> Option<IntegerAnswer> {
-        let (out, scale) = match self {
-            Self::F32(_) => return None,
-            #[cfg(wdrq_fpu)]
-            Self::F32Fpu(_) => return None,
-            Self::Int16(net, scale) => (net.q_values(state_q16), *scale),
-            Self::Int8(net, scale) => (net.q_values(state_q16), *scale),
-            #[cfg(wdrq_dsp)]
-            Self::Int8Dsp(net, scale) => (net.q_values(state_q16), *scale),
-            #[cfg(wdrq_dsp)]
-            Self::Int8WideDsp(net, scale) => (net.q_values(state_q16), *scale),
-        };
+        let (out, scale) = self.integer_outputs(state_q16)?;
         Some(IntegerAnswer {
             q: out.q,
             action: policy_action(&out.q, terminal),
             clamps: out.clamps,
             scale,
         })
+    }
+
+    /// An integer network's outputs and output scale; `None` for a float network.
+    #[cfg_attr(
+        not(any(
+            feature = "format-i16",
+            feature = "format-i8",
+            feature = "format-i8o16"
+        )),
+        allow(unused_variables)
+    )]
+    fn integer_outputs(&self, state_q16: &[i32; INPUTS]) -> Option<(FixedOutput<OUTPUTS>, f32)> {
+        #[allow(unreachable_patterns)]
+        match self {
+            #[cfg(feature = "format-i16")]
+            Self::Int16(net, scale) => Some((net.q_values(state_q16), *scale)),
+            #[cfg(feature = "format-i8")]
+            Self::Int8(net, scale) => Some((net.q_values(state_q16), *scale)),
+            #[cfg(feature = "format-i8o16")]
+            Self::Int8Wide(net, scale) => Some((net.q_values(state_q16), *scale)),
+            #[cfg(all(wdrq_dsp, feature = "format-i8"))]
+            Self::Int8Dsp(net, scale) => Some((net.q_values(state_q16), *scale)),
+            #[cfg(all(wdrq_dsp, feature = "format-i8o16"))]
+            Self::Int8WideDsp(net, scale) => Some((net.q_values(state_q16), *scale)),
+            _ => None,
+        }
     }
 
     /// Q-values of `state` in the model's units.

@@ -107,10 +107,6 @@ pub struct Reply {
 pub struct Policy<'a> {
     view: ModelView<'a>,
     network: Network<'a>,
-    /// The training scene as a two-obstacle scene, if it is one (for [`AUTO_TERMINAL`]).
-    scene: Option<Scene<2>>,
-    lo: [f32; INPUTS],
-    hi: [f32; INPUTS],
 }
 
 impl<'a> Policy<'a> {
@@ -122,28 +118,7 @@ impl<'a> Policy<'a> {
     /// The policy of a validated view.
     pub fn from_view(view: ModelView<'a>) -> Result<Self, ModelError> {
         let network = Network::from_view(&view)?;
-        let header = view.header();
-        let scene = Scene::<2>::try_from(&header.scene).ok();
-        let (blo, bhi) = (header.scene.bounds.lo, header.scene.bounds.hi);
-        let mut lo = [0.0; INPUTS];
-        let mut hi = [0.0; INPUTS];
-        for i in 0..INPUTS {
-            let (a, b) = if i % 2 == 0 {
-                (blo.x, bhi.x)
-            } else {
-                (blo.y, bhi.y)
-            };
-            let margin = (b - a) * 0.5;
-            lo[i] = a - margin;
-            hi[i] = b + margin;
-        }
-        Ok(Self {
-            view,
-            network,
-            scene,
-            lo,
-            hi,
-        })
+        Ok(Self { view, network })
     }
 
     /// The validated model view.
@@ -161,22 +136,44 @@ impl<'a> Policy<'a> {
         self.view.model_id()
     }
 
-    /// Inclusive bounds `(lo, hi)` every state coordinate must lie in.
+    /// Inclusive bounds `(lo, hi)` every state coordinate must lie in: the map box widened by
+    /// half its size on every side. Derived on each call (a few float operations) rather than
+    /// at construction, so a caller that never checks a float state (an integer network on an
+    /// FPU-less core) links no float arithmetic.
     pub fn state_range(&self) -> ([f32; INPUTS], [f32; INPUTS]) {
-        (self.lo, self.hi)
+        let bounds = &self.view.header().scene.bounds;
+        let mut lo = [0.0; INPUTS];
+        let mut hi = [0.0; INPUTS];
+        for i in 0..INPUTS {
+            let (a, b) = if i % 2 == 0 {
+                (bounds.lo.x, bounds.hi.x)
+            } else {
+                (bounds.lo.y, bounds.hi.y)
+            };
+            let margin = (b - a) * 0.5;
+            lo[i] = a - margin;
+            hi[i] = b + margin;
+        }
+        (lo, hi)
     }
 
     /// The training scene, when it has the two obstacles a state carries (what
-    /// [`AUTO_TERMINAL`] needs).
-    pub fn scene(&self) -> Option<&Scene<2>> {
-        self.scene.as_ref()
+    /// [`AUTO_TERMINAL`] needs). Copied out of the header on each call, so a caller that
+    /// never classifies links no geometry.
+    pub fn scene(&self) -> Option<Scene<2>> {
+        Scene::<2>::try_from(&self.view.header().scene).ok()
+    }
+
+    /// Whether [`Policy::scene`] is a scene (the training scene has two obstacles).
+    pub fn can_classify(&self) -> bool {
+        self.view.header().scene.obstacles.len() == 2
     }
 
     /// Region of the robot position, with the training scene's shapes moved to the centres in
     /// the state; `None` when the scene does not have exactly two obstacles.
     pub fn classify(&self, s: &[f32; INPUTS]) -> Option<Region> {
-        let scene = self.scene.as_ref()?;
-        let (robot, moved) = scene_of_state(s, scene)?;
+        let scene = self.scene()?;
+        let (robot, moved) = scene_of_state(s, &scene)?;
         Some(moved.classify(&robot))
     }
 
@@ -189,7 +186,8 @@ impl<'a> Policy<'a> {
         if s.iter().any(|v| !v.is_finite()) {
             return Err(Refusal::NonFiniteState);
         }
-        if (0..INPUTS).any(|i| s[i] < self.lo[i] || s[i] > self.hi[i]) {
+        let (lo, hi) = self.state_range();
+        if (0..INPUTS).any(|i| s[i] < lo[i] || s[i] > hi[i]) {
             return Err(Refusal::StateOutOfRange);
         }
         let mut reply_flags = 0;

@@ -12,181 +12,13 @@
 
 use heapless::Vec as HVec;
 
-/// The robot position / point type used throughout the crate.
-pub type Point = nalgebra::Vector2<f32>;
+use crate::shapes::{check_point, is_finite_point};
 
-pub use crate::shapes::{q_norm, Disk, Obstacle, QRect};
-
-/// Maximum number of q-rectangle pieces in one stitched obstacle.
-pub const MAX_PIECES: usize = 4;
+pub use crate::scene_error::{SceneError, ScenePart, MAX_MAP_EXTENT};
+pub use crate::shapes::{q_norm, Disk, Obstacle, Point, QRect, MAX_PIECES};
 
 /// Maximum number of obstacles a serialized [`SceneSpec`] can hold.
 pub const MAX_OBSTACLES: usize = 8;
-
-/// Which part of a scene a [`SceneError`] refers to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum ScenePart {
-    /// The map bounds.
-    Bounds,
-    /// The goal disk.
-    Goal,
-    /// Obstacle with this index.
-    Obstacle(usize),
-    /// Piece `piece` of stitched obstacle `obstacle`.
-    Piece {
-        /// Obstacle index.
-        obstacle: usize,
-        /// Piece index within the obstacle.
-        piece: usize,
-    },
-}
-
-/// Errors from constructing or validating scene geometry.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[non_exhaustive]
-pub enum SceneError {
-    /// A coordinate or length is NaN or infinite.
-    NonFinite {
-        /// Where the value lives.
-        part: ScenePart,
-        /// Field name within that part.
-        field: &'static str,
-    },
-    /// A radius or half extent is not strictly positive.
-    InvalidRadius {
-        /// Where the value lives.
-        part: ScenePart,
-        /// The offending value.
-        value: f32,
-    },
-    /// A q-rectangle exponent is odd or smaller than 2.
-    InvalidExponent {
-        /// Where the value lives.
-        part: ScenePart,
-        /// The offending exponent.
-        q: u8,
-    },
-    /// A stitched obstacle has no pieces.
-    EmptyObstacle {
-        /// Obstacle index.
-        obstacle: usize,
-    },
-    /// `lo < hi` does not hold on some axis.
-    InvalidBounds,
-    /// The goal centre lies outside the map bounds.
-    GoalOutOfBounds,
-    /// The map is wider or taller than [`MAX_MAP_EXTENT`] metres (its normalisation and
-    /// the learned values would lose all precision).
-    MapTooLarge {
-        /// The larger of the two side lengths (may be infinite after overflow).
-        extent: f32,
-    },
-    /// An obstacle lies entirely outside the map, where nothing can reach it.
-    ObstacleOutsideMap {
-        /// Obstacle index.
-        obstacle: usize,
-    },
-    /// Two obstacles overlap or are identical (the state would name one shape twice).
-    ObstaclesOverlap {
-        /// The first obstacle's index.
-        first: usize,
-        /// The second obstacle's index.
-        second: usize,
-    },
-    /// The requested minimum separation is negative or not finite.
-    InvalidMinSeparation {
-        /// The offending value.
-        value: f32,
-    },
-    /// Assumption 1 fails: goal and obstacle are closer than the required separation.
-    SeparationViolated {
-        /// Obstacle index.
-        obstacle: usize,
-        /// Computed (lower bound of the) goal/obstacle distance; negative if they overlap.
-        distance: f32,
-        /// The required minimum separation `L_min`.
-        required: f32,
-    },
-    /// A [`SceneSpec`] holds a different number of obstacles than the [`Scene`] type.
-    ObstacleCountMismatch {
-        /// Obstacle count of the target scene type.
-        expected: usize,
-        /// Obstacle count found in the spec.
-        found: usize,
-    },
-}
-
-impl core::fmt::Display for SceneError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::NonFinite { part, field } => write!(f, "{part:?}: `{field}` is not finite"),
-            Self::InvalidRadius { part, value } => {
-                write!(f, "{part:?}: radius/half extent {value} must be > 0")
-            }
-            Self::InvalidExponent { part, q } => {
-                write!(f, "{part:?}: exponent q = {q} must be an even integer >= 2")
-            }
-            Self::EmptyObstacle { obstacle } => {
-                write!(f, "stitched obstacle {obstacle} has no pieces")
-            }
-            Self::InvalidBounds => write!(f, "map bounds need lo < hi on both axes"),
-            Self::GoalOutOfBounds => write!(f, "goal centre lies outside the map bounds"),
-            Self::MapTooLarge { extent } => write!(
-                f,
-                "map side {extent} m exceeds the largest supported {MAX_MAP_EXTENT} m"
-            ),
-            Self::ObstacleOutsideMap { obstacle } => {
-                write!(f, "obstacle {obstacle} lies entirely outside the map")
-            }
-            Self::ObstaclesOverlap { first, second } => {
-                write!(f, "obstacles {first} and {second} overlap or are identical")
-            }
-            Self::InvalidMinSeparation { value } => {
-                write!(f, "minimum separation {value} must be finite and >= 0")
-            }
-            Self::SeparationViolated {
-                obstacle,
-                distance,
-                required,
-            } => write!(
-                f,
-                "goal is {distance} from obstacle {obstacle}, Assumption 1 needs >= {required}"
-            ),
-            Self::ObstacleCountMismatch { expected, found } => {
-                write!(f, "scene needs {expected} obstacles, spec has {found}")
-            }
-        }
-    }
-}
-
-impl core::error::Error for SceneError {}
-
-fn is_finite_point(p: &Point) -> bool {
-    p.x.is_finite() && p.y.is_finite()
-}
-
-pub(crate) fn check_point(
-    p: &Point,
-    part: ScenePart,
-    field: &'static str,
-) -> Result<(), SceneError> {
-    if is_finite_point(p) {
-        Ok(())
-    } else {
-        Err(SceneError::NonFinite { part, field })
-    }
-}
-
-pub(crate) fn check_radius(r: f32, part: ScenePart, field: &'static str) -> Result<(), SceneError> {
-    if !r.is_finite() {
-        Err(SceneError::NonFinite { part, field })
-    } else if r <= 0.0 {
-        Err(SceneError::InvalidRadius { part, value: r })
-    } else {
-        Ok(())
-    }
-}
 
 /// Axis-aligned map box `[lo, hi]` (the paper's `[p_lo, p_hi]`); closed.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -206,9 +38,6 @@ impl Default for Bounds {
         }
     }
 }
-
-/// Largest side length of a map, metres.
-pub const MAX_MAP_EXTENT: f32 = 1e6;
 
 impl Bounds {
     /// Whether `p` lies in the closed box; false for NaN coordinates.

@@ -1,8 +1,44 @@
-//! Obstacle and goal shapes: disks and the paper's stitched q-norm rectangles.
+//! Obstacle and goal shapes: points, disks and the paper's stitched q-norm rectangles, with
+//! the checks that make them valid.
 
 use heapless::Vec as HVec;
 
-use crate::scene::{check_point, check_radius, Point, SceneError, ScenePart, MAX_PIECES};
+use crate::scene_error::{SceneError, ScenePart};
+
+/// The robot position / point type used throughout the crate.
+pub type Point = nalgebra::Vector2<f32>;
+
+/// Maximum number of q-rectangle pieces in one stitched obstacle.
+pub const MAX_PIECES: usize = 4;
+
+/// Whether both coordinates are finite.
+pub(crate) fn is_finite_point(p: &Point) -> bool {
+    p.x.is_finite() && p.y.is_finite()
+}
+
+/// `NonFinite` at `part.field` unless `p` is finite.
+pub(crate) fn check_point(
+    p: &Point,
+    part: ScenePart,
+    field: &'static str,
+) -> Result<(), SceneError> {
+    if is_finite_point(p) {
+        Ok(())
+    } else {
+        Err(SceneError::NonFinite { part, field })
+    }
+}
+
+/// `NonFinite` or `InvalidRadius` at `part.field` unless `r` is finite and positive.
+pub(crate) fn check_radius(r: f32, part: ScenePart, field: &'static str) -> Result<(), SceneError> {
+    if !r.is_finite() {
+        Err(SceneError::NonFinite { part, field })
+    } else if r <= 0.0 {
+        Err(SceneError::InvalidRadius { part, value: r })
+    } else {
+        Ok(())
+    }
+}
 
 /// A closed disk; used for the goal region and circular obstacles.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -2,7 +2,7 @@
 //! rules, on the host: random operands over the ranges the kernels see, and their edges.
 
 use policy_core::arm::requant::{
-    quantise_input, quantise_one, requantize, requantize_wide, round_shift, FAST_SHIFT_MIN,
+    quantize_input, quantize_one, requantize, requantize_wide, round_shift, FAST_SHIFT_MIN,
 };
 use policy_core::fixed::{requantize_i128, requantize_i64, FixedMlp, Int8};
 use policy_core::model::ModelView;
@@ -21,14 +21,14 @@ proptest! {
     }
 
     #[test]
-    fn quantise_one_is_the_i128_input_rule(
+    fn quantize_one_is_the_i128_input_rule(
         s in any::<i32>(),
         offset in any::<i32>(),
         m in 1i32..i32::MAX,
         shift in 1u8..=62,
     ) {
         let exact = requantize_i128(i64::from(s) - i64::from(offset), m, shift);
-        prop_assert_eq!(quantise_one(s, offset, m, shift), exact);
+        prop_assert_eq!(quantize_one(s, offset, m, shift), exact);
     }
 
     #[test]
@@ -58,7 +58,7 @@ fn the_fast_path_starts_where_smulwb_is_exact() {
 }
 
 #[test]
-fn input_quantisation_matches_the_portable_network() {
+fn input_quantization_matches_the_portable_network() {
     let bytes = include_bytes!("../../fixtures/dqn-i8.wdrq");
     let view = ModelView::from_bytes(bytes).unwrap();
     let net: FixedMlp<'_, Int8, 8, 150, 150, 9> = view.fixed_mlp().unwrap();
@@ -72,8 +72,8 @@ fn input_quantisation_matches_the_portable_network() {
             x as i32 >> (x % 16)
         });
         let (mut ours, mut theirs) = (0, 0);
-        let got = quantise_input(records, &state, i32::from(net.activation_max()), &mut ours);
-        assert_eq!(got, net.quantise_input(&state, &mut theirs));
+        let got = quantize_input(records, &state, i32::from(net.activation_max()), &mut ours);
+        assert_eq!(got, net.quantize_input(&state, &mut theirs));
         assert_eq!(ours, theirs);
     }
 }

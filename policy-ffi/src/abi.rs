@@ -5,12 +5,13 @@ use core::mem::{align_of, size_of};
 use core::ptr;
 
 use policy_core::header::Quantization;
+use policy_core::model::{ModelError, ModelView};
 use policy_core::network::{Answer, HIDDEN, INPUTS, OUTPUTS};
 use policy_core::query::{self, Policy};
 use policy_core::scene::{Point, Region};
 
 use crate::status::{self, *};
-use crate::text::write_into;
+use crate::text::{copy_into, write_into};
 
 /// Inputs of the network: robot, goal and two obstacle centres, `(x, y)` each, in metres.
 pub const WDRQ_INPUTS: usize = 8;
@@ -96,7 +97,7 @@ pub struct WdrqInfo {
     pub format: u32,
     /// The format's name (`"f32"`, `"i16"`, `"i8"`, `"i8a16"`, `"i8o16"`, `"i8a16o16"`).
     pub format_name: *const c_char,
-    /// Bits of the hidden activations (32 for f32, 0 for a format this library does not name).
+    /// Bits of the hidden activations (32 for f32, 16 for i16, 8 or 16 for the int8 family).
     pub activation_bits: u32,
     /// [`WDRQ_INPUTS`].
     pub inputs: u32,
@@ -118,10 +119,6 @@ pub struct WdrqInfo {
     pub obstacles: u32,
     /// 1 when [`WDRQ_AUTO_TERMINAL`] and [`wdrq_classify`] work (two obstacles), else 0.
     pub can_classify: u32,
-    /// Lowest value [`wdrq_run`] accepts for each state coordinate.
-    pub state_lo: [f32; WDRQ_INPUTS],
-    /// Highest value [`wdrq_run`] accepts for each state coordinate.
-    pub state_hi: [f32; WDRQ_INPUTS],
 }
 
 /// The answer for one float state.
@@ -159,6 +156,17 @@ pub struct WdrqIntResult {
 
 /// The names of the formats, in `WDRQ_FORMAT_*` order (policy-core's `Quantization::ALL`).
 const FORMAT_NAMES: [&CStr; 6] = [c"f32", c"i16", c"i8", c"i8a16", c"i8o16", c"i8a16o16"];
+
+/// `?` for the `extern "C"` functions: the value of an `Ok`, or the function returns the
+/// status code of the `Err`.
+macro_rules! status_of {
+    ($result:expr) => {
+        match $result {
+            Ok(value) => value,
+            Err(code) => return code,
+        }
+    };
+}
 
 /// The policy of an initialised storage.
 ///
@@ -214,6 +222,52 @@ pub unsafe extern "C" fn wdrq_model_init(
     detail: *mut c_char,
     detail_len: usize,
 ) -> WdrqStatus {
+    // SAFETY: forwarded caller contract.
+    unsafe { init_with(ModelView::from_bytes, model, bytes, len, detail, detail_len) }
+}
+
+/// [`wdrq_model_init`] for a model that was fully validated before it was put in flash
+/// (`wdrq export --format c` validates the file it converts): checks the envelope, the CRC-32
+/// and the structure (shapes, weight format, integer layers) but not the header's float fields
+/// (scene, reward, dynamics, f32 weight ranges), so the header validation and, on an FPU-less
+/// core, its soft-float routines are not linked. A damaged copy is still refused (CRC); a
+/// header the host never checked can make `wdrq_run` refuse states, never misbehave.
+///
+/// # Safety
+/// As [`wdrq_model_init`].
+#[no_mangle]
+pub unsafe extern "C" fn wdrq_model_init_trusted(
+    model: *mut WdrqModel,
+    bytes: *const u8,
+    len: usize,
+    detail: *mut c_char,
+    detail_len: usize,
+) -> WdrqStatus {
+    // SAFETY: forwarded caller contract.
+    unsafe {
+        init_with(
+            ModelView::from_trusted_bytes,
+            model,
+            bytes,
+            len,
+            detail,
+            detail_len,
+        )
+    }
+}
+
+/// The two inits, with `open` as the file check.
+///
+/// # Safety
+/// As [`wdrq_model_init`].
+unsafe fn init_with(
+    open: fn(&'static [u8]) -> Result<ModelView<'static>, ModelError>,
+    model: *mut WdrqModel,
+    bytes: *const u8,
+    len: usize,
+    detail: *mut c_char,
+    detail_len: usize,
+) -> WdrqStatus {
     let detail: &mut [u8] = if detail.is_null() {
         &mut []
     } else {
@@ -221,10 +275,7 @@ pub unsafe extern "C" fn wdrq_model_init(
         unsafe { core::slice::from_raw_parts_mut(detail.cast::<u8>(), detail_len) }
     };
     let fail = |code: WdrqStatus, detail: &mut [u8]| {
-        write_into(
-            detail,
-            format_args!("{}", status::message(code).to_str().unwrap_or("")),
-        );
+        copy_into(detail, status::message(code));
         code
     };
     if model.is_null() || bytes.is_null() {
@@ -242,14 +293,14 @@ pub unsafe extern "C" fn wdrq_model_init(
     // SAFETY: `bytes` is non-null and readable for `len <= isize::MAX` bytes that outlive every
     // use of `model` (the caller's contract), which is what the `'static` view relies on.
     let bytes: &'static [u8] = unsafe { core::slice::from_raw_parts(bytes, len) };
-    match Policy::from_bytes(bytes) {
+    match open(bytes).and_then(Policy::from_view) {
         Ok(policy) => {
             // SAFETY: as above; the policy first, then the magic that declares it valid.
             unsafe {
                 ptr::addr_of_mut!((*slot).policy).write(policy);
                 ptr::addr_of_mut!((*slot).magic).write(MAGIC);
             }
-            write_into(detail, format_args!("ok"));
+            copy_into(detail, c"ok");
             WDRQ_OK
         }
         Err(e) => {
@@ -259,7 +310,8 @@ pub unsafe extern "C" fn wdrq_model_init(
     }
 }
 
-/// Fills `info` with the model's format, sizes, scene and accepted state range.
+/// Fills `info` with the model's format, sizes and scene (the accepted state range is
+/// [`wdrq_state_range`]'s).
 ///
 /// # Safety
 /// `model` is null or points to a readable [`WdrqModel`]; `info` is null or writable.
@@ -269,26 +321,15 @@ pub unsafe extern "C" fn wdrq_model_info(
     info: *mut WdrqInfo,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let policy = match unsafe { policy(model) } {
-        Ok(p) => p,
-        Err(code) => return code,
-    };
+    let policy = status_of!(unsafe { policy(model) });
     let header = policy.view().header();
     let quant = header.quant;
     let format = Quantization::ALL
         .iter()
         .position(|q| *q == quant)
         .unwrap_or(0);
-    let activation_bits = match quant {
-        Quantization::F32 => 32,
-        Quantization::Int16 => 16,
-        Quantization::Int8 { activation_bits }
-        | Quantization::Int8WideOutput { activation_bits } => u32::from(activation_bits),
-        // A format a later policy-core adds: 0 says "not known to this library".
-        _ => 0,
-    };
+    let activation_bits = u32::from(quant.activation_bits());
     let scene = &header.scene;
-    let (state_lo, state_hi) = policy.state_range();
     let value = WdrqInfo {
         model_id: policy.model_id(),
         format: format as u32,
@@ -303,12 +344,36 @@ pub unsafe extern "C" fn wdrq_model_info(
         goal: [scene.goal.center.x, scene.goal.center.y],
         goal_radius: scene.goal.radius,
         obstacles: scene.obstacles.len() as u32,
-        can_classify: u32::from(policy.scene().is_some()),
-        state_lo,
-        state_hi,
+        can_classify: u32::from(policy.can_classify()),
     };
     // SAFETY: forwarded caller contract.
     unsafe { put(info, value) }
+}
+
+/// Fills `lo` and `hi` with the lowest and highest value [`wdrq_run`] accepts for each state
+/// coordinate (the map box widened by half its size on every side). Kept apart from
+/// [`wdrq_model_info`], which reads no floats, so an integer-only image links no float code.
+///
+/// # Safety
+/// `model` is null or points to a readable [`WdrqModel`]; `lo` and `hi` are null or writable
+/// for [`WDRQ_INPUTS`] floats (any alignment).
+#[no_mangle]
+pub unsafe extern "C" fn wdrq_state_range(
+    model: *const WdrqModel,
+    lo: *mut f32,
+    hi: *mut f32,
+) -> WdrqStatus {
+    // SAFETY: forwarded caller contract.
+    let policy = status_of!(unsafe { policy(model) });
+    if lo.is_null() || hi.is_null() {
+        return WDRQ_NULL_POINTER;
+    }
+    let (l, h) = policy.state_range();
+    // SAFETY: both non-null and writable for `WDRQ_INPUTS` floats (the caller's contract).
+    unsafe {
+        put(lo.cast::<[f32; WDRQ_INPUTS]>(), l);
+        put(hi.cast::<[f32; WDRQ_INPUTS]>(), h)
+    }
 }
 
 /// Answers one state in metres, as the wdrq server does: `flags` are `WDRQ_TERMINAL` and
@@ -325,10 +390,7 @@ pub unsafe extern "C" fn wdrq_run(
     out: *mut WdrqResult,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let (policy, s) = match unsafe { float_call(model, state, out) } {
-        Ok(v) => v,
-        Err(code) => return code,
-    };
+    let (policy, s) = status_of!(unsafe { float_call(model, state, out) });
     match policy.answer(&s, flags) {
         // SAFETY: forwarded caller contract.
         Ok(reply) => unsafe { put(out, result(reply.answer, reply.integers, reply.flags)) },
@@ -350,10 +412,7 @@ pub unsafe extern "C" fn wdrq_q_values(
     out: *mut WdrqResult,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let (policy, s) = match unsafe { float_call(model, state, out) } {
-        Ok(v) => v,
-        Err(code) => return code,
-    };
+    let (policy, s) = status_of!(unsafe { float_call(model, state, out) });
     let (answer, integers) = policy.network().answer_with_integers(&s, false);
     // SAFETY: forwarded caller contract.
     unsafe { put(out, result(answer, integers, 0)) }
@@ -407,10 +466,7 @@ pub unsafe extern "C" fn wdrq_run_q16(
     out: *mut WdrqIntResult,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let policy = match unsafe { policy(model) } {
-        Ok(p) => p,
-        Err(code) => return code,
-    };
+    let policy = status_of!(unsafe { policy(model) });
     if state_q16.is_null() || out.is_null() {
         return WDRQ_NULL_POINTER;
     }
@@ -449,10 +505,7 @@ pub unsafe extern "C" fn wdrq_classify(
     region: *mut u32,
 ) -> WdrqStatus {
     // SAFETY: forwarded caller contract.
-    let policy = match unsafe { policy(model) } {
-        Ok(p) => p,
-        Err(code) => return code,
-    };
+    let policy = status_of!(unsafe { policy(model) });
     let Some(scene) = policy.scene() else {
         return WDRQ_UNSUPPORTED;
     };

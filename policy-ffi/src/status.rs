@@ -14,7 +14,7 @@ pub type WdrqStatus = i32;
 pub const WDRQ_OK: WdrqStatus = 0;
 /// A state value is NaN or infinite.
 pub const WDRQ_NON_FINITE_STATE: WdrqStatus = 1;
-/// A state value lies outside the range the model accepts (`WdrqInfo::state_lo`/`state_hi`).
+/// A state value lies outside the range the model accepts (`wdrq_state_range`).
 pub const WDRQ_STATE_OUT_OF_RANGE: WdrqStatus = 2;
 /// Unknown query flags are set.
 pub const WDRQ_BAD_FLAGS: WdrqStatus = 3;
@@ -68,6 +68,9 @@ pub const WDRQ_MODEL_BAD_FLOAT_LAYER: WdrqStatus = 47;
 pub const WDRQ_MODEL_BAD_INTEGER_LAYER: WdrqStatus = 48;
 /// The model is invalid for a reason this version has no code for.
 pub const WDRQ_MODEL_INVALID: WdrqStatus = 49;
+/// The model's weight format is valid but not built into this library (its `format-*`
+/// feature was off when the library was built).
+pub const WDRQ_MODEL_FORMAT_NOT_BUILT: WdrqStatus = 50;
 
 // cbindgen copies literals only, so the server's codes are restated and checked here.
 const _: () = {
@@ -79,7 +82,7 @@ const _: () = {
 };
 
 /// Every code with its message, in code order.
-const MESSAGES: [(WdrqStatus, &core::ffi::CStr); 29] = [
+const MESSAGES: [(WdrqStatus, &core::ffi::CStr); 30] = [
     (WDRQ_OK, c"ok"),
     (WDRQ_NON_FINITE_STATE, c"non-finite state"),
     (WDRQ_STATE_OUT_OF_RANGE, c"state out of range"),
@@ -129,14 +132,18 @@ const MESSAGES: [(WdrqStatus, &core::ffi::CStr); 29] = [
     (WDRQ_MODEL_BAD_FLOAT_LAYER, c"invalid float layer"),
     (WDRQ_MODEL_BAD_INTEGER_LAYER, c"invalid integer layer"),
     (WDRQ_MODEL_INVALID, c"invalid model"),
+    (
+        WDRQ_MODEL_FORMAT_NOT_BUILT,
+        c"weight format not built into this library",
+    ),
     (i32::MIN, c"unknown status"),
 ];
 
 /// Every status code this version defines, in code order.
-pub const ALL: [WdrqStatus; 28] = {
-    let mut all = [0; 28];
+pub const ALL: [WdrqStatus; MESSAGES.len() - 1] = {
+    let mut all = [0; MESSAGES.len() - 1];
     let mut i = 0;
-    while i < 28 {
+    while i < all.len() {
         all[i] = MESSAGES[i].0;
         i += 1;
     }
@@ -176,6 +183,7 @@ pub fn of_model_error(e: &ModelError) -> WdrqStatus {
         ModelError::WeightOutOfRange { .. } => WDRQ_MODEL_WEIGHT_OUT_OF_RANGE,
         ModelError::Float(_) => WDRQ_MODEL_BAD_FLOAT_LAYER,
         ModelError::Fixed(_) => WDRQ_MODEL_BAD_INTEGER_LAYER,
+        ModelError::FormatNotBuilt { .. } => WDRQ_MODEL_FORMAT_NOT_BUILT,
         _ => WDRQ_MODEL_INVALID,
     }
 }

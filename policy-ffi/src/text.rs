@@ -22,20 +22,33 @@ impl<'a> CBuf<'a> {
         }
         self.len
     }
-}
 
-impl Write for CBuf<'_> {
-    fn write_str(&mut self, s: &str) -> fmt::Result {
+    /// Appends raw bytes (what [`Write::write_str`] does with a string's).
+    fn push_bytes(&mut self, bytes: &[u8]) {
         let room = self.buf.len().saturating_sub(1);
-        for (i, &b) in s.as_bytes().iter().enumerate() {
+        for (i, &b) in bytes.iter().enumerate() {
             let at = self.len + i;
             if at < room {
                 self.buf[at] = b;
             }
         }
-        self.len += s.len();
+        self.len += bytes.len();
+    }
+}
+
+impl Write for CBuf<'_> {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        self.push_bytes(s.as_bytes());
         Ok(())
     }
+}
+
+/// Copies the C string `text` into `buf` and returns its length; no formatting machinery, so
+/// an image whose only text is the status messages links none.
+pub fn copy_into(buf: &mut [u8], text: &core::ffi::CStr) -> usize {
+    let mut w = CBuf::new(buf);
+    w.push_bytes(text.to_bytes());
+    w.finish()
 }
 
 /// Writes `args` into `buf` and returns the full length.
@@ -61,5 +74,10 @@ mod tests {
         let mut one = [7u8];
         assert_eq!(write_into(&mut one, format_args!("abc")), 3);
         assert_eq!(one, [0]);
+        let mut b = [0xAAu8; 4];
+        assert_eq!(copy_into(&mut b, c"status"), 6);
+        assert_eq!(&b, b"sta\0");
+        assert_eq!(copy_into(&mut b, c"ok"), 2);
+        assert_eq!(&b[..3], b"ok\0");
     }
 }

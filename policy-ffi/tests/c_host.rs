@@ -237,6 +237,12 @@ fn c_answers_every_fixture_like_policy_core() {
             },
             u32::from(policy.scene().is_some())
         )];
+        let (lo, hi) = policy.state_range();
+        let mut range = String::from("range");
+        for (l, h) in lo.iter().zip(&hi) {
+            write!(range, " {:08x}:{:08x}", l.to_bits(), h.to_bits()).unwrap();
+        }
+        expected.push(range);
         for (s, q16, flags) in &states {
             for v in s {
                 write!(input, "{:08x} ", v.to_bits()).unwrap();
@@ -449,20 +455,37 @@ fn every_status_code_is_provoked_from_c() {
         &exe,
         &["run".as_ref(), huge.as_os_str(), states.as_os_str()],
     );
-    let run_line = out.lines().nth(1).unwrap();
+    // Lines: info, range, then the state's answer.
+    let run_line = out.lines().nth(2).unwrap();
     assert!(
         run_line.starts_with(&format!("run {WDRQ_NON_FINITE_OUTPUT} ")),
         "{run_line}"
     );
     provoked.insert(WDRQ_NON_FINITE_OUTPUT);
 
+    // A NaN weight is refused by the full init's range check (46); the trusted init leaves
+    // that check to the host, and the float layer's own finiteness check refuses it (47).
+    let weight = bad.iter().find(|(name, ..)| *name == "weight").unwrap();
+    let path = dir.join("weight-trusted.wdrq");
+    std::fs::write(&path, &weight.1).unwrap();
+    let out = run(&exe, &["trusted".as_ref(), path.as_os_str()]);
+    assert!(
+        out.starts_with(&format!(
+            "load {} {WDRQ_MODEL_BAD_FLOAT_LAYER} ",
+            path.display()
+        )),
+        "{out}"
+    );
+    provoked.insert(WDRQ_MODEL_BAD_FLOAT_LAYER);
+
     // Codes no file can produce in this version: a format mismatch (every file is read in its
-    // own format), a float-layer error (the reader's length and finiteness checks, codes 39 and
-    // 46, come first), and the catch-all for model errors a later policy-core adds.
+    // own format) and the catch-all for model errors a later policy-core adds. A format
+    // left out of the build needs a one-format library: policy-core's network tests and the
+    // C firmware images (built with one format each) cover it, not this all-formats host one.
     let unreachable = [
         WDRQ_MODEL_WRONG_FORMAT,
-        WDRQ_MODEL_BAD_FLOAT_LAYER,
         WDRQ_MODEL_INVALID,
+        WDRQ_MODEL_FORMAT_NOT_BUILT,
     ];
     let missing: Vec<i32> = status::ALL
         .iter()
@@ -472,6 +495,67 @@ fn every_status_code_is_provoked_from_c() {
     assert!(
         missing.is_empty(),
         "codes never provoked from C: {missing:?}"
+    );
+}
+
+#[test]
+fn trusted_init_checks_envelope_and_structure_and_answers_like_policy_core() {
+    let Some(exe) = compile() else { return };
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trusted-models");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut files = bad_models();
+    files.push((
+        "good",
+        std::fs::read(fixture("dqn-f32.wdrq")).unwrap(),
+        WDRQ_OK,
+    ));
+    let mut args: Vec<std::ffi::OsString> = vec!["trusted".into()];
+    for (name, bytes, _) in &files {
+        let path = dir.join(format!("{name}.wdrq"));
+        std::fs::write(&path, bytes).unwrap();
+        args.push(path.into());
+    }
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let out = run(&exe, &args);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), files.len(), "{out}");
+    let s = [9.0f32, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+    let mut accepted = Vec::new();
+    for ((name, bytes, full_code), line) in files.iter().zip(&lines) {
+        let code: i32 = line.split(' ').nth(2).unwrap().parse().unwrap();
+        // The trusted init is policy-core's from_trusted_bytes: what it refuses, the C call
+        // refuses with the full init's code; what it accepts is answered like policy-core.
+        match ModelView::from_trusted_bytes(bytes).and_then(Policy::from_view) {
+            Err(e) => {
+                assert_eq!(code, status::of_model_error(&e), "{name}: {line}");
+                assert_ne!(*full_code, WDRQ_OK, "{name}: {line}");
+            }
+            Ok(policy) => {
+                assert_eq!(code, WDRQ_OK, "{name}: {line}");
+                accepted.push(*name);
+                let want = match policy.answer(&s, 0) {
+                    Ok(reply) => format!(
+                        " | run 0 a={} q={}",
+                        reply.answer.action,
+                        reply
+                            .answer
+                            .q
+                            .iter()
+                            .map(|v| format!("{:08x}", v.to_bits()))
+                            .collect::<Vec<_>>()
+                            .join(",")
+                    ),
+                    Err(refusal) => format!(" | run {}", refusal.code()),
+                };
+                assert!(line.ends_with(&want), "{name}: {line} (want ...{want})");
+            }
+        }
+    }
+    // The header's float fields are what the trusted init leaves to the host.
+    assert_eq!(
+        accepted,
+        ["scene", "reward", "dynamics", "training", "good"],
+        "{out}"
     );
 }
 

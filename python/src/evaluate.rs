@@ -18,7 +18,7 @@ use crate::model::Model;
 use crate::settings::Simulation;
 
 /// Evaluates `policy` greedily over `episodes` episodes and returns what `wdrq eval --json`
-/// prints: `{"model", "quant", "quantised_on_the_fly", "report": {...}}`.
+/// prints: `{"model", "quant", "quantized_on_the_fly", "report": {...}}`.
 ///
 /// `policy` is a `Model` (run at Rust speed on `threads` threads, all cores by default) or a
 /// callable taking an `(n, 8)` float32 array of non-terminal states and returning `n` action
@@ -97,7 +97,7 @@ pub fn evaluate<'py>(
     let out = EvalOutput {
         model: name,
         quant,
-        quantised_on_the_fly: false,
+        quantized_on_the_fly: false,
         report,
     };
     json_to_py(py, &serde_json::to_value(&out).map_err(to_py)?)

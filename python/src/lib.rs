@@ -1,7 +1,7 @@
 //! `wdrq._wdrq`: the native half of the `wdrq` Python package.
 //!
 //! Everything here is a thin binding: the network is policy-core's [`Network`], the simulator
-//! and the evaluator are the trainer's `env`, the quantiser and the importer are the trainer's,
+//! and the evaluator are the trainer's `env`, the quantizer and the importer are the trainer's,
 //! and training is `wdrq train` itself, driven with the CLI's own options. The pure-Python half
 //! (`python/wdrq/`) adds the Gymnasium classes around `EnvCore` and `VectorEnvCore`.
 //!

@@ -9,8 +9,9 @@ use policy_core::query::{Policy, AUTO_TERMINAL};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use rayon::prelude::*;
+use trainer::calibration::quantize_model;
 use trainer::cli::Command;
-use trainer::commands::common::{quantise_model, scene_generator};
+use trainer::commands::common::scene_generator;
 use trainer::commands::import::import_bytes;
 use trainer::commands::model_tools::export_model;
 
@@ -39,7 +40,7 @@ self_cell::self_cell!(
 pub struct Model {
     loaded: Loaded,
     path: Option<PathBuf>,
-    /// The quantiser's report when this model came from [`Model::quantize`].
+    /// The quantizer's report when this model came from [`Model::quantize`].
     quantization: Option<serde_json::Value>,
 }
 
@@ -156,7 +157,7 @@ impl Model {
 
     /// Writes the `.wdrq` file as it is.
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        trainer::commands::train::write_atomic(&path, self.bytes()).map_err(wdrq_error)
+        trainer::commands::train_common::write_atomic(&path, self.bytes()).map_err(wdrq_error)
     }
 
     /// Weight format: one of `wdrq.FORMATS` (`f32`, `i16`, `i8`, `i8a16`, `i8o16`, `i8a16o16`).
@@ -193,7 +194,7 @@ impl Model {
         self.path.clone()
     }
 
-    /// The quantiser's report (clamps, calibration) of a model made by `quantize`, else None.
+    /// The quantizer's report (clamps, calibration) of a model made by `quantize`, else None.
     #[getter]
     fn quantization<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
         self.quantization
@@ -292,7 +293,7 @@ impl Model {
         column_out(py, actions, input.single)
     }
 
-    /// This float model quantised to `quant` on calibration states, as `wdrq export --quant`
+    /// This float model quantized to `quant` on calibration states, as `wdrq export --quant`
     /// does (same options and defaults); the report is in the new model's `quantization`.
     #[pyo3(signature = (quant, *, calibration_states = 4096, channel_scales = "wide", scenes = "authors", seed = 7))]
     fn quantize(
@@ -314,15 +315,22 @@ impl Model {
         let view = self.policy().view();
         if view.header().quant != Quantization::F32 {
             return Err(wdrq_error(format!(
-                "{}: holds {} weights; only a float model is quantised",
+                "{}: holds {} weights; only a float model is quantized",
                 self.name(),
                 view.header().quant.name()
             )));
         }
         let (model, report) = py
             .detach(|| {
-                quantise_model(view, quant, scales, &generator, calibration_states, seed)
-                    .and_then(|(m, r, _)| Ok((m.encode().map_err(|e| e.to_string())?, r)))
+                quantize_model(
+                    view,
+                    quant,
+                    scales.into(),
+                    &generator,
+                    calibration_states,
+                    seed,
+                )
+                .and_then(|(m, r, _)| Ok((m.encode().map_err(|e| e.to_string())?, r)))
             })
             .map_err(wdrq_error)?;
         let mut out = Self::new(model, None)?;

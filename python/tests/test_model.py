@@ -1,4 +1,4 @@
-"""`wdrq.Model`: Q-values and actions identical to the CLI's, formats, quantisation, export."""
+"""`wdrq.Model`: Q-values and actions identical to the CLI's, formats, quantization, export."""
 
 from __future__ import annotations
 

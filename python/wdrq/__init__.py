@@ -2,9 +2,9 @@
 
 The package is a thin layer over the Rust crates of the wdrq workspace: the Q-networks are
 run by policy-core (bit for bit what the firmware and the iceoryx2 server compute), and the
-simulator, evaluator, quantiser, importer and trainer are the ``wdrq`` CLI's own code.
+simulator, evaluator, quantizer, importer and trainer are the ``wdrq`` CLI's own code.
 
-- :class:`Model` loads, runs, quantises and exports ``.wdrq`` model files.
+- :class:`Model` loads, runs, quantizes and exports ``.wdrq`` model files.
 - :class:`Env` and :class:`VectorEnv` are Gymnasium environments with ``wdrq eval``'s scenes,
   noise, reward, termination and 50-step limit.
 - :func:`evaluate` returns ``wdrq eval --json``'s report for a model or any callable.

@@ -59,7 +59,7 @@ class Model:
         """Where the model was loaded from, if from a file."""
     @property
     def quantization(self) -> dict[str, Any] | None:
-        """The quantiser's report of a model made by `quantize`."""
+        """The quantizer's report of a model made by `quantize`."""
     @property
     def shape(self) -> tuple[int, int]:
         """Inputs and outputs: (8, 9)."""
@@ -78,7 +78,7 @@ class Model:
         scenes: str = "authors",
         seed: int = 7,
     ) -> Model:
-        """This float model quantised as `wdrq export --quant` does."""
+        """This float model quantized as `wdrq export --quant` does."""
     def export(self, path: _Path, **options: Any) -> dict[str, Any]:
         """Writes the model with `wdrq export`'s options as keywords; returns the report."""
     def __len__(self) -> int: ...

@@ -29,7 +29,7 @@ pub enum QuantChoice {
     /// Whatever the model file holds.
     #[default]
     File,
-    /// This format: the file's own, or (from an `f32` file) quantised at load time.
+    /// This format: the file's own, or (from an `f32` file) quantized at load time.
     Format(Quantization),
 }
 
@@ -78,7 +78,7 @@ pub enum LoadError {
         /// Scheme requested.
         requested: QuantChoice,
     },
-    /// Quantising the float model at load time failed.
+    /// Quantizing the float model at load time failed.
     Quantize(ModelError),
     /// The path is not a regular file (a FIFO, device or directory would block or mislead).
     NotRegularFile {
@@ -113,7 +113,7 @@ impl fmt::Display for LoadError {
                 f,
                 "model holds {file} weights; --quant {requested} needs an f32 file or a {requested} file"
             ),
-            Self::Quantize(e) => write!(f, "quantisation at load time failed: {e}"),
+            Self::Quantize(e) => write!(f, "quantization at load time failed: {e}"),
             Self::NotRegularFile { path } => {
                 write!(f, "{} is not a regular file", path.display())
             }
@@ -181,7 +181,7 @@ pub fn load_file(path: &Path, choice: QuantChoice) -> Result<Vec<u8>, LoadError>
     })
 }
 
-/// Validates model bytes for `choice`, quantising an `f32` model when an integer kernel is asked
+/// Validates model bytes for `choice`, quantizing an `f32` model when an integer kernel is asked
 /// for; the returned bytes always build an [`Engine`].
 pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
     let view = ModelView::from_bytes(&bytes).map_err(LoadError::Model)?;
@@ -254,7 +254,7 @@ impl fmt::Debug for Engine<'_> {
 }
 
 impl<'a> Engine<'a> {
-    /// Validates the bytes and builds the kernel for the file's own quantisation.
+    /// Validates the bytes and builds the kernel for the file's own quantization.
     pub fn new(bytes: &'a [u8]) -> Result<Self, LoadError> {
         let policy = Policy::from_bytes(bytes).map_err(LoadError::Model)?;
         Ok(Self { policy })
@@ -470,7 +470,7 @@ mod tests {
     }
 
     #[test]
-    fn quantisation_choices() {
+    fn quantization_choices() {
         assert!(matches!(
             prepare(I8.to_vec(), QuantChoice::Format(Quantization::Int16)),
             Err(LoadError::QuantMismatch { file: "i8", .. })

@@ -99,7 +99,7 @@ pub struct ActionResponse {
     pub action: u32,
     /// Displacement of the chosen action (zero on any error).
     pub action_vector: [f32; 2],
-    /// Q-values in model units, dequantised for integer models (zero on any error).
+    /// Q-values in model units, dequantized for integer models (zero on any error).
     pub q: [f32; Q_LEN],
     /// CRC-32 of the serving model's payload (its model id).
     pub model_id: u32,

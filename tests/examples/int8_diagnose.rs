@@ -1,11 +1,11 @@
-//! Where does int8 lose the greedy action? Numbers for the quantisation diagnosis.
+//! Where does int8 lose the greedy action? Numbers for the quantization diagnosis.
 //!
 //! `cargo run --release -p tests --example int8_diagnose [-- STATES]` (default 20000 held-out
 //! states, drawn like `tests/fixed_vs_float.rs`; calibration states come from the exporter's
 //! own draw, `calibration_states(authors, 4096, seed 7)`, so nothing is tuned on these).
 //!
 //! Prints the float top-1 minus top-2 gap distribution, agreement per gap bucket for the
-//! real integer nets (`quantize` output), and an f64 fake-quantisation ablation that turns
+//! real integer nets (`quantize` output), and an f64 fake-quantization ablation that turns
 //! one source of error on at a time: weight rounding per layer, activation rounding/clamping.
 
 use policy_core::actions::policy_action;
@@ -13,7 +13,7 @@ use policy_core::fixed::{to_q16, Int16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::{ModelView, Quantization};
 use policy_core::quantize::{quantize_with, QuantOptions, Target};
-use trainer::commands::common::calibration_states;
+use trainer::calibration::calibration_states;
 use trainer::env::{SceneGenerator, EVAL_LAMBDA};
 
 const SEED: u64 = 0x5744_5251_f0f0;
@@ -67,7 +67,7 @@ impl Net {
         }
     }
 
-    /// Forward pass with optional fake quantisation: `wq[k]` replaces layer k's weights,
+    /// Forward pass with optional fake quantization: `wq[k]` replaces layer k's weights,
     /// `act[k]` = (scale, max) rounds and clamps activation k (0 = input, 1, 2 hidden).
     fn forward(&self, s: &[f32; 8], w: &[Vec<f64>; 3], act: &[Option<(f64, f64)>; 3]) -> Vec<f64> {
         let mut a: Vec<f64> = (0..8)
@@ -241,7 +241,7 @@ fn main() {
     println!("  max |Q| {qmax:.3}");
     println!("gap buckets (upper edges): {EDGES:?}");
 
-    // Real integer nets from the quantiser (calibrated on the exporter's states).
+    // Real integer nets from the quantizer (calibrated on the exporter's states).
     let i8t = Target::Int8 { activation_bits: 8 };
     let i8a16 = Target::Int8 {
         activation_bits: 16,
@@ -313,7 +313,7 @@ fn main() {
             }
         }
         t.line(name);
-        println!("{:>22}  {} bytes, {secs:.1} s to quantise, clamped states {clamped}, scales {:?}, clips {}", "", bytes.len(), qv.header().scales, rep.weight_clamps);
+        println!("{:>22}  {} bytes, {secs:.1} s to quantize, clamped states {clamped}, scales {:?}, clips {}", "", bytes.len(), qv.header().scales, rep.weight_clamps);
     }
 
     if std::env::var_os("NO_ABLATION").is_some() {

@@ -10,14 +10,14 @@ use policy_core::fixed::{to_q16, Int8};
 use policy_core::mlp::F32Mlp;
 use policy_core::model::ModelView;
 use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, Target};
-use trainer::commands::common::calibration_states;
+use trainer::calibration::calibration_states;
 use trainer::env::{SceneGenerator, EVAL_LAMBDA};
 
 const STATES: usize = 3000;
 
 /// Agreement and mean regret of an int8-weight model against the float policy.
 fn fidelity(float: &F32Mlp<'_, 8, 150, 150, 9>, bytes: &[u8], states: &[[f32; 8]]) -> (f64, f64) {
-    let view = ModelView::from_bytes(bytes).expect("quantised model reads back");
+    let view = ModelView::from_bytes(bytes).expect("quantized model reads back");
     let net = view
         .fixed_mlp::<Int8, 8, 150, 150, 9>()
         .expect("int8 network");
@@ -63,7 +63,7 @@ fn per_unit_scales_fit_the_trained_policy_better() {
         let target = Target::Int8 {
             activation_bits: bits,
         };
-        let (model, _) = quantize_with(&view, target, &refs, options).expect("quantise");
+        let (model, _) = quantize_with(&view, target, &refs, options).expect("quantize");
         let encoded = model.encode().expect("encode");
         fidelity(&float, &encoded, &held_out)
     };

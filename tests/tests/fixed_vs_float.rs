@@ -2,14 +2,14 @@
 //!
 //! States come from the trainer's scene generator (`SceneGenerator::Authors`: two radius-2
 //! circles 7 m apart along x, start uniform in the free map, goal within `EVAL_LAMBDA` of it).
-//! For the int8 and int16 models quantised from the float model, the test measures:
+//! For the int8 and int16 models quantized from the float model, the test measures:
 //! * argmax agreement of the policy actions (`policy_action`, the eight moves);
-//! * max and mean `|dQ|` between the dequantised integer Q-values and the float ones;
+//! * max and mean `|dQ|` between the dequantized integer Q-values and the float ones;
 //! * regret: float Q of the float-best action minus float Q of the action the integer net chose;
 //! * clamps (saturations counted by the integer inference);
 //! * a **certified** fraction: a worst-case bound on `|dQ|` per output, propagated layer by
 //!   layer through ReLU (below), and the states where the float top-1 minus top-2 exceeds twice
-//!   the largest bound, so that quantisation provably cannot change the action.
+//!   the largest bound, so that quantization provably cannot change the action.
 //!
 //! The bound is derived in `fixed_vs_float/bound.rs`.
 //!
@@ -114,14 +114,14 @@ impl Stats {
     }
 }
 
-struct Quantised<S: FixedScheme, SO: FixedScheme = S> {
+struct Quantized<S: FixedScheme, SO: FixedScheme = S> {
     net: FixedMlp<'static, S, 8, 150, 150, 9, SO>,
     reference: FixedRef,
 }
 
 fn account<S: FixedScheme, SO: FixedScheme>(
     st: &mut Stats,
-    q: &Quantised<S, SO>,
+    q: &Quantized<S, SO>,
     float: &FloatRef,
     pass: &FloatPass,
     q32: &[f32; 9],
@@ -129,7 +129,7 @@ fn account<S: FixedScheme, SO: FixedScheme>(
 ) {
     let out = q.net.q_values(q16);
     let mut input_clamps = 0;
-    let xq = q.net.quantise_input(q16, &mut input_clamps);
+    let xq = q.net.quantize_input(q16, &mut input_clamps);
     let deq: Vec<f64> = out
         .q
         .iter()
@@ -216,15 +216,15 @@ fn fixed_point_agrees_with_float() {
     .expect("int8 model with an int16 output layer");
     let net32: Net32 = f32_view.f32_mlp().unwrap();
     let float = FloatRef::new(&f32_view);
-    let q8 = Quantised::<Int8> {
+    let q8 = Quantized::<Int8> {
         net: i8_view.fixed_mlp().unwrap(),
         reference: FixedRef::new::<Int8, Int8>(&i8_view, &float),
     };
-    let q16m = Quantised::<Int16> {
+    let q16m = Quantized::<Int16> {
         net: i16_view.fixed_mlp().unwrap(),
         reference: FixedRef::new::<Int16, Int16>(&i16_view, &float),
     };
-    let q8w = Quantised::<Int8, Int16> {
+    let q8w = Quantized::<Int8, Int16> {
         net: wide_view.wide_output_mlp().unwrap(),
         reference: FixedRef::new::<Int8, Int16>(&wide_view, &float),
     };

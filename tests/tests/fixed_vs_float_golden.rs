@@ -76,7 +76,7 @@ fn state(name: String, f32: [f32; 8]) -> Golden {
 
 /// Draws the golden states: scenes and starts from the authors' generator, then edge cases
 /// (map corners, the goal and obstacle centres, and a point far outside the map that saturates
-/// the int8 input quantisation).
+/// the int8 input quantization).
 fn draw_states() -> Vec<Golden> {
     let mut out = Vec::new();
     let mut first = None;

@@ -4,6 +4,7 @@
 #![deny(missing_docs)]
 
 pub mod c_array;
+pub mod calibration;
 pub mod cli;
 pub mod commands;
 pub mod env;
@@ -19,5 +20,6 @@ pub mod plot;
 pub mod qat;
 pub mod replay;
 pub mod reproduce;
+pub mod rng;
 pub mod scene_file;
 pub mod train;

@@ -133,7 +133,7 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
     ] {
         drive(&eval, flag, &mut tried);
     }
-    let eval_quantised = [
+    let eval_quantized = [
         "eval",
         "--model",
         model,
@@ -144,7 +144,7 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
         "--threads",
         "1",
     ];
-    drive(&eval_quantised, "--calibration-states", &mut tried);
+    drive(&eval_quantized, "--calibration-states", &mut tried);
     let export = [
         "export",
         "--model",

@@ -70,8 +70,8 @@ fn an_integer_file_is_written_as_it_is() {
 }
 
 #[test]
-fn quantising_to_c_gives_the_bytes_of_the_wdrq_export() {
-    let dir = temp_dir("export-c-quantised");
+fn quantizing_to_c_gives_the_bytes_of_the_wdrq_export() {
+    let dir = temp_dir("export-c-quantized");
     let wdrq_out = dir.join("m.wdrq");
     let c_out = dir.join("m.c");
     let common_args = [

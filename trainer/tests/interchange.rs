@@ -177,7 +177,7 @@ fn export_to_safetensors_and_back_is_byte_identical() {
     let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     assert_eq!(file.tensor("fc1.weight").unwrap().shape(), &[150, 8]);
     assert_eq!(file.tensor("fc3.weight").unwrap().shape(), &[9, 150]);
-    // Quantised weights cannot be written as safetensors, and say so.
+    // Quantized weights cannot be written as safetensors, and say so.
     let (ok, _, err) = run(wdrq()
         .args([
             "export",

@@ -1,4 +1,4 @@
-//! Quantisation-aware fine-tuning (`trainer::qat`, `wdrq export --fine-tune-rounds`).
+//! Quantization-aware fine-tuning (`trainer::qat`, `wdrq export --fine-tune-rounds`).
 
 mod common;
 
@@ -6,24 +6,25 @@ use policy_core::actions::policy_action;
 use policy_core::fixed::Int8;
 use policy_core::model::Quantization;
 use policy_core::model::{ModelView, OwnedModel};
+use trainer::calibration::{calibration_states, quantize_model};
 use trainer::cli::ChannelScalesArg;
-use trainer::commands::common::{calibration_states, load_network, quantise_model};
+use trainer::commands::common::load_network;
 use trainer::env::SceneGenerator;
 use trainer::qat::{fine_tune, QatConfig, QatError};
 
-/// The trained DQN, quantised as `wdrq export --quant <quant>` does.
+/// The trained DQN, quantized as `wdrq export --quant <quant>` does.
 fn dqn_pair(quant: Quantization) -> (Vec<u8>, Vec<u8>) {
     let teacher = std::fs::read(common::fixture("dqn-f32.wdrq")).expect("dqn-f32 fixture");
     let view = ModelView::from_bytes(&teacher).expect("f32 model");
-    let (student, _, _) = quantise_model(
+    let (student, _, _) = quantize_model(
         &view,
         quant,
-        ChannelScalesArg::Wide,
+        ChannelScalesArg::Wide.into(),
         &SceneGenerator::Authors,
         4096,
         7,
     )
-    .expect("quantise");
+    .expect("quantize");
     (teacher, student.encode().expect("encode"))
 }
 
@@ -40,13 +41,13 @@ fn agreement(teacher: &[u8], student: &[u8], states: &[[f32; 8]]) -> f64 {
 }
 
 /// Fine-tuning moves only weights and bias mantissas, reports what the real integer inference
-/// measures, and returns a model at least as good as the quantiser's on validation states.
+/// measures, and returns a model at least as good as the quantizer's on validation states.
 #[test]
 fn fine_tuning_keeps_the_format_and_never_loses_agreement() {
     fine_tune_checks(Quantization::Int8 { activation_bits: 8 });
 }
 
-/// The same with an int16 output layer, which stays byte for byte as the quantiser wrote it.
+/// The same with an int16 output layer, which stays byte for byte as the quantizer wrote it.
 #[test]
 fn fine_tuning_a_wide_output_model_leaves_its_output_layer() {
     let tuned = fine_tune_checks(Quantization::Int8WideOutput {
@@ -63,7 +64,7 @@ fn fine_tuning_a_wide_output_model_leaves_its_output_layer() {
     assert_ne!(a.body().layers[1].weights, b.body().layers[1].weights);
 }
 
-/// Runs a short fine-tuning of the DQN quantised as `quant`, checks it, returns the file.
+/// Runs a short fine-tuning of the DQN quantized as `quant`, checks it, returns the file.
 fn fine_tune_checks(quant: Quantization) -> Vec<u8> {
     let (teacher, student) = dqn_pair(quant);
     let generator = SceneGenerator::Authors;
@@ -91,7 +92,7 @@ fn fine_tune_checks(quant: Quantization) -> Vec<u8> {
         [0, 8, 16, 24]
     );
 
-    // Same file layout: header, input records and requantisation untouched; weights moved.
+    // Same file layout: header, input records and requantization untouched; weights moved.
     let (a, b) = (
         ModelView::from_bytes(&student).unwrap(),
         ModelView::from_bytes(&tuned).unwrap(),

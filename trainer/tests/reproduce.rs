@@ -9,7 +9,7 @@ use common::{run, wdrq};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use trainer::reproduce::render::gaussian_label;
+use trainer::reproduce::results::gaussian_label;
 use trainer::reproduce::Results;
 
 /// Runs `cmd`, which must succeed: (stdout, stderr).

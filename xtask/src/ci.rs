@@ -54,7 +54,7 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "no-std",
-            about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release",
+            about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release; clippy on policy-ffi with no weight format; the format test in a one-format build",
             run: no_std,
         },
         Step {
@@ -228,7 +228,36 @@ fn no_std(ctx: &Context) -> StepResult {
         cargo(&ctx.root, &base)?;
         cargo(&ctx.root, &[&base[..], &["--release"]].concat())?;
     }
-    Ok(())
+    // The C firmware images build policy-ffi with one weight format each, warnings denied
+    // (the firmware step); the build with no format at all is linted here.
+    cargo(
+        &ctx.root,
+        &[
+            "clippy",
+            "-q",
+            "-p",
+            "policy-ffi",
+            "--no-default-features",
+            "--target",
+            "thumbv7em-none-eabihf",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    )?;
+    cargo(
+        &ctx.root,
+        &[
+            "test",
+            "-p",
+            "policy-core",
+            "--no-default-features",
+            "--features",
+            "std,format-i8",
+            "--test",
+            "format_features",
+        ],
+    )
 }
 
 fn firmware_step(ctx: &Context) -> StepResult {

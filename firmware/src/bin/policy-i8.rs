@@ -4,8 +4,8 @@
 //!
 //! On DSP cores the image also checks, on the chip, that the DSP kernel equals the portable
 //! path on every golden state and on 512 pseudo-random states (for the int8 model and for an
-//! int8-weight model with 16-bit activations, `WDRQ_MODEL_I8A16`), and that its requantisation
-//! and input-quantisation rules equal policy-core's on 100000 random operands each (exit
+//! int8-weight model with 16-bit activations, `WDRQ_MODEL_I8A16`), and that its requantization
+//! and input-quantization rules equal policy-core's on 100000 random operands each (exit
 //! status 3 otherwise).
 #![no_std]
 #![no_main]
@@ -72,7 +72,7 @@ fn main() -> ! {
                 same += 1;
             }
             let mut input_clamps = 0;
-            model.net.portable().quantise_input(&s, &mut input_clamps);
+            model.net.portable().quantize_input(&s, &mut input_clamps);
             if reference.clamps > input_clamps {
                 hidden_clamped += 1;
             }
@@ -126,7 +126,7 @@ fn main() -> ! {
                 (rng.next_u32() >> 1).max(1) as i32
             };
             let shift = 1 + (n % 62) as u8;
-            let fast = policy_core::arm::requant::quantise_one(s, off, m, shift);
+            let fast = policy_core::arm::requant::quantize_one(s, off, m, shift);
             let reference =
                 policy_core::fixed::requantize_i128(i64::from(s) - i64::from(off), m, shift);
             if fast == reference {

@@ -6,7 +6,7 @@
 //!
 //! On DSP cores the image also checks, on the chip, that the DSP kernels equal the portable
 //! path on every golden state and on 512 pseudo-random states, and that the output layer's
-//! requantisation equals policy-core's on 100000 random operands (exit status 3 otherwise).
+//! requantization equals policy-core's on 100000 random operands (exit status 3 otherwise).
 #![no_std]
 #![no_main]
 
@@ -42,7 +42,7 @@ fn main() -> ! {
         });
         metric("selfcheck_dsp_identical", same);
         metric("selfcheck_dsp_total", total);
-        // The output layer's i64 requantisation (with its i128 fallback) against policy-core's
+        // The output layer's i64 requantization (with its i128 fallback) against policy-core's
         // i128 rule, over accumulators of every magnitude.
         let mut rng = board::XorShift(0x0bad_5eed);
         let mut rq_same = 0;

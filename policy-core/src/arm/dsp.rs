@@ -15,13 +15,13 @@
 //!   activations in registers instead. Integer addition is associative, so the order of the
 //!   products does not change the sum, and the sum fits `i32` (policy-core proves it in
 //!   `FixedMlp::new`); `SMLAD` wraps exactly like the portable path's `wrapping_add`.
-//! * **Requantisation.** `R(v; m, shift) = floor((v * m + 2^(shift-1)) / 2^shift)` is computed
+//! * **Requantization.** `R(v; m, shift) = floor((v * m + 2^(shift-1)) / 2^shift)` is computed
 //!   as `((P >> (shift - 1)) + 1) >> 1` with `P = v * m`, and for `shift >= 17` from
 //!   `P >> 16` alone, which is what one `SMULWB` (32 x 16-bit signed multiply, top 32 bits of
 //!   the 48-bit product) gives for a multiplier below 2^15 (see [`crate::arm::requant`]).
 //! * **Biases** are `mantissa << exponent` (`LDRSH`, then `LSL` by the layer's exponent).
-//! * **Input quantisation** uses the same identity in `i64` instead of policy-core's `i128`
-//!   (see [`crate::arm::requant::quantise_input`]).
+//! * **Input quantization** uses the same identity in `i64` instead of policy-core's `i128`
+//!   (see [`crate::arm::requant::quantize_input`]).
 //! * **Clamps** are counted exactly as in the portable path.
 //!
 //! The kernel is assembled for the 8-150-150-9 network; [`DspInt8::new`] goes through
@@ -38,7 +38,9 @@ use crate::fixed::{
     Int16, Int8,
 };
 
-use crate::arm::requant::{quantise_input, requantize, FAST_SHIFT_MIN};
+use crate::arch::{HIDDEN, INPUTS, OUTPUTS};
+use crate::arm::requant::{quantize_input, requantize, FAST_SHIFT_MIN};
+use crate::model::{ModelError, ModelView};
 
 /// Where activation `i` is stored: bits 0 and 1 of the index swapped, so that the 32-bit
 /// words of the buffer hold `(x[4k], x[4k+2])` and `(x[4k+1], x[4k+3])`.
@@ -171,7 +173,7 @@ global_asm!(
         pop     {{r4-r11, pc}}
     .size wdrq_dot_r3_i150, . - wdrq_dot_r3_i150
 
-    @ ReLU and requantise accumulator \acc in place: multiplier \r at r3, shift - 17 at
+    @ ReLU and requantize accumulator \acc in place: multiplier \r at r3, shift - 17 at
     @ [\sb, #\so]; shifts below 17 take the exact out-of-line path. Temporaries r10, r11.
     .macro WDRQ_REQUANT acc, r, sb, so
         ldrh    r10, [r3, #(2 * \r)]
@@ -408,7 +410,7 @@ impl<const N: usize> Acts<N> {
 /// output layer runs in [`crate::arm::dsp_wide`]).
 #[derive(Debug, Clone, Copy)]
 pub struct DspInt8<'a, SO: FixedScheme = Int8> {
-    portable: FixedMlp<'a, Int8, 8, 150, 150, 9, SO>,
+    portable: FixedMlp<'a, Int8, INPUTS, HIDDEN, HIDDEN, OUTPUTS, SO>,
     input: &'a [u8],
     layers: [FixedLayer<'a>; 3],
     act_max: i32,
@@ -453,8 +455,21 @@ impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
         })
     }
 
+    /// The kernel over the blobs of `view`, whose int8 format (with output scheme `SO`) the
+    /// caller has checked (`ModelView::fixed_mlp` or `wide_output_mlp`, or `Network`).
+    pub fn from_view(view: &ModelView<'a>) -> Result<Self, ModelError> {
+        let body = view.body();
+        let layers = body.layers.map(|l| FixedLayer {
+            weights: l.weights,
+            bias: l.bias,
+            requant: l.requant,
+        });
+        let bits = view.header().quant.activation_bits();
+        Ok(Self::new(body.input_quant, layers, bits)?)
+    }
+
     /// policy-core's portable network over the same bytes.
-    pub fn portable(&self) -> &FixedMlp<'a, Int8, 8, 150, 150, 9, SO> {
+    pub fn portable(&self) -> &FixedMlp<'a, Int8, INPUTS, HIDDEN, HIDDEN, OUTPUTS, SO> {
         &self.portable
     }
 
@@ -462,7 +477,7 @@ impl<'a, SO: FixedScheme> DspInt8<'a, SO> {
     /// `FixedMlp::q_values_portable`.
     pub fn q_values(&self, state_q16: &[i32; 8]) -> FixedOutput<9> {
         let mut clamps = 0u32;
-        let x = quantise_input(self.input, state_q16, self.act_max, &mut clamps);
+        let x = quantize_input(self.input, state_q16, self.act_max, &mut clamps);
         let mut a0 = Acts::<8>::ZERO;
         for (i, &v) in x.iter().enumerate() {
             a0.0[slot(i)] = v;

@@ -14,7 +14,7 @@
 //!   the unaligned addresses a model blob may have; `LDRD` is only used on the aligned
 //!   activation buffer. `SMLALD` adds modulo 2^64 like the portable path's `wrapping_add`,
 //!   and addition modulo 2^64 does not depend on the order, so the sums are identical.
-//! * **Requantisation** is policy-core's rule in `i64` when the product `acc * m` provably fits
+//! * **Requantization** is policy-core's rule in `i64` when the product `acc * m` provably fits
 //!   (|acc| < 2^47 and the 15-bit multiplier), and its `i128` rule otherwise.
 
 use core::arch::global_asm;

@@ -15,7 +15,9 @@
 
 use core::arch::global_asm;
 
+use crate::arch::{HIDDEN, INPUTS, OUTPUTS};
 use crate::mlp::F32Mlp;
+use crate::model::ModelView;
 
 // Register-blocked kernels: `job` ([`Job`]) = weights of the block's first column (+0),
 // byte offsets of the active inputs' rows (+4), their values (+8), their count (+12), and
@@ -137,7 +139,7 @@ struct Layer<'a> {
 /// The paper's 8-150-150-9 float network.
 #[derive(Debug, Clone, Copy)]
 pub struct FastF32<'a> {
-    portable: F32Mlp<'a, 8, 150, 150, 9>,
+    portable: F32Mlp<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS>,
     layers: [Layer<'a>; 3],
 }
 
@@ -153,15 +155,31 @@ fn word(bytes: &[u8], i: usize) -> f32 {
 
 impl<'a> FastF32<'a> {
     /// Wraps the validated network and the same layer bytes it was built from.
-    pub fn new(portable: F32Mlp<'a, 8, 150, 150, 9>, layers: [(&'a [u8], &'a [u8]); 3]) -> Self {
+    pub fn new(
+        portable: F32Mlp<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS>,
+        layers: [(&'a [u8], &'a [u8]); 3],
+    ) -> Self {
         Self {
             portable,
             layers: layers.map(|(weights, bias)| Layer { weights, bias }),
         }
     }
 
+    /// The kernel over the layers of `view`, with `portable` the float network validated from
+    /// the same view.
+    pub fn from_view(
+        view: &ModelView<'a>,
+        portable: F32Mlp<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS>,
+    ) -> Self {
+        let layers = &view.body().layers;
+        Self::new(
+            portable,
+            [0, 1, 2].map(|k| (layers[k].weights, layers[k].bias)),
+        )
+    }
+
     /// policy-core's network over the same bytes.
-    pub fn portable(&self) -> &F32Mlp<'a, 8, 150, 150, 9> {
+    pub fn portable(&self) -> &F32Mlp<'a, INPUTS, HIDDEN, HIDDEN, OUTPUTS> {
         &self.portable
     }
 

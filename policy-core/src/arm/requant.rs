@@ -8,7 +8,7 @@
 use crate::fixed::{requantize_i128, requantize_i64};
 use crate::layout::InputRecord;
 
-/// The kernel's fast requantisation needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
+/// The kernel's fast requantization needs `shift >= FAST_SHIFT_MIN` (see [`requantize`]).
 pub const FAST_SHIFT_MIN: i32 = 17;
 
 /// `floor((p + 2^(shift-1)) / 2^shift)` without forming `p + 2^(shift-1)`, for
@@ -45,12 +45,12 @@ pub fn requantize(v: i32, m: i32, shift: u8) -> i64 {
 /// [`round_shift`] applies, and the exact result always fits `i64`, so policy-core's clamp to
 /// the `i64` range never acts.
 #[inline(always)]
-pub fn quantise_one(s: i32, offset: i32, m: i32, shift: u8) -> i64 {
+pub fn quantize_one(s: i32, offset: i32, m: i32, shift: u8) -> i64 {
     round_shift((i64::from(s) - i64::from(offset)) * i64::from(m), shift)
 }
 
 /// The assembly's out-of-line path for hidden layers whose shift is below 17 (not produced by
-/// policy-core's quantiser for hidden layers, but valid): `min(R(acc; m, shift), i32::MAX)` for
+/// policy-core's quantizer for hidden layers, but valid): `min(R(acc; m, shift), i32::MAX)` for
 /// `acc >= 0`; the caller clamps to the activation range and counts the clamp.
 #[cfg(wdrq_dsp)]
 #[no_mangle]
@@ -58,8 +58,8 @@ extern "C" fn wdrq_requant_slow(acc: i32, m: i32, shift: u32) -> i32 {
     requantize(acc, m, shift as u8).min(i64::from(i32::MAX)) as i32
 }
 
-/// Quantises a Q16.16 state like `FixedMlp::quantise_input` (same records, same clamps).
-pub fn quantise_input(
+/// Quantizes a Q16.16 state like `FixedMlp::quantize_input` (same records, same clamps).
+pub fn quantize_input(
     records: &[u8],
     state_q16: &[i32; 8],
     act_max: i32,
@@ -68,7 +68,7 @@ pub fn quantise_input(
     let max = i64::from(act_max);
     core::array::from_fn(|i| {
         let rec = InputRecord::read(records, i);
-        let v = quantise_one(state_q16[i], rec.offset, rec.multiplier, rec.shift);
+        let v = quantize_one(state_q16[i], rec.offset, rec.multiplier, rec.shift);
         if v > max {
             *clamps = clamps.saturating_add(1);
             max as i16

@@ -1,4 +1,4 @@
-//! The numerical parts of quantisation: calibration statistics, per-channel scale search with
+//! The numerical parts of quantization: calibration statistics, per-channel scale search with
 //! output-error-minimising rounding, activation range choice, and an exact integer layer.
 //!
 //! Everything is plain sequential `f64` arithmetic in a fixed order, so the result is a pure
@@ -20,7 +20,7 @@ const SWEEPS: usize = 4;
 
 /// First and second moments of a layer's inputs over the calibration states.
 ///
-/// `u` are the inputs the integer net actually sees (dequantised), `v` the float net's; the
+/// `u` are the inputs the integer net actually sees (dequantized), `v` the float net's; the
 /// fit minimises the variance of `s q . u - w . v`, the bias absorbs its mean.
 pub(crate) struct LayerStats {
     n: usize,

@@ -1,4 +1,4 @@
-//! The grid of requantisation factors a model file can hold: `m * 2^-shift`.
+//! The grid of requantization factors a model file can hold: `m * 2^-shift`.
 //!
 //! Input records keep a 31-bit multiplier per input ([`multiplier`]); layers keep a 15-bit
 //! multiplier per channel and one shift per layer ([`layer_shift`], [`layer_multiplier`]).

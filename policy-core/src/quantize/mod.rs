@@ -1,4 +1,4 @@
-//! Post-training quantisation of a float model into the integer formats of [`crate::fixed`].
+//! Post-training quantization of a float model into the integer formats of [`crate::fixed`].
 //!
 //! Host-side only (`alloc`): it uses floats to choose scales, then emits integer parameters.
 //! The integer inference is untouched by any of the choices below; they only pick better
@@ -54,7 +54,7 @@ const WIDE_CHANNEL_FLOOR: f64 = 8.0;
 /// Bits of resolution given to the largest calibrated |Q| on the integer output scale.
 pub const OUTPUT_BITS: u32 = 20;
 
-/// What quantisation did, for the export report.
+/// What quantization did, for the export report.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct QuantReport {
     /// Weights clipped to the int range by the weight scale search (0 without it).
@@ -150,7 +150,7 @@ pub struct QuantOptions {
 /// every choice runs on the same inference code. Measured on the trained DQN fixture (1e5
 /// held-out states, `fixtures/README.md`): per-unit 8-bit scales raise int8 agreement from
 /// 91.3% to 94.6% and cut mean regret from 9.3e-4 to 3.9e-4, but move the goal rate on the
-/// evaluation episodes by +0.69 pp (beyond the 0.5 pp the project holds quantised policies
+/// evaluation episodes by +0.69 pp (beyond the 0.5 pp the project holds quantized policies
 /// to), so 8-bit tensors keep one scale unless asked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChannelScales {
@@ -177,7 +177,7 @@ impl QuantOptions {
         activation_search: true,
         channel_scales: ChannelScales::Wide,
     };
-    /// Plain max-abs scales and nearest rounding (the original quantiser, for comparison).
+    /// Plain max-abs scales and nearest rounding (the original quantizer, for comparison).
     pub const NAIVE: Self = Self {
         scale_search: false,
         optimise_rounding: false,
@@ -218,7 +218,7 @@ fn float_acts(layers: &[FloatLayer], x0: Vec<f64>, states: usize) -> FloatActs {
     FloatActs { acts }
 }
 
-/// Quantises an `f32` model, calibrating on `states` (raw, un-normalised), with every
+/// Quantizes an `f32` model, calibrating on `states` (raw, un-normalised), with every
 /// fitting step of [`QuantOptions`].
 pub fn quantize(
     model: &ModelView<'_>,
@@ -370,7 +370,7 @@ pub fn quantize_with(
         input_quant.extend_from_slice(&record.to_bytes());
         input_records.push((offset, rec));
     }
-    // The integer net's own inputs, exactly as `FixedMlp::quantise_input` computes them.
+    // The integer net's own inputs, exactly as `FixedMlp::quantize_input` computes them.
     let max = act_max as i64;
     let mut x_int: Vec<i64> = Vec::with_capacity(states.len() * inputs);
     for s in states {

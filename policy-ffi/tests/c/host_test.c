@@ -5,6 +5,7 @@
  *                                wdrq_run and wdrq_run_q16 and prints one line per state
  *   host_test misuse F32 I8      provokes every interface error with two good models
  *   host_test load FILE...       initialises a model from each FILE and prints the status
+ *   host_test trusted FILE...    the same with wdrq_model_init_trusted, and answers one state
  *
  * The Rust side computes the same lines with policy-core and diffs them. */
 #include <inttypes.h>
@@ -57,6 +58,11 @@ static int run(const char *model_path, const char *states_path) {
     if (wdrq_model_info(&model, &info) != WDRQ_OK) return 2;
     printf("info id=%08" PRIx32 " format=%" PRIu32 " name=%s bits=%" PRIu32 " classify=%" PRIu32 "\n",
            info.model_id, info.format, info.format_name, info.activation_bits, info.can_classify);
+    float lo[WDRQ_INPUTS], hi[WDRQ_INPUTS];
+    if (wdrq_state_range(&model, lo, hi) != WDRQ_OK) return 2;
+    printf("range");
+    for (int i = 0; i < WDRQ_INPUTS; i++) printf(" %08" PRIx32 ":%08" PRIx32, bits(lo[i]), bits(hi[i]));
+    printf("\n");
     FILE *f = fopen(states_path, "r");
     if (!f) return 2;
     uint32_t sb[WDRQ_INPUTS];
@@ -124,6 +130,16 @@ static int misuse(const char *f32_path, const char *i8_path) {
     expect("null state", wdrq_run(&mf, NULL, 0, &r), WDRQ_NULL_POINTER);
     expect("null out", wdrq_run(&mf, s, 0, NULL), WDRQ_NULL_POINTER);
     expect("null info", wdrq_model_info(&mf, NULL), WDRQ_NULL_POINTER);
+    float lo[WDRQ_INPUTS], hi[WDRQ_INPUTS];
+    expect("range ok", wdrq_state_range(&mf, lo, hi), WDRQ_OK);
+    expect("null range lo", wdrq_state_range(&mf, NULL, hi), WDRQ_NULL_POINTER);
+    expect("null range hi", wdrq_state_range(&mf, lo, NULL), WDRQ_NULL_POINTER);
+    expect("zeroed storage range", wdrq_state_range(&zeroed, lo, hi), WDRQ_NOT_INITIALISED);
+    expect("trusted null bytes", wdrq_model_init_trusted(&zeroed, NULL, 10, NULL, 0),
+           WDRQ_NULL_POINTER);
+    expect("trusted misaligned", wdrq_model_init_trusted((WdrqModel *)((uint8_t *)&zeroed + 4),
+                                                         f32, lf, NULL, 0),
+           WDRQ_MISALIGNED);
     expect("null region", wdrq_classify(&mf, 0.0f, 0.0f, NULL), WDRQ_NULL_POINTER);
     expect("null bytes", wdrq_model_init(&zeroed, NULL, 10, NULL, 0), WDRQ_NULL_POINTER);
     expect("null storage", wdrq_model_init(NULL, f32, lf, detail, sizeof detail), WDRQ_NULL_POINTER);
@@ -164,14 +180,28 @@ static int misuse(const char *f32_path, const char *i8_path) {
     return 0;
 }
 
-static int load(int n, char **paths) {
+/* `load`: wdrq_model_init on each file; `trusted`: wdrq_model_init_trusted, and for an
+ * accepted file the answer to one state (as `run` prints it). */
+static int load(int n, char **paths, int trusted) {
     for (int k = 0; k < n; k++) {
         size_t len;
         uint8_t *bytes = read_file(paths[k], &len);
         static WdrqModel m;
         char detail[200];
-        WdrqStatus st = wdrq_model_init(&m, bytes, len, detail, sizeof detail);
-        printf("load %s %d %s | %s\n", paths[k], st, wdrq_status_message(st), detail);
+        WdrqStatus st = trusted ? wdrq_model_init_trusted(&m, bytes, len, detail, sizeof detail)
+                                : wdrq_model_init(&m, bytes, len, detail, sizeof detail);
+        printf("load %s %d %s | %s", paths[k], st, wdrq_status_message(st), detail);
+        if (trusted && st == WDRQ_OK) {
+            float s[WDRQ_INPUTS] = {9.0f, 9.0f, 6.0f, 5.0f, -3.5f, 0.0f, 3.5f, 0.0f};
+            WdrqResult r;
+            st = wdrq_run(&m, s, 0, &r);
+            printf(" | run %d", st);
+            if (st == WDRQ_OK) {
+                printf(" a=%" PRIu32 " q=", r.action);
+                for (int j = 0; j < WDRQ_OUTPUTS; j++) printf("%s%08" PRIx32, j ? "," : "", bits(r.q[j]));
+            }
+        }
+        printf("\n");
         free(bytes);
     }
     return 0;
@@ -180,7 +210,9 @@ static int load(int n, char **paths) {
 int main(int argc, char **argv) {
     if (argc == 4 && strcmp(argv[1], "run") == 0) return run(argv[2], argv[3]);
     if (argc == 4 && strcmp(argv[1], "misuse") == 0) return misuse(argv[2], argv[3]);
-    if (argc >= 3 && strcmp(argv[1], "load") == 0) return load(argc - 2, argv + 2);
-    fprintf(stderr, "usage: host_test run MODEL STATES | misuse F32 I8 | load FILE...\n");
+    if (argc >= 3 && strcmp(argv[1], "load") == 0) return load(argc - 2, argv + 2, 0);
+    if (argc >= 3 && strcmp(argv[1], "trusted") == 0) return load(argc - 2, argv + 2, 1);
+    fprintf(stderr, "usage: host_test run MODEL STATES | misuse F32 I8 | load FILE... | "
+                    "trusted FILE...\n");
     return 2;
 }

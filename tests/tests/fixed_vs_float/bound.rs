@@ -10,7 +10,7 @@
 //! float net does not clamp, so `e' = |z~ - z| + S_{k+1} / 2 + max(0, relu(z) - act_max S_{k+1})`,
 //! except that a unit whose float pre-activation is below `-|z~ - z|` is off in both nets
 //! (the integer accumulator is negative, so its activation is exactly 0): `e' = 0`.
-//! The input error is computed exactly from the integer input quantisation. The float policy
+//! The input error is computed exactly from the integer input quantization. The float policy
 //! itself is computed in f32, so its own rounding (recursive-summation bound
 //! `gamma_{n+1} (|b| + sum |w| |x|)`, propagated the same way) is added: the final bound holds
 //! against the f32 Q-values the float policy acts on, and the test checks that it holds for
@@ -29,7 +29,7 @@ fn le_f32(b: &[u8], i: usize) -> f64 {
     ]))
 }
 
-/// The float network in f64, output-major, with the quantiser's sign folding applied: input
+/// The float network in f64, output-major, with the quantizer's sign folding applied: input
 /// `i` is `(s_i - offset_i) * |scale_i|` and row `i` of the first layer is negated when
 /// `scale_i < 0`, which is the same function.
 pub(crate) struct FloatRef {
@@ -90,7 +90,7 @@ pub(crate) struct FixedRef {
 }
 
 impl FixedRef {
-    /// The file holds no activation scales (quantisers may choose one per channel), so they are
+    /// The file holds no activation scales (quantizers may choose one per channel), so they are
     /// recovered: input scales exactly from the input records, each hidden channel's from its
     /// accumulator unit `u_j` (least squares of `q_j` against the float row in integer input
     /// units) as `u_j / r_j`, the Q-value scale from the header. Any positive `u_j` describes

@@ -9,10 +9,7 @@ use crate::plot::ImageSize;
 
 mod train;
 
-pub use train::{
-    AlgoArg, DiameterArg, DrTargetArg, FeaturesArg, LipschitzArg, LossArg, RecipeArg, RewardLipArg,
-    ShapingArg, TrainArgs, TrainPresetArg,
-};
+pub use train::{DiameterArg, LossArg, RecipeArg, ShapingArg, TrainArgs, TrainPresetArg};
 
 /// Train, evaluate, export and inspect risk-averse path-planning policies (DQN and DRDQN).
 #[derive(Debug, Parser)]
@@ -30,7 +27,7 @@ pub enum Command {
     Train(Box<TrainArgs>),
     /// Evaluate a model: reached / collided / wandered and total reward.
     Eval(EvalArgs),
-    /// Quantise a float model to int8 or int16 (or re-export f32).
+    /// Quantize a float model to int8 or int16 (or re-export f32).
     Export(ExportArgs),
     /// Print a model's header (and optionally its weights) as text or JSON.
     Inspect(InspectArgs),
@@ -129,7 +126,7 @@ fn quantization_parser() -> impl clap::builder::TypedValueParser<Value = Quantiz
         .try_map(|name| name.parse::<Quantization>())
 }
 
-/// Which activation tensors the quantiser scales per unit (`policy_core::quantize::ChannelScales`).
+/// Which activation tensors the quantizer scales per unit (`policy_core::quantize::ChannelScales`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ChannelScalesArg {
     /// One scale per tensor.
@@ -138,6 +135,16 @@ pub enum ChannelScalesArg {
     Wide,
     /// Per unit everywhere (better int8 agreement; see fixtures/README.md for the trade-off).
     All,
+}
+
+impl From<ChannelScalesArg> for policy_core::quantize::ChannelScales {
+    fn from(arg: ChannelScalesArg) -> Self {
+        match arg {
+            ChannelScalesArg::Tensor => Self::PerTensor,
+            ChannelScalesArg::Wide => Self::Wide,
+            ChannelScalesArg::All => Self::All,
+        }
+    }
 }
 
 /// Where training noise samples come from.
@@ -176,13 +183,13 @@ pub struct EvalArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Inference path (a float model is quantised on the fly for i8/i16).
+    /// Inference path (a float model is quantized on the fly for i8/i16).
     #[arg(long, value_parser = quantization_parser())]
     pub quant: Option<Quantization>,
-    /// Calibration states for on-the-fly quantisation.
+    /// Calibration states for on-the-fly quantization.
     #[arg(long, default_value_t = 4096)]
     pub calibration_states: usize,
-    /// Which activation tensors on-the-fly quantisation scales per unit.
+    /// Which activation tensors on-the-fly quantization scales per unit.
     #[arg(long, value_enum, default_value = "wide")]
     pub channel_scales: ChannelScalesArg,
     /// Worker threads.
@@ -223,7 +230,7 @@ pub struct ExportArgs {
     /// Seed for calibration states.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Quantisation-aware fine-tuning rounds after quantising (int8 weights only; 0: none).
+    /// Quantization-aware fine-tuning rounds after quantizing (int8 weights only; 0: none).
     #[arg(long, default_value_t = 0)]
     pub fine_tune_rounds: usize,
     /// States drawn for fine-tuning (a further quarter of this is held out for validation).
@@ -304,7 +311,7 @@ pub struct ImportArgs {
     pub reward: Option<RewardArg>,
     /// Learner recorded in the header (default: dqn for a dueling head, else drdqn).
     #[arg(long, value_enum)]
-    pub algo: Option<AlgoArg>,
+    pub algo: Option<crate::train::Algo>,
     /// Wasserstein radius recorded in the header.
     #[arg(long, default_value_t = 0.0)]
     pub epsilon: f32,
@@ -351,7 +358,7 @@ pub struct LipschitzArgs {
     pub model: PathBuf,
     /// Estimators to run (default: all three).
     #[arg(long, value_enum)]
-    pub method: Vec<LipschitzArg>,
+    pub method: Vec<crate::lipschitz::LipschitzMethod>,
     /// JSON output.
     #[arg(long)]
     pub json: bool,

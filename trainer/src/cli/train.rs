@@ -5,6 +5,9 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use super::NoiseArgs;
+use crate::fitted::FeatureMap;
+use crate::lipschitz::LipschitzMethod;
+use crate::train::{Algo, DrTarget, RewardLipschitz};
 
 /// Training recipe.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -36,44 +39,6 @@ pub enum ShapingArg {
     Geodesic,
 }
 
-/// Input features of the fitted recipe (folded into the first layer at export).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FeaturesArg {
-    /// Goal and obstacles relative to the robot, plus the robot's position.
-    Relative,
-    /// The normalised state as is.
-    Absolute,
-}
-
-/// Learner choice.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum AlgoArg {
-    /// Deep Q-learning baseline (dueling, prioritised replay, Double DQN).
-    Dqn,
-    /// Lipschitz-approximated Wasserstein DRDQN.
-    Drdqn,
-}
-
-/// Lipschitz estimator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum LipschitzArg {
-    /// Product of spectral norms, all inputs.
-    Naive,
-    /// Product of spectral norms, robot-position inputs only.
-    NaivePosition,
-    /// LipSDP layer formulation on the position inputs.
-    LipsdpLayer,
-}
-
-/// The robust Bellman target of DRDQN.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum DrTargetArg {
-    /// The paper: nominal mean minus the flat penalty eps * L_h.
-    Lipschitz,
-    /// The Wasserstein dual over atoms and collision witnesses (state-dependent).
-    Dual,
-}
-
 /// Sample-set diameter rule for Lemma 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DiameterArg {
@@ -81,15 +46,6 @@ pub enum DiameterArg {
     Exact,
     /// The authors' code: `2 * max ||w - mean||_inf`.
     Authors,
-}
-
-/// Reward Lipschitz constant in `L_h`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum RewardLipArg {
-    /// The paper's Theorem (5 for the paper's constants).
-    Paper,
-    /// The bound that also holds at map corners.
-    Valid,
 }
 
 /// Loss.
@@ -108,8 +64,8 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value_t = RecipeArg::Fitted)]
     pub recipe: RecipeArg,
     /// Learner.
-    #[arg(long, value_enum, default_value_t = AlgoArg::Drdqn)]
-    pub algo: AlgoArg,
+    #[arg(long, value_enum, default_value_t = Algo::DrDqn)]
+    pub algo: Algo,
     /// Wasserstein radius (paper: 0.067; 0 gives the sample-average target).
     #[arg(long, conflicts_with = "beta")]
     pub epsilon: Option<f32>,
@@ -120,15 +76,15 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value_t = DiameterArg::Exact)]
     pub diameter: DiameterArg,
     /// Lipschitz estimator for the target network.
-    #[arg(long, value_enum, default_value_t = LipschitzArg::LipsdpLayer)]
-    pub lipschitz: LipschitzArg,
+    #[arg(long, value_enum, default_value_t = LipschitzMethod::LipSdpLayer)]
+    pub lipschitz: LipschitzMethod,
     /// Reward Lipschitz constant in `L_h`.
-    #[arg(long, value_enum, default_value_t = RewardLipArg::Paper)]
-    pub reward_lipschitz: RewardLipArg,
+    #[arg(long, value_enum, default_value_t = RewardLipschitz::Paper)]
+    pub reward_lipschitz: RewardLipschitz,
     /// Robust target: the Wasserstein dual (default: safer at a higher goal rate in
     /// docs/RESULTS.md) or the paper's Lipschitz penalty.
-    #[arg(long, value_enum, default_value_t = DrTargetArg::Dual)]
-    pub dr_target: DrTargetArg,
+    #[arg(long, value_enum, default_value_t = DrTarget::Dual)]
+    pub dr_target: DrTarget,
     /// Dual target: collision-witness depths in units of the reward's delta, comma-separated.
     #[arg(long, value_name = "D,D,...", value_delimiter = ',', default_values_t = [0.0, 1.0, 2.0])]
     pub dual_depths: Vec<f32>,
@@ -251,7 +207,7 @@ pub struct TrainArgs {
     pub gap_weight: Option<f32>,
     /// Fitted recipe: input features.
     #[arg(long, value_enum)]
-    pub features: Option<FeaturesArg>,
+    pub features: Option<FeatureMap>,
     /// Fitted recipe: steps between validations (0: keep the last network).
     #[arg(long)]
     pub validate_every: Option<u64>,

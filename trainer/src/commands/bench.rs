@@ -3,17 +3,15 @@
 use std::time::Instant;
 
 use policy_core::scene::Scene;
-use policy_core::state::{assemble, InputNorm};
-use rand::RngExt;
+use policy_core::state::InputNorm;
 use serde::Serialize;
 
 use super::common::{eval_noise_cov, in_pool, with_policy, CliResult};
 use crate::cli::BenchArgs;
-use crate::env::{episode_rng, evaluate, SceneGenerator, SimRng};
+use crate::env::{episode_rng, evaluate, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
-use crate::replay::SampleBatch;
 use crate::train::target::{dr_targets, DrContext, Robust};
 use crate::train::{Algo, NoiseAtoms, TrainConfig, Trainer};
 
@@ -105,29 +103,6 @@ fn dqn_steps_per_second(scale: f64) -> CliResult<f64> {
     Ok(steps as f64 / started.elapsed().as_secs_f64())
 }
 
-/// `n` transitions from generated scenes' start positions with random movement actions: the
-/// DR-target benchmarks' workload.
-pub(super) fn random_batch(
-    generator: &SceneGenerator,
-    rng: &mut SimRng,
-    n: usize,
-) -> CliResult<SampleBatch> {
-    let mut batch = SampleBatch::default();
-    for i in 0..n {
-        let (scene, start) = generator.sample(rng, 20.0).map_err(|e| e.to_string())?;
-        let s: [f32; 8] = assemble(&start, &scene);
-        batch.indices.push(i);
-        batch.states.extend_from_slice(&s);
-        batch.next_states.extend_from_slice(&s);
-        batch.actions.push(rng.random_range(0..8));
-        batch.rewards.push(0.0);
-        batch.terminals.push(false);
-        batch.positions.extend_from_slice(&[start.x, start.y]);
-        batch.weights.push(1.0);
-    }
-    Ok(batch)
-}
-
 fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
     let net = Mlp::default_arch(Head::Plain, 3);
     let mut rng = episode_rng(5, 0);
@@ -136,7 +111,7 @@ fn dr_target_throughput(scale: f64) -> CliResult<(f64, f64)> {
         .map_err(|e| e.to_string())?;
     let atoms = NoiseAtoms::uniform(&samples.samples);
     let generator = SceneGenerator::Authors;
-    let batch = random_batch(&generator, &mut rng, 32)?;
+    let batch = super::bench_workload::random_batch(&generator, &mut rng, 32)?;
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
     let config = TrainConfig::paper(Algo::DrDqn);

@@ -123,7 +123,7 @@ pub fn candidate_growth(model: Option<&std::path::Path>) -> CliResult<Vec<Candid
     let mut rng = episode_rng(9, 0);
     let atoms = NoiseAtoms::kmeans(&samples.samples, 64, &mut rng);
     let generator = SceneGenerator::Authors;
-    let batch = super::bench::random_batch(&generator, &mut rng, 256)?;
+    let batch = super::bench_workload::random_batch(&generator, &mut rng, 256)?;
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
     let config = TrainConfig::paper(Algo::DrDqn);

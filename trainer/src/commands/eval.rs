@@ -3,9 +3,8 @@
 use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 
-use super::common::{
-    eval_noise, in_pool, quantise_model, read_model, scene_generator, with_policy, CliResult,
-};
+use super::common::{eval_noise, in_pool, read_model, scene_generator, with_policy, CliResult};
+use crate::calibration::quantize_model;
 use crate::cli::EvalArgs;
 use crate::env::{evaluate, EvalReport};
 
@@ -16,8 +15,8 @@ pub struct EvalOutput {
     pub model: String,
     /// Inference path used.
     pub quant: &'static str,
-    /// Whether a float model was quantised for this run.
-    pub quantised_on_the_fly: bool,
+    /// Whether a float model was quantized for this run.
+    pub quantized_on_the_fly: bool,
     /// The figures.
     pub report: EvalReport,
 }
@@ -49,10 +48,10 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
     let bytes = if matches_file {
         file.clone()
     } else if file_quant == Quantization::F32 {
-        let (model, _, _) = quantise_model(
+        let (model, _, _) = quantize_model(
             &view,
             wanted,
-            a.channel_scales,
+            a.channel_scales.into(),
             &generator,
             a.calibration_states,
             a.seed,
@@ -85,7 +84,7 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
         let out = EvalOutput {
             model: a.model.display().to_string(),
             quant,
-            quantised_on_the_fly: !matches_file,
+            quantized_on_the_fly: !matches_file,
             report,
         };
         println!(

@@ -9,10 +9,11 @@ use policy_core::state::InputNorm;
 use serde_json::json;
 
 use super::common::{scene_generator, CliResult};
-use super::train::{check_out_path, write_atomic};
-use crate::cli::{AlgoArg, ImportArgs, ImportInputArg, ImportPresetArg, RewardArg};
+use super::train_common::{check_out_path, write_atomic};
+use crate::cli::{ImportArgs, ImportInputArg, ImportPresetArg, RewardArg};
 use crate::export::ExportMeta;
 use crate::interchange::{exported_header, import_model, parse_output_order, ImportSpec};
+use crate::train::Algo;
 
 /// A network read from safetensors under `wdrq import`'s options.
 #[derive(Debug, Clone)]
@@ -136,8 +137,8 @@ pub fn import_bytes(bytes: &[u8], a: &ImportArgs) -> CliResult<Imported> {
                 .or(preset_reward)
                 .unwrap_or_default();
             let algorithm = match a.algo {
-                Some(AlgoArg::Dqn) => Algorithm::Dqn,
-                Some(AlgoArg::Drdqn) => Algorithm::DrDqn,
+                Some(Algo::Dqn) => Algorithm::Dqn,
+                Some(Algo::DrDqn) => Algorithm::DrDqn,
                 None if spec.dueling.is_some() => Algorithm::Dqn,
                 None => Algorithm::DrDqn,
             };

@@ -3,6 +3,7 @@
 pub mod bench;
 mod bench_dual;
 mod bench_gemm;
+mod bench_workload;
 pub mod common;
 pub mod eval;
 pub mod import;
@@ -15,6 +16,7 @@ mod reproduce_authors;
 mod reproduce_extras;
 pub mod reproduce_jobs;
 pub mod train;
+pub mod train_common;
 pub mod train_fitted;
 
 use crate::cli::{Cli, Command};

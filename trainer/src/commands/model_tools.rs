@@ -4,19 +4,18 @@ use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use super::common::{
-    calibration_states, load_network, quantise_model, read_model, scene_generator, CliResult,
-};
-use super::train::write_atomic;
+use super::common::{load_network, read_model, scene_generator, CliResult};
+use super::train_common::write_atomic;
 use crate::c_array::c_array;
-use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArg, LipschitzArgs};
+use crate::calibration::{calibration_states, quantize_model};
+use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArgs};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
 use crate::interchange::to_safetensors;
 use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
 use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
 
-/// Most quantisation-aware fine-tuning rounds `wdrq export` accepts.
+/// Most quantization-aware fine-tuning rounds `wdrq export` accepts.
 pub const MAX_FINE_TUNE_ROUNDS: usize = 1_000_000;
 
 /// `wdrq export` report.
@@ -30,7 +29,7 @@ pub struct ExportReport {
     pub bytes: usize,
     /// Calibration states used.
     pub calibration_states: usize,
-    /// Weights clamped while quantising.
+    /// Weights clamped while quantizing.
     pub weight_clamps: usize,
     /// Biases clamped to keep the accumulator bound.
     pub bias_clamps: usize,
@@ -38,7 +37,7 @@ pub struct ExportReport {
     pub inference_clamps: u64,
     /// Calibration states whose integer inference saturated anything.
     pub states_with_clamps: usize,
-    /// Quantisation-aware fine-tuning, when asked for.
+    /// Quantization-aware fine-tuning, when asked for.
     pub fine_tune: Option<QatReport>,
 }
 
@@ -77,7 +76,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
     }
     if own != Quantization::F32 {
         return Err(format!(
-            "{}: holds {} weights; export quantises float models",
+            "{}: holds {} weights; export quantizes float models",
             a.model.display(),
             view.header().quant.name()
         ));
@@ -118,10 +117,10 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         ("--calibration-states", a.calibration_states),
         ("--fine-tune-states", a.fine_tune_states),
     ] {
-        if n > super::common::MAX_CALIBRATION_STATES {
+        if n > crate::calibration::MAX_CALIBRATION_STATES {
             return Err(format!(
                 "{flag} {n} is more than {}",
-                super::common::MAX_CALIBRATION_STATES
+                crate::calibration::MAX_CALIBRATION_STATES
             ));
         }
     }
@@ -145,10 +144,10 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         };
         (file.to_vec(), report)
     } else {
-        let (model, q, calib) = quantise_model(
+        let (model, q, calib) = quantize_model(
             &view,
             quant,
-            a.channel_scales,
+            a.channel_scales.into(),
             &generator,
             a.calibration_states,
             a.seed,
@@ -248,7 +247,7 @@ fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<Written> {
     })
 }
 
-/// Runs `--fine-tune-rounds` on the quantised `bytes`, printing validation progress to stderr.
+/// Runs `--fine-tune-rounds` on the quantized `bytes`, printing validation progress to stderr.
 fn fine_tune_export(
     a: &ExportArgs,
     teacher: &ModelView<'_>,
@@ -381,7 +380,7 @@ pub fn inspect(a: &InspectArgs) -> CliResult<()> {
             "outputs": "Q-values of action k = 0..7, the unit move at k * 45 degrees \
                         counter-clockwise from +x, and k = 8 the null action",
             "integer": "integer layers store integers in units of header.scales; see \
-                        policy-core's quantize module for the requantisation records",
+                        policy-core's quantize module for the requantization records",
         });
     }
     if a.json || a.weights {
@@ -456,14 +455,7 @@ pub fn lipschitz(a: &LipschitzArgs) -> CliResult<()> {
             LipschitzMethod::LipSdpLayer,
         ]
     } else {
-        a.method
-            .iter()
-            .map(|m| match m {
-                LipschitzArg::Naive => LipschitzMethod::Naive,
-                LipschitzArg::NaivePosition => LipschitzMethod::NaivePosition,
-                LipschitzArg::LipsdpLayer => LipschitzMethod::LipSdpLayer,
-            })
-            .collect()
+        a.method.clone()
     };
     let mut out = Vec::new();
     for m in methods {

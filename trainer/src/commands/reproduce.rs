@@ -6,13 +6,15 @@ use clap::Parser;
 use policy_core::model::ModelView;
 
 use super::common::{in_pool, with_policy, CliResult};
-use super::train::{write_atomic, Finished, TrainSummary};
+use super::train::{Finished, TrainSummary};
+use super::train_common::write_atomic;
 use super::train_fitted::FittedSummary;
 use crate::cli::RecipeArg;
 use crate::cli::{Cli, Command, PresetArg, ReportArgs};
 use crate::env::{evaluate, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
-use crate::reproduce::render::{gaussian_label, results_md};
+use crate::reproduce::render::results_md;
+use crate::reproduce::results::gaussian_label;
 use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, Preset, PresetSpec, Results};
 use crate::train::log::WINDOW;
 

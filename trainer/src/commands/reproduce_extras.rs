@@ -6,6 +6,7 @@ use std::time::Instant;
 use policy_core::actions::policy_action;
 use policy_core::dynamics::Dynamics;
 use policy_core::model::ModelView;
+use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 
@@ -48,7 +49,10 @@ pub fn oracle(
         .collect::<CliResult<_>>()?;
     let nets = views
         .iter()
-        .map(|v| v.f32_mlp::<8, 150, 150, 9>().map_err(|e| e.to_string()))
+        .map(|v| {
+            v.f32_mlp::<INPUTS, HIDDEN, HIDDEN, OUTPUTS>()
+                .map_err(|e| e.to_string())
+        })
         .collect::<CliResult<Vec<_>>>()?;
     let policies: Vec<Box<Policy<'_>>> = nets
         .iter()

@@ -15,7 +15,7 @@ use super::reproduce::{
     train_argv, train_model,
 };
 use super::reproduce_authors as authors;
-use super::train::write_atomic;
+use super::train_common::write_atomic;
 use crate::cli::ReproduceArgs;
 use crate::noise::NoiseSamples;
 use crate::reproduce::plan::{instance_id, Cost, PLAN_FILE, PLAN_VERSION};

@@ -1,26 +1,24 @@
 //! `wdrq train`: the main job.
 
 use std::ops::ControlFlow;
-use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::path::PathBuf;
+use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::model::Algorithm;
-use policy_core::radius::DiameterRule;
 use serde::{Deserialize, Serialize};
 
-use super::common::{eval_noise_cov, scene_generator, training_noise, with_policy, CliResult};
-use crate::cli::{
-    AlgoArg, DiameterArg, DrTargetArg, LipschitzArg, LossArg, RecipeArg, RewardLipArg, TrainArgs,
+use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
+use super::train_common::{
+    check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
+    radius_from_args, same_settings, side_file, write_atomic,
 };
-use crate::env::{evaluate, EvalReport, SceneGenerator};
+pub use super::train_common::{ProgressHook, TrainProgress};
+use crate::cli::{LossArg, RecipeArg, TrainArgs};
+use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
-use crate::lipschitz::LipschitzMethod;
 use crate::nn::loss::LossKind;
 use crate::train::checkpoint;
-use crate::train::{
-    Algo, DrTarget, DualConfig, RadiusChoice, RewardLipschitz, TrainConfig, Trainer,
-};
+use crate::train::{Algo, DrTarget, DualConfig, RadiusChoice, TrainConfig, Trainer};
 use crate::train::{TrainError, TrainLog};
 
 /// Steps of the main job's DRDQN run (about ten minutes on two cores; see the README).
@@ -60,10 +58,7 @@ pub struct TrainSummary {
 
 /// Builds the configuration from flags on top of the paper's defaults.
 pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
-    let algo = match a.algo {
-        AlgoArg::Dqn => Algo::Dqn,
-        AlgoArg::Drdqn => Algo::DrDqn,
-    };
+    let algo = a.algo;
     let mut c = TrainConfig::paper(algo);
     c.seed = a.seed;
     c.steps = a.steps.unwrap_or(match algo {
@@ -71,19 +66,9 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
         Algo::DrDqn => MAIN_JOB_DRDQN_STEPS,
     });
     c.radius = radius_from_args(a).unwrap_or(RadiusChoice::Given(0.067));
-    c.lipschitz = match a.lipschitz {
-        LipschitzArg::Naive => LipschitzMethod::Naive,
-        LipschitzArg::NaivePosition => LipschitzMethod::NaivePosition,
-        LipschitzArg::LipsdpLayer => LipschitzMethod::LipSdpLayer,
-    };
-    c.reward_lipschitz = match a.reward_lipschitz {
-        RewardLipArg::Paper => RewardLipschitz::Paper,
-        RewardLipArg::Valid => RewardLipschitz::Valid,
-    };
-    c.dr_target = match a.dr_target {
-        DrTargetArg::Lipschitz => DrTarget::Lipschitz,
-        DrTargetArg::Dual => DrTarget::Dual,
-    };
+    c.lipschitz = a.lipschitz;
+    c.reward_lipschitz = a.reward_lipschitz;
+    c.dr_target = a.dr_target;
     c.dual = DualConfig {
         witness_depths: a.dual_depths.clone(),
         grid: a.dual_grid,
@@ -127,154 +112,6 @@ pub fn config_from_args(a: &TrainArgs) -> TrainConfig {
     c
 }
 
-/// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
-pub fn radius_from_args(a: &TrainArgs) -> Option<RadiusChoice> {
-    match (a.epsilon, a.beta) {
-        (Some(e), _) => Some(RadiusChoice::Given(e)),
-        (None, Some(beta)) => Some(RadiusChoice::Beta {
-            beta,
-            rule: match a.diameter {
-                DiameterArg::Exact => DiameterRule::Exact,
-                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
-            },
-        }),
-        (None, None) => None,
-    }
-}
-
-/// The training progress bar (hidden for `--quiet` and `--json`), at `done` of `steps`.
-pub fn progress_bar(a: &TrainArgs, steps: u64, done: u64) -> CliResult<ProgressBar> {
-    let bar = if a.quiet || a.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(steps)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    bar.set_position(done);
-    Ok(bar)
-}
-
-/// Refuses a checkpoint whose run had other settings than the flags ask for.
-pub fn same_settings<C: PartialEq>(ckpt: &Path, stored: &C, wanted: &C) -> CliResult<()> {
-    if stored == wanted {
-        Ok(())
-    } else {
-        Err(format!(
-            "{}: the checkpoint was made with other settings; rerun with the same flags \
-             (or delete it to start over)",
-            ckpt.display()
-        ))
-    }
-}
-
-/// `wdrq train`'s evaluation of the written model (`--eval-episodes`, 0 skips) on its own
-/// seeds, `seed + 1_000_003`: never the validation seeds.
-pub fn final_eval(
-    a: &TrainArgs,
-    bytes: &[u8],
-    generator: &SceneGenerator,
-    noise: &crate::noise::NoiseSource,
-    reward: &policy_core::reward::RewardParams,
-    dynamics: &policy_core::dynamics::Dynamics,
-) -> CliResult<Option<EvalReport>> {
-    if a.eval_episodes == 0 {
-        return Ok(None);
-    }
-    let report = with_policy(bytes, |policy| {
-        super::common::in_pool(a.threads, || {
-            evaluate(
-                policy,
-                a.eval_episodes,
-                generator,
-                noise,
-                reward,
-                dynamics,
-                a.seed.wrapping_add(1_000_003),
-            )
-        })
-    })??
-    .map_err(|e| e.to_string())?;
-    Ok(Some(report))
-}
-
-/// Extensions of the files written next to the model (`m.json`, `m.ckpt`, `m.curves/`).
-pub const SIDE_EXTENSIONS: [&str; 3] = ["json", "ckpt", "curves"];
-
-/// The side file `ext` of model `out`: its name with the extension replaced.
-pub fn side_file(out: &Path, ext: &str) -> PathBuf {
-    out.with_extension(ext)
-}
-
-/// Refuses an `--out` that a side file or a temporary file would overwrite, or that is a
-/// directory, and creates its parent directory. Runs before any work starts.
-pub fn check_out_path(out: &Path) -> CliResult<()> {
-    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
-    if SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
-        return Err(format!(
-            "--out {}: the .{ext} name is taken by a file written next to the model;              choose another extension (e.g. .wdrq)",
-            out.display()
-        ));
-    }
-    if out.is_dir() {
-        return Err(format!("--out {}: is a directory", out.display()));
-    }
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    }
-    // A directory that cannot take the model must fail now, not after the training.
-    let probe = crate::train::checkpoint::temporary_path(out);
-    std::fs::write(&probe, b"")
-        .map_err(|e| format!("--out {}: cannot write there ({e})", out.display()))?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
-}
-
-/// Refuses an `--eval-episodes` the evaluation would refuse after training.
-pub fn check_eval_episodes(episodes: usize) -> CliResult<()> {
-    if episodes <= crate::env::eval::MAX_EPISODES {
-        Ok(())
-    } else {
-        Err(format!(
-            "--eval-episodes must be at most {}, got {episodes}",
-            crate::env::eval::MAX_EPISODES
-        ))
-    }
-}
-
-/// Duration between checkpoints from `--checkpoint-minutes` (0 to a week).
-pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
-    if minutes.is_finite() && (0.0..=10_080.0).contains(&minutes) {
-        Ok(Duration::from_secs_f64(minutes.max(0.05) * 60.0))
-    } else {
-        Err(format!(
-            "--checkpoint-minutes must be between 0 and 10080 (a week), got {minutes}"
-        ))
-    }
-}
-
-/// Where a run stands, as a program that embeds the trainer (the Python package) sees it
-/// after every step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrainProgress {
-    /// Steps done.
-    pub step: u64,
-    /// Steps the run will take.
-    pub steps: u64,
-    /// Goal rate of the recent training episodes (paper recipe) or of the last validation
-    /// (fitted recipe), once there is one.
-    pub goal_rate: Option<f64>,
-}
-
-/// Called after every training step; [`ControlFlow::Break`] stops the run at the next point a
-/// checkpoint resumes exactly (the end of the episode for the paper recipe, at once for the
-/// fitted one), which writes its checkpoint and fails with [`TrainError::Stopped`].
-pub type ProgressHook<'a> = dyn FnMut(&TrainProgress) -> ControlFlow<()> + Send + 'a;
-
 /// What a finished run reports (also written next to the model as JSON).
 #[derive(Debug)]
 pub enum Finished {
@@ -313,7 +150,7 @@ pub fn run(a: &TrainArgs) -> CliResult<()> {
 /// it; `hook` is told of every step and may stop the run (keeping its checkpoint).
 pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finished> {
     if a.recipe == RecipeArg::Fitted {
-        return super::train_fitted::run_with(a, hook);
+        return super::train_fitted::run_with(a, hook).map(|s| Finished::Fitted(Box::new(s)));
     }
     let used = super::train_fitted::fitted_only_flags(a);
     if !used.is_empty() {
@@ -322,14 +159,14 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
             used.join(", ")
         ));
     }
-    if a.algo == AlgoArg::Dqn && (a.epsilon.is_some() || a.beta.is_some()) {
+    if a.algo == Algo::Dqn && (a.epsilon.is_some() || a.beta.is_some()) {
         return Err(
             "--epsilon and --beta set the DRDQN radius; --algo dqn has none \
              (its robust counterpart is --algo drdqn)"
                 .into(),
         );
     }
-    if a.full_samples && a.dr_target == DrTargetArg::Dual {
+    if a.full_samples && a.dr_target == DrTarget::Dual {
         return Err(format!(
             "--full-samples averages over all noise samples, but the dual target takes at most \
              {} atoms: use --dr-target lipschitz, or --noise-atoms K / --dr-samples K with the dual",
@@ -484,11 +321,4 @@ fn print_summary(s: &TrainSummary) {
     if let Some(e) = &s.eval {
         super::eval::print_report(e);
     }
-}
-
-/// Writes a file through a temporary name and a rename, so readers never see half a file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
-    let tmp = crate::train::checkpoint::temporary_path(path);
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -7,18 +7,19 @@ use policy_core::model::Algorithm;
 use serde::{Deserialize, Serialize};
 
 use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
-use super::train::{
-    check_out_path, final_eval, progress_bar, radius_from_args, same_settings, side_file,
-    write_atomic, Finished, ProgressHook, TrainProgress,
+use super::train_common::{
+    check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
+    radius_from_args, same_settings, side_file, write_atomic, ProgressHook, TrainProgress,
 };
-use crate::cli::{AlgoArg, FeaturesArg, ShapingArg, TrainArgs, TrainPresetArg};
+use crate::cli::{ShapingArg, TrainArgs, TrainPresetArg};
 use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
 use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
-    FeatureMap, FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
+    FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
 };
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
+use crate::train::Algo;
 use crate::train::TrainError;
 
 pub use crate::fitted::config::{LONG_FITTED_STEPS, MAIN_JOB_FITTED_STEPS};
@@ -56,7 +57,7 @@ fn paper_only_flags(a: &TrainArgs) -> Vec<&'static str> {
             used.push(name);
         }
     };
-    note(a.algo == AlgoArg::Dqn, "--algo dqn");
+    note(a.algo == Algo::Dqn, "--algo dqn");
     note(a.sync_every.is_some(), "--sync-every");
     note(a.replay.is_some(), "--replay");
     note(a.warmup.is_some(), "--warmup");
@@ -187,10 +188,7 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
         c.gap_weight = v;
     }
     if let Some(f) = a.features {
-        c.features = match f {
-            FeaturesArg::Relative => FeatureMap::Relative,
-            FeaturesArg::Absolute => FeatureMap::Absolute,
-        };
+        c.features = f;
     }
     if let Some(v) = a.validate_every {
         c.validate_every = v;
@@ -207,7 +205,7 @@ pub fn fitted_config_from_args(a: &TrainArgs) -> CliResult<FittedConfig> {
 }
 
 /// Runs `wdrq train --recipe fitted` with `hook` told of every step (it may stop the run).
-pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finished> {
+pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<FittedSummary> {
     let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let mut config = fitted_config_from_args(a)?;
     if let Some(d) = scene_dynamics {
@@ -217,8 +215,8 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
         .validate()
         .map_err(|e| format!("invalid training configuration: {e}"))?;
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
-    super::train::check_eval_episodes(a.eval_episodes)?;
-    let every = super::train::checkpoint_every(a.checkpoint_minutes)?;
+    check_eval_episodes(a.eval_episodes)?;
+    let every = checkpoint_every(a.checkpoint_minutes)?;
     check_out_path(&a.out)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
     let ckpt = side_file(&a.out, "ckpt");
@@ -306,11 +304,11 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
         config: config.clone(),
         log: trainer.log().clone(),
     };
-    let finished = Finished::Fitted(Box::new(summary));
-    write_atomic(&side_file(&a.out, "json"), finished.to_json()?.as_bytes())?;
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
+    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
     // The finished model supersedes the checkpoint.
     let _ = std::fs::remove_file(&ckpt);
-    Ok(finished)
+    Ok(summary)
 }
 
 fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {

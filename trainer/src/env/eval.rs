@@ -5,9 +5,9 @@
 //! chunk order, so the report is bit-identical for any number of threads.
 
 use super::episode::STATE_LEN;
-use super::rng::mix64;
 use super::{episode_rng, Env, EnvError, Mode, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA};
 use crate::noise::NoiseSource;
+use crate::rng::mix64;
 use policy_core::actions::{MOVE_ACTIONS, NULL_ACTION};
 use policy_core::dynamics::Dynamics;
 use policy_core::mlp::F32Mlp;

@@ -1,7 +1,7 @@
 //! Per-episode scene and start sampling, and the goal-distance curriculum.
 
-use super::rng::unit_f64;
 use super::EnvError;
+use crate::rng::unit_f64;
 use policy_core::scene::{Bounds, Disk, Obstacle, Point, Region, Scene, SceneSpec};
 use rand::Rng;
 use std::fmt;

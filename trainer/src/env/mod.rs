@@ -12,15 +12,14 @@
 pub mod episode;
 pub mod eval;
 pub mod generator;
-pub mod rng;
 
+pub use crate::rng::{episode_rng, SimRng};
 pub use episode::{Env, Mode, Transition};
 pub use eval::{
     evaluate, evaluate_batched, evaluate_with, mlp_policy, BatchPolicy, EvalConfig, EvalReport,
     RandomPolicy,
 };
 pub use generator::{Lambda, SceneGenerator};
-pub use rng::{episode_rng, SimRng};
 
 use policy_core::dynamics::DynamicsError;
 use policy_core::reward::RewardError;

@@ -12,7 +12,7 @@ use crate::nn::NnError;
 use crate::train::target::STATE;
 
 /// Which linear features of the normalised state the network sees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 pub enum FeatureMap {
     /// The normalised state as is: `(x, goal, obstacle 1, obstacle 2)`.
     Absolute,

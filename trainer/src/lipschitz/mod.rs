@@ -11,7 +11,7 @@
 pub mod lipsdp;
 pub mod naive;
 
-use crate::nn::{Head, Mlp, Workspace};
+use crate::nn::{Head, Mlp, NnError, Workspace};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -28,6 +28,28 @@ pub struct LayerWeights<'a> {
     pub cols: usize,
 }
 
+// The estimators' view of a trainer network, kept here so that `nn` knows nothing of them.
+impl Mlp {
+    /// Borrowed weight matrices for the Lipschitz estimators (Plain nets only).
+    pub fn layer_weights(&self) -> Result<Vec<LayerWeights<'_>>, NnError> {
+        if self.head != Head::Plain {
+            return Err(NnError::Invalid(
+                "fold a dueling net before layer_weights".into(),
+            ));
+        }
+        self.check_shapes()?;
+        Ok(self
+            .layers
+            .iter()
+            .map(|l| LayerWeights {
+                w: &l.w,
+                rows: l.outputs,
+                cols: l.inputs,
+            })
+            .collect())
+    }
+}
+
 impl LayerWeights<'_> {
     /// The matrix in f64 (all bound computations run in f64).
     pub fn to_matrix(&self) -> DMatrix<f64> {
@@ -40,16 +62,19 @@ impl LayerWeights<'_> {
 /// Which Lipschitz estimator to use (CLI names `naive`, `naive-position`, `lipsdp-layer`).
 ///
 /// Serde uses the same names as the CLI.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 pub enum LipschitzMethod {
     /// `||W_L[a,:]|| * prod ||W_l||` over all inputs.
     #[serde(rename = "naive")]
+    #[value(name = "naive")]
     Naive,
     /// As `Naive` but with the first layer restricted to the position columns.
     #[serde(rename = "naive-position")]
+    #[value(name = "naive-position")]
     NaivePosition,
     /// LipSDP (Fazlyab et al. 2019) with one multiplier per hidden layer, position columns.
     #[serde(rename = "lipsdp-layer")]
+    #[value(name = "lipsdp-layer")]
     LipSdpLayer,
 }
 

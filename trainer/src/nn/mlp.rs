@@ -2,7 +2,6 @@
 //! tiled inference for very large batches.
 
 use super::{check_len, gemm, NnError};
-use crate::lipschitz::LayerWeights;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
@@ -10,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 
 /// The paper's architecture: 8 state inputs, two hidden layers of 150, 9 Q outputs.
-pub const DEFAULT_SIZES: [usize; 4] = [8, 150, 150, 9];
+pub const DEFAULT_SIZES: [usize; 4] = policy_core::network::ARCH;
 
 /// Rows per inference tile: 256 rows of 150-wide activations (150 KiB per buffer) keep
 /// both ping-pong buffers in a 512 KiB L2 while amortising the GEMM packing of the weights.
@@ -245,7 +244,7 @@ impl Mlp {
 
     /// The O(layers) structural part of [`Mlp::validate`], run by every pass so that a
     /// hand-edited or corrupt net yields an error instead of an out-of-bounds panic.
-    pub(super) fn check_shapes(&self) -> Result<(), NnError> {
+    pub(crate) fn check_shapes(&self) -> Result<(), NnError> {
         let arch = |m: String| Err(NnError::Architecture(m));
         if self.layers.is_empty() {
             return arch("no layers".into());
@@ -565,24 +564,5 @@ impl Mlp {
             layers,
             head: Head::Plain,
         }
-    }
-
-    /// Borrowed weight matrices for the Lipschitz estimators (Plain nets only).
-    pub fn layer_weights(&self) -> Result<Vec<LayerWeights<'_>>, NnError> {
-        if self.head != Head::Plain {
-            return Err(NnError::Invalid(
-                "fold a dueling net before layer_weights".into(),
-            ));
-        }
-        self.check_shapes()?;
-        Ok(self
-            .layers
-            .iter()
-            .map(|l| LayerWeights {
-                w: &l.w,
-                rows: l.outputs,
-                cols: l.inputs,
-            })
-            .collect())
     }
 }

@@ -1,7 +1,7 @@
 //! The noise families: every one has covariance exactly `cov * I_2` (see the module table
 //! of [`crate::noise`]).
 
-use crate::env::rng::{laplace, normal_pair, unit_f64, SimRng};
+use crate::rng::{laplace, normal_pair, unit_f64, SimRng};
 use rand::{Rng, SeedableRng};
 use std::fmt;
 use std::str::FromStr;

@@ -28,7 +28,7 @@
 mod dist;
 mod file;
 
-use crate::env::rng::below;
+use crate::rng::below;
 use rand::Rng;
 use std::fmt;
 use std::path::PathBuf;

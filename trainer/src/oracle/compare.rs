@@ -16,11 +16,11 @@ use super::solve::{solve, SolveReport};
 use super::{OracleConfig, OracleError};
 use crate::env::episode::STATE_LEN;
 use crate::env::eval::MAX_EPISODES;
-use crate::env::rng::mix64;
 use crate::env::{
     episode_rng, evaluate_with, EvalConfig, EvalReport, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA,
 };
 use crate::noise::NoiseSource;
+use crate::rng::mix64;
 use policy_core::dynamics::Dynamics;
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;

@@ -9,9 +9,9 @@
 
 use super::grid::Grid;
 use super::{OracleConfig, OracleError, MAX_SAMPLES};
-use crate::env::rng::mix64;
 use crate::env::SimRng;
 use crate::noise::NoiseSource;
+use crate::rng::mix64;
 use policy_core::actions::{action_vector, policy_action, MOVE_ACTIONS, NULL_ACTION};
 use policy_core::dynamics::Dynamics;
 use policy_core::reward::{smooth, RewardParams};

@@ -16,6 +16,7 @@ use policy_core::fixed::{
     int8_bias_exponent, requant_record, to_q16, FixedScheme, Int16, Int8, Int8Network,
 };
 use policy_core::model::{ModelError, ModelView, Quantization};
+use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 
 use rayon::prelude::*;
 
@@ -28,7 +29,7 @@ pub(super) struct LayerConst {
     pub n_in: usize,
     /// Outputs.
     pub n_out: usize,
-    /// Real requantisation factor `m_j / 2^shift` per output (`f64`: times an accumulator
+    /// Real requantization factor `m_j / 2^shift` per output (`f64`: times an accumulator
     /// below 2^38 it is exact, so the rounding matches the integer rule).
     pub factor: Vec<f64>,
     /// Accumulator units per bias mantissa unit (`2^exponent`).
@@ -65,17 +66,17 @@ pub(super) struct Tape {
     pub q: Vec<f32>,
 }
 
-/// The integer input activations of `states` (`n x 8`, as `f32`), exactly as `net` quantises
+/// The integer input activations of `states` (`n x 8`, as `f32`), exactly as `net` quantizes
 /// them: the simulation's first-layer input.
 pub(super) fn integer_inputs(
-    net: &Int8Network<'_, 8, 150, 150, 9>,
+    net: &Int8Network<'_, INPUTS, HIDDEN, HIDDEN, OUTPUTS>,
     states: &[[f32; 8]],
 ) -> Vec<f32> {
     states
         .iter()
         .flat_map(|st| {
             let mut clamps = 0;
-            net.quantise_input(&st.map(to_q16), &mut clamps)
+            net.quantize_input(&st.map(to_q16), &mut clamps)
                 .map(f32::from)
         })
         .collect()
@@ -383,7 +384,7 @@ mod tests {
     }
 
     fn states(n: usize) -> Vec<[f32; 8]> {
-        crate::commands::common::calibration_states(&crate::env::SceneGenerator::Authors, n, 3)
+        crate::calibration::calibration_states(&crate::env::SceneGenerator::Authors, n, 3)
             .expect("states")
     }
 
@@ -397,7 +398,7 @@ mod tests {
         ] {
             let bytes = fixture(name);
             let view = ModelView::from_bytes(&bytes).expect("model");
-            let net = crate::commands::common::load_network(&bytes).expect("int8");
+            let net = policy_core::network::Network::from_bytes(&bytes).expect("int8");
             let student = Student::from_view(&view).expect("student");
             let s = states(512);
             let x = integer_inputs(&view.int8_network().expect("int8"), &s);

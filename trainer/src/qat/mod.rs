@@ -1,9 +1,9 @@
-//! Quantisation-aware fine-tuning: int8 integers searched to act like their float teacher.
+//! Quantization-aware fine-tuning: int8 integers searched to act like their float teacher.
 //!
-//! Post-training quantisation (`policy_core::quantize`) fits each layer's integers to that
+//! Post-training quantization (`policy_core::quantize`) fits each layer's integers to that
 //! layer's float outputs. On a trained DQN that is not enough for the argmax: many states have
 //! near-tied Q-values, and errors of a few output units flip them (`fixtures/README.md`). This
-//! module starts from the quantiser's int8 model (an int16 output layer, if it has one, stays
+//! module starts from the quantizer's int8 model (an int16 output layer, if it has one, stays
 //! as it is) and keeps every scale, multiplier and shift,
 //! so the file format, the firmware kernels and the inference code are unchanged. Only the
 //! integer weights and bias mantissas move, by a descent on the whole network's squared error
@@ -18,7 +18,7 @@
 //! which ones to try. The teacher (the float policy) never changes. Every `eval_every` rounds
 //! the integers are written to a real model and scored with the real integer inference on
 //! held-out validation states; the best checkpoint is returned, so the result never agrees
-//! less than the quantiser's own model on those states.
+//! less than the quantizer's own model on those states.
 //!
 //! Measured on the trained DQN fixture (`fixtures/README.md`): the largest gains are for int8
 //! weights with 16-bit activations, whose error is all weight rounding; with 8-bit activations
@@ -29,6 +29,7 @@ mod fake;
 use policy_core::actions::{policy_action, MOVE_ACTIONS};
 use policy_core::fixed::{to_q16, FixedScheme, Int8};
 use policy_core::model::{ModelError, ModelView, OwnedModel};
+use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use std::fmt;
@@ -79,7 +80,7 @@ pub enum QatError {
     Teacher(ModelError),
     /// The student is not an int8-weight model of that shape.
     Student(ModelError),
-    /// The student was not quantised from this teacher.
+    /// The student was not quantized from this teacher.
     Mismatch(&'static str),
     /// A tuned model failed to encode (an internal limit, reported rather than hidden).
     Encode(ModelError),
@@ -94,7 +95,7 @@ impl fmt::Display for QatError {
             Self::Mismatch(what) => {
                 write!(
                     f,
-                    "student was not quantised from this teacher: {what} differs"
+                    "student was not quantized from this teacher: {what} differs"
                 )
             }
             Self::Encode(e) => write!(f, "tuned model: {e}"),
@@ -118,13 +119,13 @@ pub struct Agreement {
 /// What fine-tuning did.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct QatReport {
-    /// Validation score of the quantiser's model.
+    /// Validation score of the quantizer's model.
     pub before: Agreement,
     /// Validation score of the returned model.
     pub after: Agreement,
-    /// Round of the returned checkpoint (0: the quantiser's model was best).
+    /// Round of the returned checkpoint (0: the quantizer's model was best).
     pub best_round: usize,
-    /// Integer weights that differ from the quantiser's.
+    /// Integer weights that differ from the quantizer's.
     pub weights_changed: usize,
     /// Training states.
     pub train_states: usize,
@@ -148,7 +149,7 @@ fn data(
     states: &[[f32; 8]],
 ) -> Result<Data, QatError> {
     let f = teacher
-        .f32_mlp::<8, 150, 150, 9>()
+        .f32_mlp::<INPUTS, HIDDEN, HIDDEN, OUTPUTS>()
         .map_err(QatError::Teacher)?;
     let x = integer_inputs(&student.int8_network().map_err(QatError::Student)?, states);
     let t: Vec<f32> = states
@@ -166,7 +167,7 @@ fn data(
 fn score(bytes: &[u8], d: &Data) -> Result<Agreement, QatError> {
     let view = ModelView::from_bytes(bytes).map_err(QatError::Encode)?;
     let net = view
-        .int8_network::<8, 150, 150, 9>()
+        .int8_network::<INPUTS, HIDDEN, HIDDEN, OUTPUTS>()
         .map_err(QatError::Encode)?;
     let scale = view.header().scales.output;
     let per_state: Vec<(bool, f64, f64)> = d
@@ -322,7 +323,7 @@ fn apply(s: &mut Student, moves: &[Move], sign: f32) {
     }
 }
 
-/// Fine-tunes the int8 `student` (quantised from `teacher`) on `train` states, choosing the
+/// Fine-tunes the int8 `student` (quantized from `teacher`) on `train` states, choosing the
 /// checkpoint by agreement on `validation` states. `progress` sees each checkpoint's score.
 pub fn fine_tune(
     teacher: &ModelView<'_>,

@@ -4,8 +4,7 @@
 
 use std::fmt::Write as _;
 
-use super::render::gaussian_label;
-use super::results::{ModelResult, Results};
+use super::results::{gaussian_label, ModelResult, Results};
 use super::stats::{mean_ci, proportions_differ, welch_differs, wilson};
 
 /// The row the others are compared with: the `wdrq train` default.

@@ -5,7 +5,7 @@
 
 use std::fmt::Write as _;
 
-use super::results::{ModelResult, Results};
+use super::results::{gaussian_label, ModelResult, Results};
 
 /// The paper's Table I (total reward mean, std) at Sigma 0, 0.15, 0.3 for its three rows.
 pub const PAPER_REWARD: [(&str, [(f64, f64); 3]); 3] = [
@@ -32,15 +32,6 @@ pub const PAPER_OUTCOMES: [(&str, [[f64; 3]; 3]); 3] = [
         [[95.3, 0.5, 4.1], [95.7, 2.4, 1.8], [93.0, 5.5, 1.4]],
     ),
 ];
-
-/// Column label of a Gaussian evaluation with covariance `cov`.
-pub fn gaussian_label(cov: f32) -> String {
-    if cov == 0.0 {
-        "Sigma 0".into()
-    } else {
-        format!("Sigma {cov}")
-    }
-}
 
 fn pct(x: f64) -> String {
     format!("{:.1}%", 100.0 * x)

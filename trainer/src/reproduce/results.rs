@@ -193,6 +193,15 @@ pub struct Results {
     pub notes: Vec<String>,
 }
 
+/// Column label of a Gaussian evaluation with covariance `cov`.
+pub fn gaussian_label(cov: f32) -> String {
+    if cov == 0.0 {
+        "Sigma 0".into()
+    } else {
+        format!("Sigma {cov}")
+    }
+}
+
 /// Formats a Unix time as `YYYY-MM-DD HH:MM:SS UTC` without a date crate.
 pub fn utc_string(unix_seconds: u64) -> String {
     let days = unix_seconds / 86_400;

@@ -12,11 +12,13 @@ use crate::nn::loss::LossKind;
 pub const MAX_DUAL_GRID: usize = 15;
 
 /// The learner.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum Algo {
     /// Deep Q-learning with a dueling head and prioritised replay (the paper's baseline).
+    #[value(name = "dqn")]
     Dqn,
     /// Lipschitz-approximated Wasserstein distributionally robust DQN (Algorithm 1).
+    #[value(name = "drdqn")]
     DrDqn,
 }
 
@@ -65,7 +67,7 @@ impl RadiusChoice {
 }
 
 /// Which reward Lipschitz constant enters `L_h`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum RewardLipschitz {
     /// The paper's Theorem: `max(|r_goal|, |r_obs|) / (2 delta)` (5 for the paper's constants).
     Paper,
@@ -74,7 +76,7 @@ pub enum RewardLipschitz {
 }
 
 /// How the robust Bellman target is formed from the nominal samples (DRDQN).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 pub enum DrTarget {
     /// The paper's approximation: nominal mean minus the flat penalty `eps * L_h`.
     #[default]

@@ -6,11 +6,13 @@
 //! one of [`IMAGES`], which says the model and the path the image runs. Everything is built
 //! under `target/firmware-c/`.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use super::{check_elf, parse_runs, run_targets, Run, RunReport, RUNS_FILE};
+use super::sizes::check_snapshot;
+use super::{check_elf, parse_runs, Run, RunReport, RUNS_FILE};
 use crate::steps::{self, StepResult};
 use crate::tools::find_on_path;
 
@@ -27,6 +29,8 @@ pub(crate) struct Image {
     symbol: &'static str,
     /// The `main.c` path: `WDRQ_FLOAT`, `WDRQ_INTEGER` or `WDRQ_CORRUPT`.
     path: &'static str,
+    /// policy-ffi's feature for the model's weight format (the one format the image links).
+    feature: &'static str,
 }
 
 /// The images `main.c` builds, one per Rust image.
@@ -36,32 +40,57 @@ pub(crate) const IMAGES: [Image; 5] = [
         model: "placeholder-f32.wdrq",
         symbol: "WDRQ_MODEL_F32",
         path: "WDRQ_FLOAT",
+        feature: "format-f32",
     },
     Image {
         bin: "policy-i8",
         model: "placeholder-i8.wdrq",
         symbol: "WDRQ_MODEL_I8",
         path: "WDRQ_INTEGER",
+        feature: "format-i8",
     },
     Image {
         bin: "policy-i16",
         model: "placeholder-i16.wdrq",
         symbol: "WDRQ_MODEL_I16",
         path: "WDRQ_INTEGER",
+        feature: "format-i16",
     },
     Image {
         bin: "policy-i8o16",
         model: "placeholder-i8a16o16.wdrq",
         symbol: "WDRQ_MODEL_I8A16O16",
         path: "WDRQ_INTEGER",
+        feature: "format-i8o16",
     },
     Image {
         bin: "corrupt-model",
         model: "placeholder-i8.wdrq",
         symbol: "WDRQ_MODEL_I8",
         path: "WDRQ_CORRUPT",
+        feature: "format-i8",
     },
 ];
+
+/// The library variant of a generic run: every format (policy-ffi's default features).
+const GENERIC: &str = "all-formats";
+
+/// The image a run of `firmware-c/qemu-runs.txt` names.
+fn image_of(run: &Run) -> Result<&'static Image, String> {
+    IMAGES
+        .iter()
+        .find(|i| i.bin == run.bin)
+        .ok_or_else(|| format!("{DIR}/{RUNS_FILE}:{}: no C image `{}`", run.line, run.bin))
+}
+
+/// The policy-ffi feature set a run links: the image's format, or every format.
+fn library_variant(run: &Run, image: &Image) -> &'static str {
+    if run.generic_library {
+        GENERIC
+    } else {
+        image.feature
+    }
+}
 
 /// The C sources every image links.
 const SOURCES: [&str; 4] = ["main.c", "board.c", "semihosting.c", "startup.c"];
@@ -159,19 +188,49 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
     let build = target.join("firmware-c");
     fs::create_dir_all(build.join("models")).map_err(|e| format!("{}: {e}", build.display()))?;
 
-    for t in run_targets(&runs) {
-        steps::cargo(
-            root,
-            &[
-                "build",
-                "-p",
-                "policy-ffi",
-                "--profile",
-                "firmware-c",
-                "--target",
-                t,
-            ],
-        )?;
+    // One static library per target and format set, copied out of cargo's output (which the
+    // next build with other features overwrites).
+    let mut libraries = BTreeMap::new();
+    for run in &runs {
+        let image = image_of(run)?;
+        let variant = library_variant(run, image);
+        let key = (run.target.clone(), variant);
+        if libraries.contains_key(&key) {
+            continue;
+        }
+        // `cargo rustc --crate-type staticlib`: built beside the rlib (the manifest's crate
+        // types), the archive gets no LTO and keeps every crate's objects, whose merged string
+        // sections --gc-sections cannot drop (about 5 KB of core's panic paths).
+        // Warnings denied: each format set is a configuration of policy-core's cfgs that no
+        // other build compiles.
+        let deny = format!("target.{}.rustflags=[\"-D\", \"warnings\"]", run.target);
+        let mut args = vec![
+            "rustc",
+            "-p",
+            "policy-ffi",
+            "--profile",
+            "firmware-c",
+            "--target",
+            &run.target,
+            "--crate-type",
+            "staticlib",
+            "--config",
+            &deny,
+        ];
+        if variant != GENERIC {
+            args.extend(["--no-default-features", "--features", variant]);
+        }
+        steps::cargo(root, &args)?;
+        let built = target
+            .join(&run.target)
+            .join("firmware-c")
+            .join("libpolicy_ffi.a");
+        let lib_dir = build.join("lib").join(format!("{}-{variant}", run.target));
+        fs::create_dir_all(&lib_dir).map_err(|e| format!("{}: {e}", lib_dir.display()))?;
+        let lib = lib_dir.join("libpolicy_ffi.a");
+        fs::copy(&built, &lib)
+            .map_err(|e| format!("{} -> {}: {e}", built.display(), lib.display()))?;
+        libraries.insert(key, lib);
     }
     let states = root.join("fixtures/golden/states.txt");
     let states = fs::read_to_string(&states).map_err(|e| format!("{}: {e}", states.display()))?;
@@ -185,10 +244,7 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
     let mut failed = Vec::new();
     let mut reports = Vec::new();
     for run in &runs {
-        let image = IMAGES
-            .iter()
-            .find(|i| i.bin == run.bin)
-            .ok_or_else(|| format!("{DIR}/{RUNS_FILE}:{}: no C image `{}`", run.line, run.bin))?;
+        let image = image_of(run)?;
         let flags = cpu_flags(&run.target).ok_or_else(|| {
             format!(
                 "{DIR}/{RUNS_FILE}:{}: no C flags for target {}",
@@ -214,10 +270,7 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
         let out_dir = build.join(&run.target);
         fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
         let elf = out_dir.join(format!("{}.elf", run.bin));
-        let lib = target
-            .join(&run.target)
-            .join("firmware-c")
-            .join("libpolicy_ffi.a");
+        let lib = &libraries[&(run.target.clone(), library_variant(run, image))];
         let mut cc = Command::new(&gcc);
         cc.args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-g"])
             .args(flags)
@@ -233,9 +286,10 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
             .arg(format!("-D{}", image.path))
             .arg(format!("-DWDRQ_MODEL_HEADER=\"{stem}.h\""))
             .arg(format!("-DWDRQ_MODEL_SYMBOL={}", image.symbol))
+            .args(run.generic_library.then_some("-DWDRQ_FULL_INIT"))
             .args(SOURCES.iter().map(|s| dir.join(s)))
             .arg(&array)
-            .arg(&lib)
+            .arg(lib)
             .args(["-nostartfiles", "--specs=nano.specs", "-T"])
             .arg(dir.join("link.ld"))
             .args(["-Wl,--gc-sections", "-Wl,-z,noexecstack", "-o"])
@@ -257,6 +311,10 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
         }
     }
     print_comparison(&reports, rust);
+    if let Err(msg) = check_snapshot(&dir, &reports) {
+        println!("FAIL C size snapshot: {msg}");
+        failed.push("C size snapshot".into());
+    }
     if failed.is_empty() {
         println!(
             "C images: {} QEMU run(s) matched the Rust images' golden files",
@@ -352,6 +410,7 @@ mod tests {
         for i in &IMAGES {
             assert!(["WDRQ_FLOAT", "WDRQ_INTEGER", "WDRQ_CORRUPT"].contains(&i.path));
             assert!(i.symbol.starts_with("WDRQ_MODEL_"));
+            assert!(i.feature.starts_with("format-"));
         }
         assert!(cpu_flags("thumbv7em-none-eabihf")
             .unwrap()

@@ -21,7 +21,10 @@
 //! * `ulp=N`: tokens `<8 hex digits>/<decimal>` (an f32's bits and its decimal) may differ by
 //!   up to N units in the last place (default 0: the whole line must match);
 //! * `max-insns=N`: the image's `metric insns_max` must not exceed N;
-//! * `max-stack=N`: its `metric stack_inference` (bytes) must not exceed N.
+//! * `max-stack=N`: its `metric stack_inference` (bytes) must not exceed N;
+//! * `soft-float=allowed`: soft-float routines may be linked on an FPU-less board;
+//! * `library=generic` (C images only): link policy-ffi with every weight format and validate
+//!   the whole header at start-up, instead of the image's one format and the trusted init.
 //!
 //! Only QEMU's stdout is compared: semihosting writes to `:tt` opened for writing
 //! (`cortex_m_semihosting::hprintln!`) land there, while `heprintln!`, `SYS_WRITE0`/`SYS_WRITEC`
@@ -104,11 +107,24 @@ pub struct Run {
     /// Whether soft-float routines may be linked on an FPU-less board (`soft-float=allowed`;
     /// the C images validate the header's floats at start-up). FP instructions never may.
     pub soft_float_allowed: bool,
+    /// Whether a C image links the generic library (`library=generic`: every weight format,
+    /// full header validation at start-up).
+    pub generic_library: bool,
 }
 
 impl Run {
     pub(crate) fn name(&self) -> String {
-        format!("{} on {}", self.bin, self.board)
+        format!("{} on {}", self.image(), self.board)
+    }
+
+    /// The image's name in reports and the size snapshot: the binary, marked when a C image
+    /// links the generic library.
+    pub(crate) fn image(&self) -> String {
+        if self.generic_library {
+            format!("{}+generic", self.bin)
+        } else {
+            self.bin.clone()
+        }
     }
 }
 
@@ -254,6 +270,7 @@ pub fn parse_runs(text: &str) -> Result<Vec<Run>, String> {
             max_insns: None,
             max_stack: None,
             soft_float_allowed: false,
+            generic_library: false,
         };
         for opt in &fields[4..] {
             let bad = |why: &str| format!("line {}: option `{opt}`: {why}", i + 1);
@@ -274,9 +291,11 @@ pub fn parse_runs(text: &str) -> Result<Vec<Run>, String> {
                 "max-stack" => run.max_stack = Some(number()?),
                 "soft-float" if value == "allowed" => run.soft_float_allowed = true,
                 "soft-float" => return Err(bad("the only value is `allowed`")),
+                "library" if value == "generic" => run.generic_library = true,
+                "library" => return Err(bad("the only value is `generic`")),
                 _ => {
                     return Err(bad(
-                        "unknown option (exit, ulp, max-insns, max-stack, soft-float)",
+                        "unknown option (exit, ulp, max-insns, max-stack, soft-float, library)",
                     ))
                 }
             }

@@ -185,11 +185,11 @@ pub(crate) fn render_snapshot(reports: &[(&Run, RunReport)]) -> String {
     );
     let mut seen = BTreeSet::new();
     for (run, r) in reports {
-        if seen.insert((&run.bin, &run.target)) {
+        if seen.insert((run.image(), &run.target)) {
             let _ = writeln!(
                 s,
                 "{} {} flash={} ram={}",
-                run.bin,
+                run.image(),
                 run.target,
                 r.sizes.flash,
                 r.sizes.ram()
@@ -221,11 +221,11 @@ pub(crate) fn check_snapshot(dir: &Path, reports: &[(&Run, RunReport)]) -> Resul
     let snap = parse_snapshot(&text).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut problems = Vec::new();
     for (run, r) in reports {
-        let key = (run.bin.clone(), run.target.clone());
+        let key = (run.image(), run.target.clone());
         let Some(&(flash, ram)) = snap.get(&key) else {
             problems.push(format!(
                 "no snapshot entry for {} {} (re-bless with WDRQ_BLESS=1)",
-                run.bin, run.target
+                key.0, run.target
             ));
             continue;
         };
@@ -233,13 +233,13 @@ pub(crate) fn check_snapshot(dir: &Path, reports: &[(&Run, RunReport)]) -> Resul
             if grew_too_much(old, new) {
                 problems.push(format!(
                     "{} {}: {what} {new} bytes is more than {GROWTH_PERCENT}% over the snapshot's {old}",
-                    run.bin, run.target
+                    key.0, run.target
                 ));
             } else if new * 100 < old * (100 - GROWTH_PERCENT) {
                 println!(
                     "note: {} {}: {what} shrank from {old} to {new} bytes; consider \
                      `WDRQ_BLESS=1 cargo xtask firmware`",
-                    run.bin, run.target
+                    key.0, run.target
                 );
             }
         }

@@ -21,9 +21,9 @@ pub(crate) fn dense_i8(
     dense_i8_rows(weights, bias, x, scratch, n_out, &mut ToI32(out));
 }
 
-/// A hidden int8 layer: [`dense_i8`] followed by the requantisation of [`Requant`] (ReLU,
+/// A hidden int8 layer: [`dense_i8`] followed by the requantization of [`Requant`] (ReLU,
 /// rounding rule, clamp to `0..=act_max`) into `out`, fused per block of rows so that the
-/// requantisation overlaps the multiply-adds. Returns the number of clamps. Needs validated
+/// requantization overlaps the multiply-adds. Returns the number of clamps. Needs validated
 /// records (see [`Requant`]); records missing at the end leave those rows untouched.
 #[target_feature(enable = "avx2")]
 pub(crate) fn dense_i8_hidden(

@@ -26,10 +26,10 @@
 //! values; its clamps are counted only for the new rows). Weights are read in place: nothing is
 //! copied or widened in memory; the only scratch is the byte copy of the activations.
 //!
-//! Hidden int8 layers requantise each block of eight rows as soon as its sums are ready
+//! Hidden int8 layers requantize each block of eight rows as soon as its sums are ready
 //! ([`Requant`], one variable 64-bit shift per lane via `((p >> (s - 1)) + 1) >> 1`), so the
-//! requantisation's shuffles and shifts overlap the next block's multiply-adds. int16 layers
-//! requantise in scalar code (the products need up to 94 bits), with a 64-bit fast path.
+//! requantization's shuffles and shifts overlap the next block's multiply-adds. int16 layers
+//! requantize in scalar code (the products need up to 94 bits), with a 64-bit fast path.
 //!
 //! On the Zen-class host these were tuned on, `vpmaddubsw` and `vpmaddwd` issue on a single
 //! pipe at one `ymm` per two cycles, which bounds the int8 network at about 1150 such
@@ -37,7 +37,7 @@
 
 use core::arch::x86_64::*;
 
-use crate::fixed::{
+use crate::fixed_scheme::{
     int8_bias_exponent, requant_bytes, requant_hidden_wide, requant_record, requantize_i64,
     FixedScheme, Int8, REQUANT_MULTIPLIER_BYTES,
 };
@@ -230,11 +230,11 @@ impl Sink for ToI32<'_> {
     }
 }
 
-/// Requantises the accumulators of a hidden layer (see [`Requant`]) and counts clamps.
+/// Requantizes the accumulators of a hidden layer (see [`Requant`]) and counts clamps.
 pub(super) struct Hidden<'a> {
     out: &'a mut [i16],
     requant: &'a [u8],
-    /// The vector requantiser, when the blob holds every row's multiplier and the shift.
+    /// The vector requantizer, when the blob holds every row's multiplier and the shift.
     k: Option<Requant>,
     act_max: i16,
     clamps: u32,

@@ -1,17 +1,17 @@
-//! `wdrq eval` goal rates of the quantised policies against the float policy.
+//! `wdrq eval` goal rates of the quantized policies against the float policy.
 //!
 //! The check: every int8 and int16 policy's goal rate within 0.5 percentage points of
 //! the float policy's, on the same 1e4 episodes (the CLI's defaults: `SceneGenerator::Authors`,
 //! Gaussian noise with Sigma = 0.15, seed 1). It runs `trainer::env::evaluate` through the
 //! CLI's own policy adapter (`with_policy`) on the trained fixtures `dqn-f32`, `dqn-i16`,
 //! `dqn-i8` (or `WDRQ_MODEL_F32/I16/I8`), on i8a16 (int8 weights, 16-bit activations)
-//! quantised here exactly as `wdrq export --quant i8a16` does (4096 calibration states,
+//! quantized here exactly as `wdrq export --quant i8a16` does (4096 calibration states,
 //! calibration seed 7, so none of them is an evaluation episode), and on the fine-tuned i8a16
 //! fixture `dqn-i8a16` (`WDRQ_MODEL_I8A16`; `wdrq export --fine-tune-rounds`, `fixtures/README.md`).
 //! `dqn-i8` is fine-tuned too. `dqn-i8a16o16` (`WDRQ_MODEL_I8A16O16`) keeps int8 hidden layers
 //! and an int16 output layer.
 //!
-//! Release only (`cargo test --release -p tests --test quantised_goal_rate -- --nocapture`,
+//! Release only (`cargo test --release -p tests --test quantized_goal_rate -- --nocapture`,
 //! a few seconds); `WDRQ_GOAL_RATE_EPISODES` overrides the episode count.
 //!
 //! Every format's gap is printed, and the 0.5 pp target is asserted for each of them.
@@ -20,8 +20,9 @@ use std::env;
 use std::path::{Path, PathBuf};
 
 use policy_core::model::{ModelView, Quantization};
+use trainer::calibration::quantize_model;
 use trainer::cli::ChannelScalesArg;
-use trainer::commands::common::{eval_noise_cov, quantise_model, with_policy};
+use trainer::commands::common::{eval_noise_cov, with_policy};
 use trainer::env::{evaluate, SceneGenerator};
 
 /// The tolerance on the goal rate, in percentage points.
@@ -48,7 +49,7 @@ fn model(var: &str, default: &str) -> Vec<u8> {
     debug_assertions,
     ignore = "1e4 episodes per format: run with --release"
 )]
-fn quantised_goal_rates_match_float() {
+fn quantized_goal_rates_match_float() {
     let episodes: usize = env::var("WDRQ_GOAL_RATE_EPISODES")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -57,17 +58,17 @@ fn quantised_goal_rates_match_float() {
     let view = ModelView::from_bytes(&f32_bytes).expect("f32 model");
     let header = view.header().clone();
     let generator = SceneGenerator::Authors;
-    let (i8a16, _, _) = quantise_model(
+    let (i8a16, _, _) = quantize_model(
         &view,
         Quantization::Int8 {
             activation_bits: 16,
         },
-        ChannelScalesArg::Wide,
+        ChannelScalesArg::Wide.into(),
         &generator,
         CALIBRATION_STATES,
         CALIBRATION_SEED,
     )
-    .expect("i8a16 quantisation");
+    .expect("i8a16 quantization");
     let models = [
         ("f32", f32_bytes.clone()),
         ("i16", model("WDRQ_MODEL_I16", "dqn-i16.wdrq")),

@@ -350,7 +350,7 @@ fn int16_requant_matches_the_wide_rule() {
             let mut want_clamps = 0u32;
             for (j, o) in want.iter_mut().enumerate() {
                 let m = i32::from(u16::from_le_bytes([rec[2 * j], rec[2 * j + 1]]));
-                let v = crate::fixed::requantize_i128(acc[j].max(0), m, shift);
+                let v = crate::fixed_scheme::requantize_i128(acc[j].max(0), m, shift);
                 if v > act_max as i64 {
                     want_clamps += 1;
                 }

@@ -1,9 +1,9 @@
-//! Requantisation of hidden-layer accumulators, eight rows at a time.
+//! Requantization of hidden-layer accumulators, eight rows at a time.
 
 #[allow(unused_imports)]
 use super::*;
 
-/// Hidden-layer requantisation of eight accumulators at a time:
+/// Hidden-layer requantization of eight accumulators at a time:
 /// `out[j] = clamp(R(max(acc_j, 0); m_j, s), 0, act_max)` with `R` the rule of
 /// [`requantize_i64`], the value `FixedMlp`'s portable code computes.
 ///
@@ -22,7 +22,7 @@ pub(super) struct Requant {
 }
 
 impl Requant {
-    /// The requantiser of a layer with shift `shift` (in `1..=62`).
+    /// The requantizer of a layer with shift `shift` (in `1..=62`).
     #[target_feature(enable = "avx2")]
     pub(super) fn new(act_max: i16, shift: u8) -> Self {
         let shift = i64::from(shift.clamp(1, 62));
@@ -33,7 +33,7 @@ impl Requant {
         }
     }
 
-    /// Requantises rows `j0..j0 + 8` from `acc` into `out[j0..j0 + 8]`, returning how many of the
+    /// Requantizes rows `j0..j0 + 8` from `acc` into `out[j0..j0 + 8]`, returning how many of the
     /// rows flagged in `fresh` clamped. Not a `#[target_feature]` function so that it can be
     /// forced inline into the kernels.
     ///
@@ -124,7 +124,7 @@ impl Requant {
 }
 
 /// [`Requant`] over whole slices (blocks of eight, an overlapping last block, scalar below
-/// eight), returning the number of clamps: the kernel tests' view of the fused requantisation.
+/// eight), returning the number of clamps: the kernel tests' view of the fused requantization.
 #[cfg(test)]
 #[target_feature(enable = "avx2")]
 pub(super) fn requant_hidden_i8(acc: &[i32], requant: &[u8], act_max: i16, out: &mut [i16]) -> u32 {
@@ -151,7 +151,7 @@ pub(super) fn requant_hidden_i8(acc: &[i32], requant: &[u8], act_max: i16, out: 
     clamps
 }
 
-/// Hidden-layer requantisation of int16 accumulators: `out[j] = clamp(R(max(acc[j], 0); m_j,
+/// Hidden-layer requantization of int16 accumulators: `out[j] = clamp(R(max(acc[j], 0); m_j,
 /// s_j), 0, act_max)` with the rule of `requantize_i128`, returning the number of clamps. Blocks
 /// of eight whose values (after the ReLU) are below 2^32 go through [`Requant`] (exact there: the
 /// products stay below 2^63); other rows use the scalar 128-bit rule. Same record requirements as

@@ -1,0 +1,170 @@
+//! What both training recipes (`train` for the paper's, `train_fitted`) share: output and
+//! checkpoint paths, flag checks, the progress bar and the final evaluation, the progress
+//! report an embedding program sees, and atomic writes.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use policy_core::radius::DiameterRule;
+
+use super::common::{with_policy, CliResult};
+use crate::cli::{DiameterArg, TrainArgs};
+use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::train::RadiusChoice;
+
+/// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
+pub fn radius_from_args(a: &TrainArgs) -> Option<RadiusChoice> {
+    match (a.epsilon, a.beta) {
+        (Some(e), _) => Some(RadiusChoice::Given(e)),
+        (None, Some(beta)) => Some(RadiusChoice::Beta {
+            beta,
+            rule: match a.diameter {
+                DiameterArg::Exact => DiameterRule::Exact,
+                DiameterArg::Authors => DiameterRule::AuthorsInfNorm,
+            },
+        }),
+        (None, None) => None,
+    }
+}
+
+/// The training progress bar (hidden for `--quiet` and `--json`), at `done` of `steps`.
+pub fn progress_bar(a: &TrainArgs, steps: u64, done: u64) -> CliResult<ProgressBar> {
+    let bar = if a.quiet || a.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(steps)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    bar.set_position(done);
+    Ok(bar)
+}
+
+/// Refuses a checkpoint whose run had other settings than the flags ask for.
+pub fn same_settings<C: PartialEq>(ckpt: &Path, stored: &C, wanted: &C) -> CliResult<()> {
+    if stored == wanted {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: the checkpoint was made with other settings; rerun with the same flags \
+             (or delete it to start over)",
+            ckpt.display()
+        ))
+    }
+}
+
+/// `wdrq train`'s evaluation of the written model (`--eval-episodes`, 0 skips) on its own
+/// seeds, `seed + 1_000_003`: never the validation seeds.
+pub fn final_eval(
+    a: &TrainArgs,
+    bytes: &[u8],
+    generator: &SceneGenerator,
+    noise: &crate::noise::NoiseSource,
+    reward: &policy_core::reward::RewardParams,
+    dynamics: &policy_core::dynamics::Dynamics,
+) -> CliResult<Option<EvalReport>> {
+    if a.eval_episodes == 0 {
+        return Ok(None);
+    }
+    let report = with_policy(bytes, |policy| {
+        super::common::in_pool(a.threads, || {
+            evaluate(
+                policy,
+                a.eval_episodes,
+                generator,
+                noise,
+                reward,
+                dynamics,
+                a.seed.wrapping_add(1_000_003),
+            )
+        })
+    })??
+    .map_err(|e| e.to_string())?;
+    Ok(Some(report))
+}
+
+/// Extensions of the files written next to the model (`m.json`, `m.ckpt`, `m.curves/`).
+pub const SIDE_EXTENSIONS: [&str; 3] = ["json", "ckpt", "curves"];
+
+/// The side file `ext` of model `out`: its name with the extension replaced.
+pub fn side_file(out: &Path, ext: &str) -> PathBuf {
+    out.with_extension(ext)
+}
+
+/// Refuses an `--out` that a side file or a temporary file would overwrite, or that is a
+/// directory, and creates its parent directory. Runs before any work starts.
+pub fn check_out_path(out: &Path) -> CliResult<()> {
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
+        return Err(format!(
+            "--out {}: the .{ext} name is taken by a file written next to the model;              choose another extension (e.g. .wdrq)",
+            out.display()
+        ));
+    }
+    if out.is_dir() {
+        return Err(format!("--out {}: is a directory", out.display()));
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    // A directory that cannot take the model must fail now, not after the training.
+    let probe = crate::train::checkpoint::temporary_path(out);
+    std::fs::write(&probe, b"")
+        .map_err(|e| format!("--out {}: cannot write there ({e})", out.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Refuses an `--eval-episodes` the evaluation would refuse after training.
+pub fn check_eval_episodes(episodes: usize) -> CliResult<()> {
+    if episodes <= crate::env::eval::MAX_EPISODES {
+        Ok(())
+    } else {
+        Err(format!(
+            "--eval-episodes must be at most {}, got {episodes}",
+            crate::env::eval::MAX_EPISODES
+        ))
+    }
+}
+
+/// Duration between checkpoints from `--checkpoint-minutes` (0 to a week).
+pub fn checkpoint_every(minutes: f64) -> CliResult<Duration> {
+    if minutes.is_finite() && (0.0..=10_080.0).contains(&minutes) {
+        Ok(Duration::from_secs_f64(minutes.max(0.05) * 60.0))
+    } else {
+        Err(format!(
+            "--checkpoint-minutes must be between 0 and 10080 (a week), got {minutes}"
+        ))
+    }
+}
+
+/// Where a run stands, as a program that embeds the trainer (the Python package) sees it
+/// after every step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainProgress {
+    /// Steps done.
+    pub step: u64,
+    /// Steps the run will take.
+    pub steps: u64,
+    /// Goal rate of the recent training episodes (paper recipe) or of the last validation
+    /// (fitted recipe), once there is one.
+    pub goal_rate: Option<f64>,
+}
+
+/// Called after every training step; [`ControlFlow::Break`] stops the run at the next point a
+/// checkpoint resumes exactly (the end of the episode for the paper recipe, at once for the
+/// fitted one), which writes its checkpoint and fails with [`crate::train::TrainError::Stopped`].
+pub type ProgressHook<'a> = dyn FnMut(&TrainProgress) -> ControlFlow<()> + Send + 'a;
+
+/// Writes a file through a temporary name and a rename, so readers never see half a file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
+    let tmp = crate::train::checkpoint::temporary_path(path);
+    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
