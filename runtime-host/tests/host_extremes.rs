@@ -13,21 +13,30 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::{connect_when_ready, fixture, unique_service, ServerProcess, EXE};
-use extremes::{check_outcome, run_capped, with_flag, EXTREMES};
+use extremes::{check_outcome, run_each_capped, with_flag, EXTREMES};
 
-/// Drives `flag` of `base` with every extreme value; `fresh_service` gives each run its own
-/// service name (the value after `--service`) so that no run meets another's server.
+/// Drives `flag` of `base` with every extreme value, the runs side by side; `fresh_service`
+/// gives each run its own service name (the value after `--service`) so that no run meets
+/// another's server.
 fn drive(base: &[String], flag: &str, fresh_service: bool, tried: &mut usize) {
-    for value in EXTREMES {
-        let mut args = with_flag(base, flag, value);
-        if fresh_service {
-            if let Some(i) = args.iter().position(|a| a == "--service") {
-                args[i + 1] = unique_service("extremes");
+    let runs: Vec<Vec<String>> = EXTREMES
+        .iter()
+        .map(|value| {
+            let mut args = with_flag(base, flag, value);
+            if fresh_service {
+                if let Some(i) = args.iter().position(|a| a == "--service") {
+                    args[i + 1] = unique_service("extremes");
+                }
             }
-        }
+            args
+        })
+        .collect();
+    let command = |args: &[String]| {
         let mut cmd = Command::new(EXE);
-        cmd.args(&args).env("WDRQ_LOG", "warn");
-        let (code, err) = run_capped(&mut cmd, Duration::from_secs(3));
+        cmd.args(args).env("WDRQ_LOG", "warn");
+        cmd
+    };
+    for (args, code, err) in run_each_capped(&runs, command, Duration::from_secs(3)) {
         check_outcome(&args, code, &err);
         *tried += 1;
     }

@@ -2,11 +2,13 @@
 //! `wdrq-host` (runtime-host/tests/host_extremes.rs), which include this file with `#[path]`:
 //! they live in two packages because only a package's own tests get its binary's path.
 //!
-//! A flag is driven with each of [`EXTREMES`]; a run that does real work with a valid value
-//! is stopped after a while and only what it printed until then is checked (a panic prints at
-//! once), so the outcome does not depend on the machine's speed.
+//! A flag is driven with each of [`EXTREMES`], the eight runs at once (each with its own
+//! outputs); a run that does real work with a valid value is stopped after a while and only
+//! what it printed until then is checked (a panic prints at once), so the outcome does not
+//! depend on the machine's speed or load.
 
 use std::io::Read;
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -36,6 +38,51 @@ pub fn with_flag(base: &[String], flag: &str, value: &str) -> Vec<String> {
     }
     args.push(format!("{flag}={value}"));
     args
+}
+
+/// `args` with the value after `flag` (a path) made this run's own: `m.wdrq` becomes
+/// `m-<k>.wdrq` and `study` `study-<k>`, so that runs side by side never share an output.
+pub fn own_output(args: &mut [String], flag: &str, k: usize) {
+    let Some(i) = args.iter().position(|a| a == flag) else {
+        return;
+    };
+    let Some(value) = args.get(i + 1) else {
+        return;
+    };
+    let path = Path::new(value);
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+    let name = match (stem, path.extension()) {
+        (Some(stem), Some(ext)) => format!("{stem}-{k}.{}", ext.to_string_lossy()),
+        (Some(stem), None) => format!("{stem}-{k}"),
+        (None, _) => return,
+    };
+    args[i + 1] = path.with_file_name(name).to_string_lossy().into_owned();
+}
+
+/// Runs every argument vector of `runs` at once, each through `command` and capped by
+/// `limit` as [`run_capped`] does; returns (args, exit code if it ended by itself, stderr) in
+/// the order of `runs`.
+pub fn run_each_capped(
+    runs: &[Vec<String>],
+    command: impl Fn(&[String]) -> Command + Sync,
+    limit: Duration,
+) -> Vec<(Vec<String>, Option<i32>, String)> {
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = runs
+            .iter()
+            .map(|args| {
+                let command = &command;
+                scope.spawn(move || {
+                    let (code, err) = run_capped(&mut command(args), limit);
+                    (args.clone(), code, err)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a run's thread"))
+            .collect()
+    })
 }
 
 /// Runs `cmd` for at most `limit`, then SIGTERMs it (a server shuts down and removes its

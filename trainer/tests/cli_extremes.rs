@@ -12,14 +12,27 @@ mod extremes;
 use std::time::Duration;
 
 use common::{fixture, temp_dir, wdrq};
-use extremes::{check_outcome, run_capped, with_flag, EXTREMES};
+use extremes::{check_outcome, own_output, run_each_capped, with_flag, EXTREMES};
 
-/// Drives `flag` of the command line `base` with every extreme value.
+/// Drives `flag` of the command line `base` with every extreme value, the runs side by side,
+/// each writing its own `--out`.
 fn drive(base: &[&str], flag: &str, tried: &mut usize) {
     let base: Vec<String> = base.iter().map(|s| s.to_string()).collect();
-    for value in EXTREMES {
-        let args = with_flag(&base, flag, value);
-        let (code, err) = run_capped(wdrq().args(&args), Duration::from_secs(8));
+    let runs: Vec<Vec<String>> = EXTREMES
+        .iter()
+        .enumerate()
+        .map(|(k, value)| {
+            let mut args = with_flag(&base, flag, value);
+            own_output(&mut args, "--out", k);
+            args
+        })
+        .collect();
+    let command = |args: &[String]| {
+        let mut cmd = wdrq();
+        cmd.args(args);
+        cmd
+    };
+    for (args, code, err) in run_each_capped(&runs, command, Duration::from_secs(8)) {
         check_outcome(&args, code, &err);
         *tried += 1;
     }

@@ -3,7 +3,7 @@
 use std::env;
 
 use crate::firmware;
-use crate::steps::{cargo, Context, Step, StepResult};
+use crate::steps::{self, cargo, Context, Step, StepResult};
 use crate::tools;
 
 /// no_std targets that `policy-core` must build for.
@@ -39,7 +39,7 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "test",
-            about: "cargo test: workspace all targets, then doc tests (WDRQ_TEST_RELEASE=1 for --release)",
+            about: "cargo test: workspace all targets (every benchmark built and run once as a test), then doc tests (WDRQ_TEST_RELEASE=1 for --release)",
             run: test,
         },
         Step {
@@ -54,25 +54,13 @@ pub fn steps() -> Vec<Step> {
         },
         Step {
             name: "no-std",
-            about: "build policy-core --no-default-features for thumbv6m/thumbv7em, dev and release; clippy on policy-ffi with no weight format; the format test in a one-format build",
+            about: "build policy-core --no-default-features for thumbv6m/thumbv7em (release); clippy on policy-ffi with no weight format; the format test in a one-format build",
             run: no_std,
         },
         Step {
             name: "firmware",
             about: "build firmware/ and firmware-c/ and check their QEMU runs against the golden files",
             run: firmware_step,
-        },
-        Step {
-            name: "bench-check",
-            about: "cargo bench --workspace --bench '*' --no-run (compile the benchmarks only)",
-            run: |ctx| {
-                cargo(
-                    &ctx.root,
-                    // Only [[bench]] targets: `--benches` would also rebuild every library and
-                    // binary in release as a bench harness, minutes of CI for nothing.
-                    &["bench", "--workspace", "--bench", "*", "--no-run"],
-                )
-            },
         },
     ]
 }
@@ -216,17 +204,21 @@ fn test(ctx: &Context) -> StepResult {
 }
 
 fn no_std(ctx: &Context) -> StepResult {
+    // Release only: policy-core has no debug-assertion code, so a dev build of the same
+    // library compiles the same source (the clippy step checks it too).
     for target in NO_STD_TARGETS {
-        let base = [
-            "build",
-            "-p",
-            "policy-core",
-            "--no-default-features",
-            "--target",
-            target,
-        ];
-        cargo(&ctx.root, &base)?;
-        cargo(&ctx.root, &[&base[..], &["--release"]].concat())?;
+        cargo(
+            &ctx.root,
+            &[
+                "build",
+                "-p",
+                "policy-core",
+                "--no-default-features",
+                "--target",
+                target,
+                "--release",
+            ],
+        )?;
     }
     // The C firmware images build policy-ffi with one weight format each, warnings denied
     // (the firmware step); the build with no format at all is linted here.
@@ -262,7 +254,7 @@ fn no_std(ctx: &Context) -> StepResult {
 
 fn firmware_step(ctx: &Context) -> StepResult {
     match firmware::crate_dir(&ctx.root) {
-        Some(dir) => firmware::check(&dir),
+        Some(dir) => firmware::check(&dir, steps::DebugCli::AfterTests),
         None => {
             println!("firmware: skipped (no firmware/ crate yet)");
             Ok(())

@@ -86,7 +86,7 @@ pub fn slurm(root: &Path) -> StepResult {
             .arg(root.join("deploy/slurm/single-node.sh"))
             .arg("start"),
     )?;
-    let wdrq = crate::steps::build_debug_wdrq(root)?;
+    let wdrq = crate::steps::debug_wdrq(root, crate::steps::DebugCli::Own)?;
     let dir = root.join("target/slurm-study");
     if dir.exists() {
         std::fs::remove_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;

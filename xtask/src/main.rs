@@ -115,7 +115,7 @@ fn run(command: Cmd) -> Result<(), String> {
         Cmd::Firmware { model } => match firmware::crate_dir(&ctx.root) {
             Some(dir) => match model {
                 Some(model) => firmware::check_model(&ctx.root, &dir, &model),
-                None => firmware::check(&dir),
+                None => firmware::check(&dir, steps::DebugCli::Own),
             },
             None => Err(format!(
                 "no firmware crate: {} does not exist",
@@ -133,7 +133,7 @@ fn run(command: Cmd) -> Result<(), String> {
                 sb3: !no_sb3,
                 release,
                 bench,
-                after_tests: false,
+                cli: steps::DebugCli::Own,
             },
         ),
         Cmd::Bench {

@@ -12,7 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::steps::{build_debug_wdrq, run_command, test_build_wdrq, StepResult};
+use crate::steps::{debug_wdrq, run_command, DebugCli, StepResult};
 
 /// Where the throwaway virtual environment goes, under the workspace root.
 pub const VENV: &str = "target/python-venv";
@@ -27,8 +27,8 @@ pub struct Options {
     /// Run `python/bench/bench.py` against its peers (onnxruntime, and torch with `sb3`)
     /// instead of the tests; implies `release`.
     pub bench: bool,
-    /// Take the `wdrq` CLI the `test` step built instead of building it for this step.
-    pub after_tests: bool,
+    /// Which debug `wdrq` the tests run.
+    pub cli: DebugCli,
 }
 
 impl Options {
@@ -37,7 +37,7 @@ impl Options {
         sb3: true,
         release: false,
         bench: false,
-        after_tests: true,
+        cli: DebugCli::AfterTests,
     };
 }
 
@@ -103,11 +103,7 @@ pub fn check(root: &Path, options: Options) -> StepResult {
             .current_dir(root);
         return run_command(&mut bench);
     }
-    let cli = if options.after_tests {
-        test_build_wdrq(root)?
-    } else {
-        build_debug_wdrq(root)?
-    };
+    let cli = debug_wdrq(root, options.cli)?;
     // From the workspace root, so `import wdrq` finds the installed package, not python/wdrq.
     let mut pytest = Command::new(&python);
     pytest

@@ -187,22 +187,29 @@ pub fn build_wdrq(root: &Path) -> Result<PathBuf, String> {
     Ok(target_dir(root).join("release").join("wdrq"))
 }
 
-/// Builds `wdrq` with the `dev` profile and returns its path.
-pub fn build_debug_wdrq(root: &Path) -> Result<PathBuf, String> {
-    cargo(root, &["build", "-p", "trainer", "--bin", "wdrq"])?;
-    Ok(target_dir(root).join("debug").join("wdrq"))
+/// Which debug `wdrq` a step runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DebugCli {
+    /// Build it for this step alone (`cargo build -p trainer --bin wdrq`).
+    Own,
+    /// Take the one the `test` step built (`cargo test --workspace --all-targets`, a no-op
+    /// after that step). Any other selection resolves the dependencies' features differently
+    /// (dev-dependencies and other members unify them) and recompiles some 30 crates: a minute
+    /// of CI.
+    AfterTests,
 }
 
-/// The `wdrq` the `test` step built (`cargo test --workspace --all-targets`, which is a no-op
-/// after that step). Any other selection resolves the dependencies' features differently
-/// (dev-dependencies and other members unify them) and recompiles some 30 crates.
-pub fn test_build_wdrq(root: &Path) -> Result<PathBuf, String> {
-    cargo(root, &["test", "--workspace", "--all-targets", "--no-run"])?;
+/// Builds the debug `wdrq` as `how` says and returns its path.
+pub fn debug_wdrq(root: &Path, how: DebugCli) -> Result<PathBuf, String> {
+    match how {
+        DebugCli::Own => cargo(root, &["build", "-p", "trainer", "--bin", "wdrq"])?,
+        DebugCli::AfterTests => cargo(root, &["test", "--workspace", "--all-targets", "--no-run"])?,
+    }
     Ok(target_dir(root).join("debug").join("wdrq"))
 }
 
 /// Cargo's target directory: `CARGO_TARGET_DIR` or `target/` under the root.
-fn target_dir(root: &Path) -> PathBuf {
+pub fn target_dir(root: &Path) -> PathBuf {
     match std::env::var_os("CARGO_TARGET_DIR") {
         Some(t) if !t.is_empty() => root.join(t),
         _ => root.join("target"),

@@ -23,12 +23,15 @@ pub fn fixture(quant: &str) -> PathBuf {
         .join(format!("placeholder-{quant}.wdrq"))
 }
 
-/// A service name no other test (or parallel test run) uses.
+/// A service name no other test (or parallel test run) uses: the process id tells runs apart,
+/// the counter calls within one run (the clock alone may repeat for calls made back to back).
 pub fn unique_service(test: &str) -> String {
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
-    format!("wdrq-test/{test}/{}-{nanos}", std::process::id())
+    format!("wdrq-test/{test}/{}-{call}-{nanos}", std::process::id())
 }
 
 /// A fresh scratch directory.

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use super::sizes::check_snapshot;
@@ -159,17 +159,13 @@ pub(crate) fn golden_header(states_txt: &str) -> Result<String, String> {
     ))
 }
 
-/// The workspace's target directory.
-fn target_dir(root: &Path) -> PathBuf {
-    match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(t) if !t.is_empty() => root.join(t),
-        _ => root.join("target"),
-    }
-}
-
 /// Builds and checks every run of `firmware-c/qemu-runs.txt` (none: nothing to do), then
 /// prints their sizes and instruction counts beside the Rust images' in `rust`.
-pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
+pub(crate) fn check(
+    firmware: &Path,
+    rust: &[(&Run, RunReport)],
+    cli: steps::DebugCli,
+) -> StepResult {
     let root = firmware
         .parent()
         .ok_or_else(|| format!("{} has no parent", firmware.display()))?;
@@ -184,7 +180,7 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
         "arm-none-eabi-gcc is not on PATH; `cargo xtask ci` (ensure-tools) installs Debian's \
          gcc-arm-none-eabi and libnewlib-arm-none-eabi",
     )?;
-    let target = target_dir(root);
+    let target = steps::target_dir(root);
     let build = target.join("firmware-c");
     fs::create_dir_all(build.join("models")).map_err(|e| format!("{}: {e}", build.display()))?;
 
@@ -239,8 +235,7 @@ pub(crate) fn check(firmware: &Path, rust: &[(&Run, RunReport)]) -> StepResult {
         .map_err(|e| format!("{}: {e}", golden.display()))?;
 
     // The arrays come from the CLI a firmware engineer uses (a debug build: it only copies).
-    steps::cargo(root, &["build", "-p", "trainer", "--bin", "wdrq"])?;
-    let wdrq = target.join("debug").join("wdrq");
+    let wdrq = steps::debug_wdrq(root, cli)?;
     let mut failed = Vec::new();
     let mut reports = Vec::new();
     for run in &runs {

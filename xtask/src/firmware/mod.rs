@@ -148,8 +148,9 @@ pub(crate) struct RunReport {
     abi_bytes: u64,
 }
 
-/// Builds the firmware crate and checks every run in its run list.
-pub fn check(dir: &Path) -> StepResult {
+/// Builds the firmware crate and checks every run in its run list; the C images' arrays come
+/// from the debug `wdrq` that `cli` names.
+pub fn check(dir: &Path, cli: steps::DebugCli) -> StepResult {
     let runs = load_runs(dir)?;
     steps::cargo(dir, &["build", "--release"])?;
     build_targets(dir, &runs, &[])?;
@@ -157,7 +158,7 @@ pub fn check(dir: &Path) -> StepResult {
         println!("firmware: built; no QEMU runs listed in firmware/{RUNS_FILE}");
         return Ok(());
     }
-    let target_dir = target_dir(dir);
+    let target_dir = steps::target_dir(dir);
     let mut failed = Vec::new();
     let mut reports = Vec::new();
     for run in &runs {
@@ -178,7 +179,7 @@ pub fn check(dir: &Path) -> StepResult {
         }
     }
     print_size_report(&reports);
-    if let Err(msg) = c_images::check(dir, &reports) {
+    if let Err(msg) = c_images::check(dir, &reports, cli) {
         println!("FAIL C images: {msg}");
         failed.push("C images".into());
     }
@@ -328,14 +329,6 @@ pub(crate) const BOARDS: [Board; 2] = [
 
 pub(crate) fn board_info(board: &str) -> Option<&'static Board> {
     BOARDS.iter().find(|b| b.name == board)
-}
-
-/// Where cargo puts the firmware build output.
-pub(crate) fn target_dir(dir: &Path) -> PathBuf {
-    match env::var_os("CARGO_TARGET_DIR") {
-        Some(t) if !t.is_empty() => dir.join(t),
-        _ => dir.join("target"),
-    }
 }
 
 /// Runs one image under QEMU, compares its stdout with the expected file and checks its

@@ -13,7 +13,7 @@ use std::fs;
 use std::path::Path;
 use std::process::Command;
 
-use super::{build_targets, check_run, load_runs, target_dir, Run};
+use super::{build_targets, check_run, load_runs, Run};
 use crate::steps::{self, StepResult};
 
 /// The firmware's model variables and the `wdrq export --quant` that fills each.
@@ -67,7 +67,7 @@ pub fn check_model(root: &Path, firmware: &Path, model: &Path) -> StepResult {
     }
     steps::run_command(&mut golden_test)?;
     build_targets(firmware, &runs, &vars)?;
-    let target_dir = target_dir(firmware);
+    let target_dir = steps::target_dir(firmware);
     let mut failed = Vec::new();
     for run in &runs {
         let run = with_expected_in(run, &golden)?;
