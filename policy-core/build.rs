@@ -1,19 +1,17 @@
-//! Tells the crate which Cortex-M kernels its target can run.
-//!
-//! rustc reports no `target_feature` for the DSP extension or the FPU of `thumbv7em` targets,
-//! so the choice is made from the target name:
-//! * `wdrq_dsp`: the DSP extension (`SMLAD`, `SXTB16`), part of ARMv7E-M and ARMv8-M Mainline;
-//! * `wdrq_fpu`: a single-precision FPU with the hard-float ABI (FPv4-SP on the Cortex-M4F).
+//! Tells the crate which Cortex-M kernels its target can run (`src/kernel_cfg.rs` holds the
+//! rule; the firmware's build script calls the same file through the library).
+
+#[path = "src/kernel_cfg.rs"]
+mod kernel_cfg;
 
 fn main() {
-    println!("cargo::rustc-check-cfg=cfg(wdrq_dsp)");
-    println!("cargo::rustc-check-cfg=cfg(wdrq_fpu)");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=src/kernel_cfg.rs");
     let target = std::env::var("TARGET").unwrap_or_default();
-    if target.starts_with("thumbv7em") || target.starts_with("thumbv8m.main") {
-        println!("cargo:rustc-cfg=wdrq_dsp");
-    }
-    if target.starts_with("thumbv7em") && target.ends_with("eabihf") {
-        println!("cargo:rustc-cfg=wdrq_fpu");
+    for (name, set) in kernel_cfg::kernel_cfgs(&target) {
+        println!("cargo::rustc-check-cfg=cfg({name})");
+        if set {
+            println!("cargo:rustc-cfg={name}");
+        }
     }
 }

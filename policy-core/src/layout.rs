@@ -52,6 +52,15 @@ pub mod envelope {
             ]),
         )
     }
+
+    /// Index of the middle byte of the payload of the enveloped file `file` (the byte the
+    /// firmware's `corrupt-model` image and its golden test flip), or `None` when `file` is
+    /// shorter than its head says.
+    pub fn payload_middle(file: &[u8]) -> Option<usize> {
+        let head: &[u8; HEAD] = file.get(..HEAD)?.try_into().ok()?;
+        let len = read_head(head).1 as usize;
+        (file.len() >= HEAD + len + TAIL && len > 0).then_some(HEAD + len / 2)
+    }
 }
 
 /// Largest exponent of an int8 layer's biases (`bias = mantissa << exponent`).
@@ -131,6 +140,17 @@ mod tests {
             (envelope::FORMAT_VERSION, 0x0102_0304)
         );
         assert_eq!(envelope::LENGTH.end, envelope::HEAD);
+    }
+
+    #[test]
+    fn payload_middle_is_inside_the_payload_and_absent_for_a_cut_file() {
+        let mut file = [0u8; envelope::HEAD + 6 + envelope::TAIL];
+        file[..envelope::HEAD].copy_from_slice(&envelope::head(6));
+        assert_eq!(envelope::payload_middle(&file), Some(envelope::HEAD + 3));
+        assert_eq!(envelope::payload_middle(&file[..file.len() - 1]), None);
+        assert_eq!(envelope::payload_middle(&file[..4]), None);
+        file[..envelope::HEAD].copy_from_slice(&envelope::head(0));
+        assert_eq!(envelope::payload_middle(&file), None);
     }
 
     #[test]

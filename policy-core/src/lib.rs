@@ -17,6 +17,7 @@ mod fixed_error;
 mod fixed_scheme;
 pub mod header;
 pub mod hull;
+pub mod kernel_cfg;
 pub mod layout;
 pub mod mlp;
 pub mod model;

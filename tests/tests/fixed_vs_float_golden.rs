@@ -23,7 +23,8 @@ use std::path::{Path, PathBuf};
 
 use policy_core::actions::policy_action;
 use policy_core::fixed::{to_q16, FixedMlp, FixedScheme, Int16, Int8};
-use policy_core::model::{ModelView, ENVELOPE_HEAD};
+use policy_core::layout::envelope;
+use policy_core::model::ModelView;
 use policy_core::scene::Point;
 use policy_core::state::assemble;
 use trainer::env::{episode_rng, SceneGenerator, EVAL_LAMBDA};
@@ -252,8 +253,7 @@ fn header(bin: &str, view: &ModelView<'_>, states: usize) -> String {
 /// The corruption `firmware/build.rs` applies for `corrupt-model`: flip bit 0 of the byte in
 /// the middle of the payload. Returns the byte offset.
 fn corrupt(bytes: &mut [u8]) -> usize {
-    let len = u32::from_le_bytes([bytes[6], bytes[7], bytes[8], bytes[9]]) as usize;
-    let at = ENVELOPE_HEAD + len / 2;
+    let at = envelope::payload_middle(bytes).expect("a whole model file");
     bytes[at] ^= 1;
     at
 }

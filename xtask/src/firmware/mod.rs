@@ -517,12 +517,9 @@ pub(crate) fn check_bad_model(
         _ => dir.join("../fixtures/placeholder-i8.wdrq"),
     };
     let mut bytes = fs::read(&source).map_err(|e| format!("{}: {e}", source.display()))?;
-    if bytes.len() < 14 {
-        return Err(format!("{} is too short to corrupt", source.display()));
-    }
-    // Flip bit 0 of the middle payload byte (the envelope: 10-byte head, u32 length at 6..10).
-    let len = u32::from_le_bytes([bytes[6], bytes[7], bytes[8], bytes[9]]) as usize;
-    let at = (10 + len / 2).min(bytes.len() - 1);
+    // Flip bit 0 of the middle payload byte, as the `corrupt-model` image does.
+    let at = policy_core::layout::envelope::payload_middle(&bytes)
+        .ok_or_else(|| format!("{} is shorter than its envelope says", source.display()))?;
     bytes[at] ^= 1;
     let bad_dir = target_dir.join("bad-model-check");
     fs::create_dir_all(&bad_dir).map_err(|e| format!("{}: {e}", bad_dir.display()))?;
