@@ -3,12 +3,11 @@
 //! they live in two packages because only a package's own tests get its binary's path.
 //!
 //! A flag is driven with each of [`EXTREMES`], the eight runs at once (each with its own
-//! outputs); a run that does real work with a valid value is stopped after a while and only
+//! outputs or service); a run that does real work with a valid value is stopped after a while and only
 //! what it printed until then is checked (a panic prints at once), so the outcome does not
 //! depend on the machine's speed or load.
 
 use std::io::Read;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -38,25 +37,6 @@ pub fn with_flag(base: &[String], flag: &str, value: &str) -> Vec<String> {
     }
     args.push(format!("{flag}={value}"));
     args
-}
-
-/// `args` with the value after `flag` (a path) made this run's own: `m.wdrq` becomes
-/// `m-<k>.wdrq` and `study` `study-<k>`, so that runs side by side never share an output.
-pub fn own_output(args: &mut [String], flag: &str, k: usize) {
-    let Some(i) = args.iter().position(|a| a == flag) else {
-        return;
-    };
-    let Some(value) = args.get(i + 1) else {
-        return;
-    };
-    let path = Path::new(value);
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
-    let name = match (stem, path.extension()) {
-        (Some(stem), Some(ext)) => format!("{stem}-{k}.{}", ext.to_string_lossy()),
-        (Some(stem), None) => format!("{stem}-{k}"),
-        (None, _) => return,
-    };
-    args[i + 1] = path.with_file_name(name).to_string_lossy().into_owned();
 }
 
 /// Runs every argument vector of `runs` at once, each through `command` and capped by

@@ -9,10 +9,30 @@ mod common;
 #[path = "../../tests/support/cli_extremes.rs"]
 mod extremes;
 
+use std::path::Path;
 use std::time::Duration;
 
 use common::{fixture, temp_dir, wdrq};
-use extremes::{check_outcome, own_output, run_each_capped, with_flag, EXTREMES};
+use extremes::{check_outcome, run_each_capped, with_flag, EXTREMES};
+
+/// `args` with the value after `flag` (a path) made this run's own: `m.wdrq` becomes
+/// `m-<k>.wdrq` and `study` `study-<k>`, so that runs side by side never share an output.
+pub fn own_output(args: &mut [String], flag: &str, k: usize) {
+    let Some(i) = args.iter().position(|a| a == flag) else {
+        return;
+    };
+    let Some(value) = args.get(i + 1) else {
+        return;
+    };
+    let path = Path::new(value);
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+    let name = match (stem, path.extension()) {
+        (Some(stem), Some(ext)) => format!("{stem}-{k}.{}", ext.to_string_lossy()),
+        (Some(stem), None) => format!("{stem}-{k}"),
+        (None, _) => return,
+    };
+    args[i + 1] = path.with_file_name(name).to_string_lossy().into_owned();
+}
 
 /// Drives `flag` of the command line `base` with every extreme value, the runs side by side,
 /// each writing its own `--out`.
