@@ -6,6 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use policy_core::header::Quantization;
 
 use crate::plot::ImageSize;
+use crate::reproduce::Preset;
 
 mod train;
 
@@ -51,25 +52,12 @@ pub enum Command {
     PlotCurves(PlotCurvesArgs),
 }
 
-/// Study size of `wdrq reproduce`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum PresetArg {
-    /// Seconds; for the test suite (numbers meaningless).
-    Tiny,
-    /// Under 10 minutes on 2 cores.
-    Quick,
-    /// The main job's budget for every model, 1e5 evaluation episodes.
-    Medium,
-    /// The paper's step counts and full N = 1e4 samples (many hours).
-    Paper,
-}
-
 /// `wdrq reproduce`.
 #[derive(Debug, Clone, Args)]
 pub struct ReproduceArgs {
     /// Study size.
-    #[arg(long, value_enum, default_value_t = PresetArg::Quick)]
-    pub preset: PresetArg,
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    pub preset: Preset,
     /// Output directory (models, curves, figures, results.json, tables.md).
     #[arg(long, default_value = "wdrq-study")]
     pub out: PathBuf,

@@ -9,30 +9,18 @@ use super::common::{in_pool, with_policy, CliResult};
 use super::train::{Finished, TrainSummary};
 use super::train_common::write_atomic;
 use super::train_fitted::FittedSummary;
-use crate::cli::RecipeArg;
-use crate::cli::{Cli, Command, PresetArg, ReportArgs};
+use crate::cli::{Cli, Command, RecipeArg, ReportArgs, TrainArgs};
 use crate::env::{evaluate, SceneGenerator};
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 use crate::reproduce::render::results_md;
 use crate::reproduce::results::gaussian_label;
-use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, Preset, PresetSpec, Results};
+use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, PresetSpec, Results};
 use crate::train::log::WINDOW;
 
 /// Pixel size of the study's policy figure (three models side by side).
 pub const POLICY_FIGURE_SIZE: (u32, u32) = (1560, 1440);
 /// Pixel size of the study's training-curve figure.
 pub const CURVES_FIGURE_SIZE: (u32, u32) = (1200, 1300);
-
-impl From<PresetArg> for Preset {
-    fn from(p: PresetArg) -> Self {
-        match p {
-            PresetArg::Tiny => Self::Tiny,
-            PresetArg::Quick => Self::Quick,
-            PresetArg::Medium => Self::Medium,
-            PresetArg::Paper => Self::Paper,
-        }
-    }
-}
 
 /// `words` as one shell command line, quoting what needs it.
 pub fn shell_words(words: &[String]) -> String {
@@ -81,6 +69,16 @@ pub fn train_argv(
     argv
 }
 
+/// A `wdrq train` argument vector of model `id` as the CLI parses it: the study's flags have
+/// one grammar, the CLI's.
+pub fn parse_train(argv: &[String], id: &str) -> CliResult<TrainArgs> {
+    let cli = Cli::try_parse_from(argv).map_err(|e| format!("{id}: {e}"))?;
+    match cli.command {
+        Command::Train(args) => Ok(*args),
+        _ => Err(format!("{id}: not a train command")),
+    }
+}
+
 /// Where the study keeps the model of `instance`, relative to its directory.
 pub fn model_file(instance: &str) -> String {
     format!("models/{instance}.wdrq")
@@ -102,10 +100,7 @@ pub fn train_model(
     let command = shell_words(&argv);
     let mut resumable = argv.clone();
     resumable.push("--resume".into());
-    let cli = Cli::try_parse_from(&resumable).map_err(|e| format!("{}: {e}", m.id))?;
-    let Command::Train(args) = &cli.command else {
-        return Err(format!("{}: not a train command", m.id));
-    };
+    let args = &parse_train(&resumable, &m.id)?;
     let reuse = model_path.exists() && summary_path.exists();
     if !reuse && !train {
         return Err(format!(

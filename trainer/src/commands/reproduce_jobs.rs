@@ -11,8 +11,8 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use super::common::{read_model, CliResult};
 use super::reproduce::{
-    columns, evaluate_column, first_equal_column, model_file, model_result, shell_words,
-    train_argv, train_model,
+    columns, evaluate_column, first_equal_column, model_file, model_result, parse_train,
+    shell_words, train_argv, train_model,
 };
 use super::reproduce_authors as authors;
 use super::train_common::write_atomic;
@@ -65,7 +65,7 @@ pub fn run(a: &ReproduceArgs) -> CliResult<()> {
 
 /// The study `a` asks for, as jobs writing under `dir`.
 pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
-    let mut spec = PresetSpec::of(a.preset.into());
+    let mut spec = PresetSpec::of(a.preset);
     for f in &a.eval_noise_file {
         NoiseSamples::load(f).map_err(|e| e.to_string())?;
         spec.robustness.push(EvalNoise {
@@ -102,7 +102,7 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
             let train_id = format!("train-{inst}");
             let mut detail = train_argv(m, &dir.join(&file), seed, a.threads);
             detail.push("--resume".into());
-            let (cpu_seconds, threads) = Cost::train(&m.train_flags, spec.preset);
+            let (cpu_seconds, threads) = Cost::train(&parse_train(&detail, &m.id)?, spec.preset);
             jobs.push(Job {
                 id: train_id.clone(),
                 job: JobKind::Train {

@@ -9,6 +9,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::preset::{Preset, PresetSpec};
+use crate::cli::{RecipeArg, TrainArgs};
+use crate::train::{Algo, DrTarget};
 
 /// The plan file's name in the study directory.
 pub const PLAN_FILE: &str = "plan.json";
@@ -234,41 +236,30 @@ impl Cost {
     /// Merging, tables and figures.
     pub const MERGE: f64 = 30.0;
 
-    /// CPU seconds and usable threads of training `flags` (a preset's `wdrq train` flags).
-    pub fn train(flags: &[String], preset: Preset) -> (f64, usize) {
-        let get = |name: &str| {
-            flags
-                .iter()
-                .position(|f| f == name)
-                .and_then(|i| flags.get(i + 1))
-        };
-        let steps: f64 = get("--steps").and_then(|s| s.parse().ok()).unwrap_or(0.0);
-        let has = |name: &str| flags.iter().any(|f| f == name);
-        let fitted = get("--recipe").is_some_and(|r| r == "fitted");
-        let eps0 = get("--epsilon").is_some_and(|e| e.parse::<f64>().ok() == Some(0.0));
-        if fitted {
-            let per = if eps0 {
+    /// CPU seconds and usable threads of the training `args` (a preset's `wdrq train` flags as
+    /// the CLI parsed them).
+    pub fn train(args: &TrainArgs, preset: Preset) -> (f64, usize) {
+        let steps = args.steps.unwrap_or(0) as f64;
+        if args.recipe == RecipeArg::Fitted {
+            let per = if args.epsilon == Some(0.0) {
                 Self::FITTED_MEAN_STEP
             } else {
                 Self::FITTED_STEP
             };
             return (steps * per, 2);
         }
-        if get("--algo").is_some_and(|a| a == "dqn") {
+        if args.algo == Algo::Dqn {
             return (steps * Self::DQN_STEP, 1);
         }
-        let dual = get("--dr-target").is_some_and(|t| t == "dual");
-        let atoms: f64 = get("--noise-atoms")
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(64.0);
-        if has("--full-samples") {
+        let atoms = args.noise_atoms.unwrap_or(64) as f64;
+        if args.full_samples {
             // Every step evaluates the batch's next states against all 1e4 samples; that part
             // spreads over threads, the rest is the DQN step.
             let batch = 32.0;
             let per = Self::DQN_STEP + batch * 1e4 / Self::DR_EVALS_PER_CPU_SECOND;
             return (steps * per, 32);
         }
-        if dual {
+        if args.dr_target == DrTarget::Dual {
             // The dual's candidate set grows with the square of the atom count.
             let per = Self::DUAL_64_STEP * (atoms / 64.0).powi(2);
             let threads = if preset == Preset::Paper { 32 } else { 2 };

@@ -3,16 +3,16 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A named study size.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// A named study size (`wdrq reproduce --preset`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum Preset {
-    /// Seconds-scale run for the test suite; its numbers mean nothing.
+    /// Seconds; for the test suite (numbers meaningless).
     Tiny,
     /// Under 10 minutes on 2 cores.
     Quick,
     /// The main job's budget for every model, 1e5 evaluation episodes (about half an hour).
     Medium,
-    /// The paper's step counts and full N = 1e4 samples (many hours on 2 cores).
+    /// The paper's step counts and full N = 1e4 samples (many hours).
     Paper,
 }
 
