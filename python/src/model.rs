@@ -157,7 +157,7 @@ impl Model {
 
     /// Writes the `.wdrq` file as it is.
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        trainer::commands::train_common::write_atomic(&path, self.bytes()).map_err(wdrq_error)
+        trainer::files::write_atomic(&path, self.bytes()).map_err(wdrq_error)
     }
 
     /// Weight format: one of `wdrq.FORMATS` (`f32`, `i16`, `i8`, `i8a16`, `i8o16`, `i8a16o16`).

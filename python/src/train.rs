@@ -17,7 +17,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use trainer::cli::Command;
 use trainer::commands::train::{run_with, TrainProgress};
-use trainer::commands::train_common::side_file;
+use trainer::files::side_file;
 
 use crate::cli::{cli_args, parse_cli};
 use crate::errors::wdrq_error;

@@ -11,8 +11,8 @@ use policy_core::actions::{action_vector, MOVE_ACTIONS};
 use policy_core::reward::{smooth, RewardParams};
 use policy_core::scene::{Bounds, Disk, Obstacle, Point, Region, Scene};
 use policy_core::state::assemble;
-use trainer::commands::common::load_network;
 use trainer::fitted::shaping::{ScenePotential, Shaping};
+use trainer::model_file::load_network;
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::oracle::{solve::solve, OracleConfig};
 

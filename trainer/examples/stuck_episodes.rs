@@ -6,8 +6,8 @@
 //! border, how many moved less than 4 m in their last 20 steps (stuck), how many started more
 //! than 15 m from the goal; the first 12 are printed.
 use policy_core::scene::{Point, Region};
-use trainer::commands::common::with_policy;
 use trainer::env::{episode_rng, Env, Mode, SceneGenerator};
+use trainer::model_file::with_policy;
 use trainer::noise::{NoiseDist, NoiseSource};
 
 fn main() {

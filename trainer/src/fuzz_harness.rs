@@ -5,8 +5,8 @@
 
 use policy_core::model::ModelView;
 
-use crate::commands::common::load_network;
 use crate::fitted::{FittedState, FittedTrainer};
+use crate::model_file::load_network;
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::train::checkpoint::{decode_with, CHECKPOINT_MAGIC, FITTED_MAGIC};
 use crate::train::TrainerState;

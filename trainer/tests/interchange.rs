@@ -12,8 +12,8 @@ use policy_core::model::ModelView;
 use policy_core::state::InputNorm;
 use rand::{RngExt, SeedableRng};
 use safetensors::tensor::{Dtype, TensorView};
-use trainer::commands::common::load_network;
 use trainer::interchange::{import, parse_output_order, ImportSpec, InterchangeError};
+use trainer::model_file::load_network;
 
 /// Random `[out, in]` weights and biases of a small PyTorch-style net, by tensor name.
 fn torch_tensors(dueling: bool, seed: u64) -> Vec<(String, Vec<usize>, Vec<f32>)> {

@@ -10,8 +10,8 @@ use std::path::Path;
 
 use policy_core::network::Network;
 use policy_core::scene::{Point, Region, Scene};
-use trainer::commands::common::load_network;
 use trainer::env::EnvError;
+use trainer::model_file::load_network;
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::plot::policy_data::{greedy_actions, rollouts};
 use trainer::plot::{

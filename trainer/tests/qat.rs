@@ -8,8 +8,8 @@ use policy_core::model::Quantization;
 use policy_core::model::{ModelView, OwnedModel};
 use trainer::calibration::{calibration_states, quantize_model};
 use trainer::cli::ChannelScalesArg;
-use trainer::commands::common::load_network;
 use trainer::env::SceneGenerator;
+use trainer::model_file::load_network;
 use trainer::qat::{fine_tune, QatConfig, QatError};
 
 /// The trained DQN, quantized as `wdrq export --quant <quant>` does.

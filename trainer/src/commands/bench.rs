@@ -6,12 +6,14 @@ use policy_core::scene::Scene;
 use policy_core::state::InputNorm;
 use serde::Serialize;
 
-use super::common::{eval_noise_cov, in_pool, with_policy, CliResult};
+use super::common::{eval_noise_cov, CliResult};
 use crate::cli::BenchArgs;
 use crate::env::{episode_rng, evaluate, SceneGenerator};
 use crate::export::{to_model, ExportMeta};
+use crate::model_file::with_policy;
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
+use crate::pool::in_pool;
 use crate::train::target::{dr_targets, DrContext, Robust};
 use crate::train::{Algo, NoiseAtoms, TrainConfig, Trainer};
 

@@ -8,9 +8,10 @@ use policy_core::scene::Scene;
 use policy_core::state::InputNorm;
 use serde::Serialize;
 
-use super::common::{read_model, CliResult};
+use super::common::CliResult;
 use crate::env::{episode_rng, SceneGenerator};
 use crate::export::from_model;
+use crate::model_file::read_model;
 use crate::nn::mlp::{Head, Mlp};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::train::target::{dr_targets, DrContext, Robust};

@@ -3,8 +3,6 @@
 use std::path::Path;
 
 use policy_core::dynamics::Dynamics;
-use policy_core::model::ModelView;
-use policy_core::network::Network;
 
 use crate::cli::NoiseArgs;
 use crate::env::SceneGenerator;
@@ -70,50 +68,6 @@ pub fn eval_noise(args: &NoiseArgs) -> CliResult<NoiseSource> {
     Ok(NoiseSource::Dist(noise_dist(args)?))
 }
 
-/// Reads a model file, naming the file in any error.
-pub fn read_model(path: &Path) -> CliResult<Vec<u8>> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    ModelView::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(bytes)
-}
-
-/// A policy over model bytes through the inference path the file's scheme selects.
-pub fn with_policy<T>(
-    bytes: &[u8],
-    f: impl FnOnce(&(dyn Fn(&[f32; 8]) -> usize + Sync)) -> T,
-) -> CliResult<T> {
-    let net = load_network(bytes)?;
-    Ok(f(&|s: &[f32; 8]| net.action(s)))
-}
-
-/// The network in model bytes (policy-core's one dispatch over the file's format), with the
-/// loader's error as a message.
-pub fn load_network(bytes: &[u8]) -> CliResult<Network<'_>> {
-    Network::from_bytes(bytes).map_err(|e| e.to_string())
-}
-
-/// The most worker threads a `--threads` may ask for. rayon starts every worker it is given,
-/// so `--threads 18446744073709551615` would otherwise spawn threads until the system refuses.
-pub const MAX_THREADS: usize = 1024;
-
-/// Runs `f` on a rayon pool of `threads` workers (1 to [`MAX_THREADS`]; `None`: the global
-/// pool, one worker a core).
-pub fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> CliResult<T> {
-    match threads {
-        Some(n) if n == 0 || n > MAX_THREADS => Err(format!(
-            "--threads {n}: must be 1 to {MAX_THREADS} (leave it out for one a core)"
-        )),
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| format!("--threads {n}: {e}"))?;
-            Ok(pool.install(f))
-        }
-        None => Ok(f()),
-    }
-}
-
 /// Gaussian N(0, cov I) evaluation noise (zero noise for `cov == 0`).
 pub fn eval_noise_cov(cov: f32) -> CliResult<NoiseSource> {
     let dist = if cov == 0.0 {
@@ -123,19 +77,4 @@ pub fn eval_noise_cov(cov: f32) -> CliResult<NoiseSource> {
     };
     dist.validate().map_err(|e| e.to_string())?;
     Ok(NoiseSource::Dist(dist))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn in_pool_refuses_zero_and_absurd_thread_counts_before_spawning_any() {
-        for n in [0, MAX_THREADS + 1, usize::MAX] {
-            let err = in_pool(Some(n), || ()).expect_err("refused");
-            assert!(err.contains(&format!("--threads {n}")), "{err}");
-        }
-        assert_eq!(in_pool(Some(2), rayon::current_num_threads), Ok(2));
-        assert_eq!(in_pool(None, || 7), Ok(7));
-    }
 }

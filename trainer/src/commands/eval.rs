@@ -3,10 +3,12 @@
 use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 
-use super::common::{eval_noise, in_pool, read_model, scene_generator, with_policy, CliResult};
+use super::common::{eval_noise, scene_generator, CliResult};
 use crate::calibration::quantize_model;
 use crate::cli::EvalArgs;
 use crate::env::{evaluate, EvalReport};
+use crate::model_file::{read_model, with_policy};
+use crate::pool::in_pool;
 
 /// `wdrq eval --json` output.
 #[derive(Debug, Serialize)]

@@ -9,9 +9,10 @@ use policy_core::state::InputNorm;
 use serde_json::json;
 
 use super::common::{scene_generator, CliResult};
-use super::train_common::{check_out_path, write_atomic};
+use super::train_common::check_out_path;
 use crate::cli::{ImportArgs, ImportInputArg, ImportPresetArg, RewardArg};
 use crate::export::ExportMeta;
+use crate::files::write_atomic;
 use crate::interchange::{exported_header, import_model, parse_output_order, ImportSpec};
 use crate::train::Algo;
 

@@ -4,15 +4,16 @@ use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use super::common::{load_network, read_model, scene_generator, CliResult};
-use super::train_common::write_atomic;
+use super::common::{scene_generator, CliResult};
 use crate::c_array::c_array;
 use crate::calibration::{calibration_states, quantize_model};
 use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArgs};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
+use crate::files::write_atomic;
 use crate::interchange::to_safetensors;
 use crate::lipschitz::{estimate, LayerWeights, LipschitzMethod};
+use crate::model_file::{load_network, read_model};
 use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
 
 /// Most quantization-aware fine-tuning rounds `wdrq export` accepts.

@@ -6,14 +6,16 @@ use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 use serde::Serialize;
 
-use super::common::{in_pool, read_model, scene_generator, with_policy, CliResult};
+use super::common::{scene_generator, CliResult};
 use crate::cli::OracleSolveArgs;
 use crate::cli::{OracleArgs, OracleCommand, OracleCompareArgs, OracleFlatCostArgs};
 use crate::env::EvalConfig;
+use crate::model_file::{read_model, with_policy};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::oracle::{
     compare, flat_cost_table, CompareConfig, CompareReport, FlatCostRow, OracleConfig, Policy,
 };
+use crate::pool::in_pool;
 
 /// Runs `wdrq oracle ...`.
 pub fn run(a: &OracleArgs) -> CliResult<()> {

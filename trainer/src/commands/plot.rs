@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use policy_core::model::ModelView;
 use policy_core::scene::{Point, Scene};
 
-use super::common::{eval_noise, load_network, read_model, CliResult};
+use super::common::{eval_noise, CliResult};
 use crate::cli::{PlotArgs, PlotCurvesArgs};
+use crate::model_file::{load_network, read_model};
 use crate::plot::{
     policy_figure, read_curves_dir, training_curves, FigureFiles, ImageSize, NamedLog, PlotModel,
     PolicyFigureOptions,

@@ -6,8 +6,9 @@ use std::path::Path;
 use policy_core::network::INPUTS;
 use serde_json::json;
 
-use super::common::{load_network, read_model, CliResult};
+use super::common::CliResult;
 use crate::cli::QValuesArgs;
+use crate::model_file::{load_network, read_model};
 
 /// Reads a CSV of states: 8 finite numbers a line, `#` comments and blank lines skipped.
 pub fn read_states(path: &Path) -> CliResult<Vec<[f32; INPUTS]>> {

@@ -5,13 +5,15 @@ use std::path::{Path, PathBuf};
 use clap::Parser;
 use policy_core::model::ModelView;
 
-use super::common::{in_pool, with_policy, CliResult};
+use super::common::CliResult;
 use super::train::{Finished, TrainSummary};
-use super::train_common::write_atomic;
 use super::train_fitted::FittedSummary;
 use crate::cli::{Cli, Command, RecipeArg, ReportArgs, TrainArgs};
 use crate::env::{evaluate, SceneGenerator};
+use crate::files::write_atomic;
+use crate::model_file::with_policy;
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
+use crate::pool::in_pool;
 use crate::reproduce::render::results_md;
 use crate::reproduce::results::gaussian_label;
 use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, PresetSpec, Results};

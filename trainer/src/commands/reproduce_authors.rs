@@ -8,7 +8,7 @@ use policy_core::scene::Bounds;
 use policy_core::state::InputNorm;
 
 use super::common::CliResult;
-use super::train_common::write_atomic;
+use crate::files::write_atomic;
 use crate::interchange::{import_model, ImportSpec};
 use crate::reproduce::{ModelResult, PresetSpec};
 

@@ -10,15 +10,17 @@ use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 
-use super::common::{in_pool, load_network, read_model, CliResult};
+use super::common::CliResult;
 use super::reproduce::{CURVES_FIGURE_SIZE, POLICY_FIGURE_SIZE};
 use crate::env::{EvalConfig, SceneGenerator};
+use crate::model_file::{load_network, read_model};
 use crate::noise::{NoiseDist, NoiseSource};
 use crate::oracle::{compare, flat_cost_table, CompareConfig, OracleConfig, Policy};
 use crate::plot::{
     policy_figure, read_curves_dir, training_curves, ImageSize, NamedLog, PlotModel,
     PolicyFigureOptions,
 };
+use crate::pool::in_pool;
 use crate::reproduce::{FlatCostRow, ModelResult, OracleResults, OracleRow, PresetSpec};
 use crate::train::TrainLog;
 

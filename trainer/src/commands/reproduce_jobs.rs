@@ -9,14 +9,15 @@
 use std::path::Path;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use super::common::{read_model, CliResult};
+use super::common::CliResult;
 use super::reproduce::{
     columns, evaluate_column, first_equal_column, model_file, model_result, parse_train,
     shell_words, train_argv, train_model,
 };
 use super::reproduce_authors as authors;
-use super::train_common::write_atomic;
 use crate::cli::ReproduceArgs;
+use crate::files::write_atomic;
+use crate::model_file::read_model;
 use crate::noise::NoiseSamples;
 use crate::reproduce::plan::{instance_id, Cost, PLAN_FILE, PLAN_VERSION};
 use crate::reproduce::render::tables_md;

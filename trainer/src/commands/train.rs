@@ -10,12 +10,13 @@ use serde::{Deserialize, Serialize};
 use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
 use super::train_common::{
     check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
-    radius_from_args, same_settings, side_file, write_atomic,
+    radius_from_args, same_settings,
 };
 pub use super::train_common::{ProgressHook, TrainProgress};
 use crate::cli::{LossArg, RecipeArg, TrainArgs};
 use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
+use crate::files::{side_file, write_atomic};
 use crate::nn::loss::LossKind;
 use crate::train::checkpoint;
 use crate::train::{Algo, DrTarget, DualConfig, RadiusChoice, TrainConfig, Trainer};
@@ -200,7 +201,7 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
     let bar = progress_bar(a, config.steps, trainer.state().step)?;
     let mut last_ckpt = Instant::now();
     let mut stopping = false;
-    let result = super::common::in_pool(a.threads, || {
+    let result = crate::pool::in_pool(a.threads, || {
         trainer.run(|t, outcome| {
             bar.inc(1);
             if outcome.episode_done && t.state().step % 500 < 50 {

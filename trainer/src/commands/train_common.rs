@@ -3,15 +3,16 @@
 //! report an embedding program sees, and atomic writes.
 
 use std::ops::ControlFlow;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::radius::DiameterRule;
 
-use super::common::{with_policy, CliResult};
+use super::common::CliResult;
 use crate::cli::{DiameterArg, TrainArgs};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::model_file::with_policy;
 use crate::train::RadiusChoice;
 
 /// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
@@ -73,7 +74,7 @@ pub fn final_eval(
         return Ok(None);
     }
     let report = with_policy(bytes, |policy| {
-        super::common::in_pool(a.threads, || {
+        crate::pool::in_pool(a.threads, || {
             evaluate(
                 policy,
                 a.eval_episodes,
@@ -89,19 +90,11 @@ pub fn final_eval(
     Ok(Some(report))
 }
 
-/// Extensions of the files written next to the model (`m.json`, `m.ckpt`, `m.curves/`).
-pub const SIDE_EXTENSIONS: [&str; 3] = ["json", "ckpt", "curves"];
-
-/// The side file `ext` of model `out`: its name with the extension replaced.
-pub fn side_file(out: &Path, ext: &str) -> PathBuf {
-    out.with_extension(ext)
-}
-
 /// Refuses an `--out` that a side file or a temporary file would overwrite, or that is a
 /// directory, and creates its parent directory. Runs before any work starts.
 pub fn check_out_path(out: &Path) -> CliResult<()> {
     let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
-    if SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
+    if crate::files::SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
         return Err(format!(
             "--out {}: the .{ext} name is taken by a file written next to the model;              choose another extension (e.g. .wdrq)",
             out.display()
@@ -114,7 +107,7 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     // A directory that cannot take the model must fail now, not after the training.
-    let probe = crate::train::checkpoint::temporary_path(out);
+    let probe = crate::files::temporary_path(out);
     std::fs::write(&probe, b"")
         .map_err(|e| format!("--out {}: cannot write there ({e})", out.display()))?;
     let _ = std::fs::remove_file(&probe);
@@ -161,10 +154,3 @@ pub struct TrainProgress {
 /// checkpoint resumes exactly (the end of the episode for the paper recipe, at once for the
 /// fitted one), which writes its checkpoint and fails with [`crate::train::TrainError::Stopped`].
 pub type ProgressHook<'a> = dyn FnMut(&TrainProgress) -> ControlFlow<()> + Send + 'a;
-
-/// Writes a file through a temporary name and a rename, so readers never see half a file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
-    let tmp = crate::train::checkpoint::temporary_path(path);
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
-}

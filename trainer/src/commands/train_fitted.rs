@@ -9,11 +9,12 @@ use serde::{Deserialize, Serialize};
 use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
 use super::train_common::{
     check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
-    radius_from_args, same_settings, side_file, write_atomic, ProgressHook, TrainProgress,
+    radius_from_args, same_settings, ProgressHook, TrainProgress,
 };
 use crate::cli::{ShapingArg, TrainArgs, TrainPresetArg};
 use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
+use crate::files::{side_file, write_atomic};
 use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
     FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
@@ -232,7 +233,7 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<FittedS
 
     let bar = progress_bar(a, config.steps, trainer.step_count())?;
     let mut last_ckpt = Instant::now();
-    let result = super::common::in_pool(a.threads, || {
+    let result = crate::pool::in_pool(a.threads, || {
         trainer.run(|t| {
             bar.inc(1);
             if let Some(v) = t

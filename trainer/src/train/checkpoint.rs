@@ -6,30 +6,19 @@
 //! silently wrong numbers.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use policy_core::model::crc32;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use super::{TrainError, TrainerState};
+use crate::files::temporary_path;
 
 /// First bytes of a checkpoint of the paper recipe ([`TrainerState`]).
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"WDRQCKP3";
 /// First bytes of a checkpoint of the fitted recipe ([`crate::fitted::FittedState`]).
 pub const FITTED_MAGIC: &[u8; 8] = b"WDRQFIT2";
-
-/// The temporary name a file is written under before its rename: the full name plus
-/// `.<pid>.<n>.tmp`, so it can never be the file itself or one it sits next to.
-pub fn temporary_path(path: &Path) -> PathBuf {
-    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let mut name = path.as_os_str().to_owned();
-    // Unique per process and write: two workers finishing the same job each rename a whole
-    // file of their own into place, never one they both wrote into.
-    name.push(format!(".{}.{n}.tmp", std::process::id()));
-    PathBuf::from(name)
-}
 
 /// Writes `state` to `path` so that a kill at any moment leaves the old or the new file whole.
 pub fn save(path: &Path, state: &TrainerState) -> Result<(), TrainError> {
