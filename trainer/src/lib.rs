@@ -3,6 +3,7 @@
 
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod c_array;
 pub mod calibration;
 pub mod cli;

@@ -1,9 +1,6 @@
 //! The `wdrq` subcommands.
 
 pub mod bench;
-mod bench_dual;
-mod bench_gemm;
-mod bench_workload;
 pub mod common;
 pub mod eval;
 pub mod import;

@@ -3,7 +3,6 @@
 use policy_core::state::assemble;
 use rand::RngExt;
 
-use super::common::CliResult;
 use crate::env::{SceneGenerator, SimRng};
 use crate::replay::SampleBatch;
 
@@ -13,7 +12,7 @@ pub fn random_batch(
     generator: &SceneGenerator,
     rng: &mut SimRng,
     n: usize,
-) -> CliResult<SampleBatch> {
+) -> Result<SampleBatch, String> {
     let mut batch = SampleBatch::default();
     for i in 0..n {
         let (scene, start) = generator.sample(rng, 20.0).map_err(|e| e.to_string())?;

@@ -8,7 +8,6 @@ use policy_core::scene::Scene;
 use policy_core::state::InputNorm;
 use serde::Serialize;
 
-use super::common::CliResult;
 use crate::env::{episode_rng, SceneGenerator};
 use crate::export::from_model;
 use crate::model_file::read_model;
@@ -45,7 +44,7 @@ pub struct CandidateSetRow {
     pub ms_per_batch: f64,
 }
 
-fn step_ms(target: DrTarget, steps: u64) -> CliResult<f64> {
+fn step_ms(target: DrTarget, steps: u64) -> Result<f64, String> {
     let mut c = TrainConfig::paper(Algo::DrDqn);
     c.steps = 1_000 + steps;
     c.warmup = 1_000;
@@ -66,7 +65,7 @@ fn step_ms(target: DrTarget, steps: u64) -> CliResult<f64> {
 }
 
 /// Learning-step time of both targets at K = 64 atoms (syncs and Lipschitz estimates included).
-pub fn step_cost(scale: f64) -> CliResult<StepCost> {
+pub fn step_cost(scale: f64) -> Result<StepCost, String> {
     let steps = ((3_000.0 * scale) as u64).max(300);
     let lipschitz_ms = step_ms(DrTarget::Lipschitz, steps)?;
     let dual_ms = step_ms(DrTarget::Dual, steps)?;
@@ -108,7 +107,7 @@ fn candidate_sets() -> Vec<(String, DualConfig)> {
 }
 
 /// Dual targets of one batch of 256 transitions for growing candidate sets.
-pub fn candidate_growth(model: Option<&std::path::Path>) -> CliResult<Vec<CandidateSetRow>> {
+pub fn candidate_growth(model: Option<&std::path::Path>) -> Result<Vec<CandidateSetRow>, String> {
     let net = match model {
         Some(p) => {
             let bytes = read_model(p)?;
@@ -124,7 +123,7 @@ pub fn candidate_growth(model: Option<&std::path::Path>) -> CliResult<Vec<Candid
     let mut rng = episode_rng(9, 0);
     let atoms = NoiseAtoms::kmeans(&samples.samples, 64, &mut rng);
     let generator = SceneGenerator::Authors;
-    let batch = super::bench_workload::random_batch(&generator, &mut rng, 256)?;
+    let batch = super::workload::random_batch(&generator, &mut rng, 256)?;
     let norm = InputNorm::<8>::for_bounds(&Scene::<2>::paper_default().bounds)
         .map_err(|e| e.to_string())?;
     let config = TrainConfig::paper(Algo::DrDqn);
