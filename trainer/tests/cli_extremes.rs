@@ -197,7 +197,30 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
     ] {
         drive(&export, flag, &mut tried);
     }
-    assert_eq!(tried, 8 * 44);
+    let export_selected = [
+        "export",
+        "--model",
+        model,
+        "--quant",
+        "i8",
+        "--calibration-states",
+        "64",
+        "--calibration-draws",
+        "2",
+        "--select-episodes",
+        "20",
+        "--out",
+        out,
+    ];
+    for flag in [
+        "--calibration-draws",
+        "--select-episodes",
+        "--select-seed",
+        "--select-noise-cov",
+    ] {
+        drive(&export_selected, flag, &mut tried);
+    }
+    assert_eq!(tried, 8 * 48);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

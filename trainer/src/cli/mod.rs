@@ -215,9 +215,24 @@ pub struct ExportArgs {
     /// Scene generator for calibration.
     #[arg(long, default_value = "authors")]
     pub scenes: String,
-    /// Seed for calibration states.
+    /// Seed for calibration states (the first draw's, with `--calibration-draws`).
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Calibration draws to choose from (seeds `--seed`, `--seed` + 1, ...): each quantized
+    /// model runs `--select-episodes` validation episodes and the one reaching the goal most
+    /// often is kept. 1: the draw of `--seed`, nothing run.
+    #[arg(long, default_value_t = 1)]
+    pub calibration_draws: usize,
+    /// Validation episodes per calibration draw.
+    #[arg(long, default_value_t = 20_000)]
+    pub select_episodes: usize,
+    /// Seed of the validation episodes; keep it apart from the seeds the export is evaluated
+    /// on (`wdrq eval` defaults to 1).
+    #[arg(long, default_value_t = 424_242)]
+    pub select_seed: u64,
+    /// Gaussian noise covariance of the validation episodes (0: none).
+    #[arg(long, default_value_t = 0.15)]
+    pub select_noise_cov: f32,
     /// Quantization-aware fine-tuning rounds after quantizing (int8 weights only; 0: none).
     #[arg(long, default_value_t = 0)]
     pub fine_tune_rounds: usize,

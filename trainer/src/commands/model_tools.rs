@@ -4,9 +4,11 @@ use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use super::common::{scene_generator, CliResult};
+use super::common::{eval_noise_cov, scene_generator, CliResult};
 use crate::c_array::c_array;
-use crate::calibration::{calibration_states, quantize_model};
+use crate::calibration::{
+    calibration_states, quantize_model, select_calibration, QuantPlan, Selection, Validation,
+};
 use crate::cli::{ExportArgs, ExportFormatArg, InspectArgs, LipschitzArgs};
 use crate::env::SceneGenerator;
 use crate::export::{from_model, plain_layers};
@@ -40,6 +42,8 @@ pub struct ExportReport {
     pub states_with_clamps: usize,
     /// Quantization-aware fine-tuning, when asked for.
     pub fine_tune: Option<QatReport>,
+    /// The calibration draws compared on validation episodes, with `--calibration-draws`.
+    pub calibration_selection: Option<Selection>,
 }
 
 /// What `wdrq export` wrote: its `--json` report and its text lines.
@@ -130,7 +134,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
              (--quant i8, i8a16, i8o16 or i8a16o16)"
             .into());
     }
-    let (generator, _) = scene_generator(&a.scenes)?;
+    let (generator, scene_dynamics) = scene_generator(&a.scenes)?;
     let (bytes, report) = if quant == Quantization::F32 {
         let report = ExportReport {
             out: a.out.display().to_string(),
@@ -142,17 +146,46 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
             inference_clamps: 0,
             states_with_clamps: 0,
             fine_tune: None,
+            calibration_selection: None,
         };
         (file.to_vec(), report)
     } else {
-        let (model, q, calib) = quantize_model(
-            &view,
-            quant,
-            a.channel_scales.into(),
-            &generator,
-            a.calibration_states,
-            a.seed,
-        )?;
+        let (model, q, calib, selection) = if a.calibration_draws == 1 {
+            let (model, q, calib) = quantize_model(
+                &view,
+                quant,
+                a.channel_scales.into(),
+                &generator,
+                a.calibration_states,
+                a.seed,
+            )?;
+            (model, q, calib, None)
+        } else {
+            let noise = eval_noise_cov(a.select_noise_cov)
+                .map_err(|e| format!("--select-noise-cov: {e}"))?;
+            let header = view.header();
+            let validation = Validation {
+                episodes: a.select_episodes,
+                seed: a.select_seed,
+                noise: &noise,
+                generator: &generator,
+                reward: &header.reward,
+                dynamics: &scene_dynamics.unwrap_or(header.dynamics),
+            };
+            let plan = QuantPlan {
+                quant,
+                channel_scales: a.channel_scales.into(),
+                generator: &generator,
+                states: a.calibration_states,
+            };
+            let kept = select_calibration(file, &plan, a.seed, a.calibration_draws, &validation)?;
+            (
+                kept.model,
+                kept.report,
+                kept.calibration,
+                Some(kept.selection),
+            )
+        };
         let mut bytes = model.encode().map_err(|e| e.to_string())?;
         let fine_tune = if a.fine_tune_rounds > 0 {
             let (tuned, r) = fine_tune_export(a, &view, &bytes, &generator)?;
@@ -173,6 +206,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
             inference_clamps: clamps.iter().map(|&c| c as u64).sum(),
             states_with_clamps: clamps.iter().filter(|&&c| c > 0).count(),
             fine_tune,
+            calibration_selection: selection,
         };
         (bytes, report)
     };
@@ -192,6 +226,23 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         report.inference_clamps,
         report.states_with_clamps
     )];
+    if let Some(sel) = &report.calibration_selection {
+        let draws: Vec<String> = sel
+            .draws
+            .iter()
+            .map(|d| format!("{} {:.2}%", d.seed, 100.0 * d.reached))
+            .collect();
+        lines.push(format!(
+            "calibration draw {} kept of {} (seed and goal rate on {} validation episodes, \
+             seed {}): {}; float {:.2}%",
+            sel.chosen_seed,
+            sel.draws.len(),
+            sel.episodes,
+            sel.seed,
+            draws.join(", "),
+            100.0 * sel.float_reached
+        ));
+    }
     if let Some(t) = &report.fine_tune {
         lines.push(format!(
             "fine-tuned {} rounds (best at {}, {} weights changed): validation agreement \
