@@ -98,13 +98,54 @@ impl Mlp {
                 }
                 break;
             }
-            // ReLU'(z) = [h > 0], with h the stored post-activation (0 at the kink). A select,
-            // not a conditional store, so that the loop vectorises (it was 18% of a DQN step).
-            for (p, &h) in prev.iter_mut().zip(input.iter()) {
-                *p = if h <= 0.0 { 0.0 } else { *p };
-            }
+            relu_mask(prev, input);
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
         Ok(())
+    }
+}
+
+super::avx_dispatched! {
+    /// `ReLU'(z) = [h > 0]` applied to `prev`, with `h` the stored post-activation (0 at the
+    /// kink). A select, not a conditional store, so that the loop vectorises (it was 18% of a
+    /// DQN step).
+    fn relu_mask(prev: &mut [f32], input: &[f32]) {
+        for (p, &h) in prev.iter_mut().zip(input.iter()) {
+            *p = if h <= 0.0 { 0.0 } else { *p };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::relu_mask;
+    use crate::nn::add_column_sums;
+
+    #[test]
+    fn the_dispatched_backward_loops_are_bit_identical_to_plain_ones() {
+        let n = 1003; // not a multiple of any vector width
+        let wave = |s: f32| (0..n).map(move |i| ((i as f32 + s) * 0.731).sin());
+        let (prev0, input): (Vec<f32>, Vec<f32>) = (wave(0.0).collect(), wave(4.0).collect());
+        let mut masked = prev0.clone();
+        relu_mask(&mut masked, &input);
+        let plain: Vec<f32> = prev0
+            .iter()
+            .zip(&input)
+            .map(|(&p, &h)| if h <= 0.0 { 0.0 } else { p })
+            .collect();
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&masked), bits(&plain));
+
+        let width = 17;
+        let m: Vec<f32> = wave(2.0).take(59 * width).collect();
+        let mut sums: Vec<f32> = wave(7.0).take(width).collect();
+        let mut expected = sums.clone();
+        add_column_sums(&mut sums, &m);
+        for row in m.chunks_exact(width) {
+            for (e, &v) in expected.iter_mut().zip(row) {
+                *e += v;
+            }
+        }
+        assert_eq!(bits(&sums), bits(&expected));
     }
 }

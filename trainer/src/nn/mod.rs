@@ -7,20 +7,33 @@
 //! `gemm` and `matrixmultiply` on the trainer's own calls (`bench/gemm-crates/`,
 //! `docs/BENCHMARKS.md`).
 
-/// Defines `$name`, which runs `$body` compiled for AVX where the CPU has it and for the base
-/// target (SSE2 on x86-64) otherwise. Both are the same IEEE operations in the same order (Rust
-/// never fuses a multiply and an add by itself), so results are bit-identical; only the vector
-/// width differs. Used for the elementwise loops of a training step that `perf` showed.
+/// Defines `$name`, which runs `$body` compiled for AVX-512F or AVX where the CPU has them and
+/// for the base target (SSE2 on x86-64) otherwise. All are the same IEEE operations in the same
+/// order (Rust never fuses a multiply and an add by itself, and square roots and divisions are
+/// correctly rounded), so results are bit-identical; only the vector width differs. Used for
+/// the elementwise loops of a training step that `perf` showed. The AVX-512 copy exists when
+/// the compiler can enable the feature (Rust 1.89; `build.rs` sets `wdrq_avx512`).
 macro_rules! avx_dispatched {
     ($(#[$doc:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$doc])*
         $vis fn $name($($arg: $ty),*) $(-> $ret)? {
             #[inline(always)]
             fn portable($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
+            #[target_feature(enable = "avx512f")]
+            fn avx512($($arg: $ty),*) $(-> $ret)? {
+                portable($($arg),*)
+            }
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx")]
             fn avx($($arg: $ty),*) $(-> $ret)? {
                 portable($($arg),*)
+            }
+            #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F, checked just above; that is the only
+                // requirement of `avx512`, whose body is the safe `portable`.
+                return unsafe { avx512($($arg),*) };
             }
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx") {
@@ -200,12 +213,14 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
     }
 }
 
-/// Adds each column of the row-major matrix `m` (rows of `into.len()`) to `into`, row by row
-/// in order: the bias gradient of a batch.
-pub(crate) fn add_column_sums(into: &mut [f32], m: &[f32]) {
-    for row in m.chunks_exact(into.len().max(1)) {
-        for (acc, &v) in into.iter_mut().zip(row) {
-            *acc += v;
+avx_dispatched! {
+    /// Adds each column of the row-major matrix `m` (rows of `into.len()`) to `into`, row by row
+    /// in order: the bias gradient of a batch.
+    pub(crate) fn add_column_sums(into: &mut [f32], m: &[f32]) {
+        for row in m.chunks_exact(into.len().max(1)) {
+            for (acc, &v) in into.iter_mut().zip(row) {
+                *acc += v;
+            }
         }
     }
 }
