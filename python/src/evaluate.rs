@@ -7,7 +7,7 @@ use policy_core::actions::NULL_ACTION;
 use policy_core::network::INPUTS;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use trainer::commands::eval::EvalOutput;
+use trainer::env::eval::EvalOutput;
 use trainer::env::{evaluate_batched, BatchPolicy, EvalConfig, EvalReport};
 use trainer::pool::in_pool;
 

@@ -11,9 +11,9 @@ use pyo3::types::{PyBytes, PyDict};
 use rayon::prelude::*;
 use trainer::calibration::quantize_model;
 use trainer::cli::Command;
-use trainer::commands::common::scene_generator;
-use trainer::commands::import::import_bytes;
-use trainer::commands::model_tools::export_model;
+use trainer::import::import_bytes;
+use trainer::model_export::export_model;
+use trainer::settings::scene_generator;
 
 use crate::arrays::{column_out, rows_out, states_of};
 use crate::cli::{cli_args, json_to_py, parse_cli};

@@ -10,9 +10,9 @@ use policy_core::scene::{Point, Scene};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use trainer::cli::NoiseArgs;
-use trainer::commands::common::{eval_noise, scene_generator};
 use trainer::env::{Env, Mode, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA};
 use trainer::noise::{NoiseSamples, NoiseSource};
+use trainer::settings::{eval_noise, scene_generator};
 
 use crate::arrays::pairs_of;
 use crate::errors::{to_py, wdrq_error};

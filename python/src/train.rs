@@ -16,8 +16,8 @@ use std::time::Duration;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use trainer::cli::Command;
-use trainer::commands::train::{run_with, TrainProgress};
 use trainer::files::side_file;
+use trainer::training::{run_with, TrainProgress};
 
 use crate::cli::{cli_args, parse_cli};
 use crate::errors::wdrq_error;

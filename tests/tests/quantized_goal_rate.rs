@@ -22,9 +22,9 @@ use std::path::{Path, PathBuf};
 use policy_core::model::{ModelView, Quantization};
 use trainer::calibration::quantize_model;
 use trainer::cli::ChannelScalesArg;
-use trainer::commands::common::eval_noise_cov;
 use trainer::env::{evaluate, SceneGenerator};
 use trainer::model_file::with_policy;
+use trainer::settings::eval_noise_cov;
 
 /// The tolerance on the goal rate, in percentage points.
 const TOLERANCE_PP: f64 = 0.5;

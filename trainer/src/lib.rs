@@ -13,8 +13,10 @@ pub mod export;
 pub mod files;
 pub mod fitted;
 pub mod fuzz_harness;
+pub mod import;
 pub mod interchange;
 pub mod lipschitz;
+pub mod model_export;
 pub mod model_file;
 pub mod nn;
 pub mod noise;
@@ -26,4 +28,10 @@ pub mod replay;
 pub mod reproduce;
 pub mod rng;
 pub mod scene_file;
+pub mod settings;
 pub mod train;
+pub mod training;
+
+/// A failure as the message a user reads: the CLI prints it as `error: ...` and exits with 1,
+/// the Python package raises it.
+pub type CliResult<T> = Result<T, String>;

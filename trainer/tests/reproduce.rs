@@ -154,8 +154,8 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     for f in results.figures.iter().filter(|f| f.ends_with(".png")) {
         let (w, h) = png_size(&dir.join(f));
         assert!(
-            (w, h) == trainer::commands::reproduce::POLICY_FIGURE_SIZE
-                || (w, h) == trainer::commands::reproduce::CURVES_FIGURE_SIZE,
+            (w, h) == trainer::reproduce::study::POLICY_FIGURE_SIZE
+                || (w, h) == trainer::reproduce::study::CURVES_FIGURE_SIZE,
             "{f}: {w} x {h}"
         );
     }

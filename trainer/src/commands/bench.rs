@@ -3,7 +3,7 @@
 use crate::bench::{dual, measure};
 use crate::cli::BenchArgs;
 
-use super::common::CliResult;
+use crate::CliResult;
 
 /// Runs `wdrq bench --dual`.
 fn run_dual(a: &BenchArgs) -> CliResult<()> {

@@ -1,27 +1,15 @@
 //! `wdrq eval`: the paper's Table I and II figures for one model and one noise.
 
 use policy_core::model::{ModelView, Quantization};
-use serde::Serialize;
 
-use super::common::{eval_noise, scene_generator, CliResult};
 use crate::calibration::quantize_model;
 use crate::cli::EvalArgs;
+use crate::env::eval::EvalOutput;
 use crate::env::{evaluate, EvalReport};
 use crate::model_file::{read_model, with_policy};
 use crate::pool::in_pool;
-
-/// `wdrq eval --json` output.
-#[derive(Debug, Serialize)]
-pub struct EvalOutput {
-    /// Model file.
-    pub model: String,
-    /// Inference path used.
-    pub quant: &'static str,
-    /// Whether a float model was quantized for this run.
-    pub quantized_on_the_fly: bool,
-    /// The figures.
-    pub report: EvalReport,
-}
+use crate::settings::{eval_noise, scene_generator};
+use crate::CliResult;
 
 /// Prints a report the way the paper's tables read.
 pub fn print_report(r: &EvalReport) {

@@ -1,20 +1,14 @@
-//! The `wdrq` subcommands.
+//! The `wdrq` subcommands: each reads its flags, calls the library module that does the work
+//! (`training`, `reproduce`, `bench`, `calibration`, `interchange`, ...) and prints the result.
 
 pub mod bench;
-pub mod common;
 pub mod eval;
 pub mod import;
 pub mod model_tools;
 pub mod oracle;
 pub mod plot;
 pub mod q_values;
-pub mod reproduce;
-mod reproduce_authors;
-mod reproduce_extras;
-pub mod reproduce_jobs;
 pub mod train;
-pub mod train_common;
-pub mod train_fitted;
 
 use crate::cli::{Cli, Command};
 
@@ -29,8 +23,8 @@ pub fn run(cli: &Cli) -> Result<(), String> {
         Command::QValues(a) => q_values::run(a),
         Command::Lipschitz(a) => model_tools::lipschitz(a),
         Command::Bench(a) => bench::run(a),
-        Command::Reproduce(a) => reproduce_jobs::run(a),
-        Command::Report(a) => reproduce::report(a),
+        Command::Reproduce(a) => crate::reproduce::jobs::run(a),
+        Command::Report(a) => crate::reproduce::study::report(a),
         Command::Oracle(a) => oracle::run(a),
         Command::Plot(a) => plot::run(a),
         Command::PlotCurves(a) => plot::run_curves(a),

@@ -6,7 +6,6 @@ use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 use serde::Serialize;
 
-use super::common::{scene_generator, CliResult};
 use crate::cli::OracleSolveArgs;
 use crate::cli::{OracleArgs, OracleCommand, OracleCompareArgs, OracleFlatCostArgs};
 use crate::env::EvalConfig;
@@ -16,6 +15,8 @@ use crate::oracle::{
     compare, flat_cost_table, CompareConfig, CompareReport, FlatCostRow, OracleConfig, Policy,
 };
 use crate::pool::in_pool;
+use crate::settings::scene_generator;
+use crate::CliResult;
 
 /// Runs `wdrq oracle ...`.
 pub fn run(a: &OracleArgs) -> CliResult<()> {

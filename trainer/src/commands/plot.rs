@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 use policy_core::model::ModelView;
 use policy_core::scene::{Point, Scene};
 
-use super::common::{eval_noise, CliResult};
 use crate::cli::{PlotArgs, PlotCurvesArgs};
 use crate::model_file::{load_network, read_model};
 use crate::plot::{
     policy_figure, read_curves_dir, training_curves, FigureFiles, ImageSize, NamedLog, PlotModel,
     PolicyFigureOptions,
 };
+use crate::settings::eval_noise;
+use crate::CliResult;
 
 /// Default width per model column and figure height of `wdrq plot`.
 const COLUMN_WIDTH: u32 = 520;

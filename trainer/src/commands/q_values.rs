@@ -6,9 +6,9 @@ use std::path::Path;
 use policy_core::network::INPUTS;
 use serde_json::json;
 
-use super::common::CliResult;
 use crate::cli::QValuesArgs;
 use crate::model_file::{load_network, read_model};
+use crate::CliResult;
 
 /// Reads a CSV of states: 8 finite numbers a line, `#` comments and blank lines skipped.
 pub fn read_states(path: &Path) -> CliResult<Vec<[f32; INPUTS]>> {

@@ -124,6 +124,19 @@ impl Acc {
     }
 }
 
+/// `wdrq eval --json` output.
+#[derive(Debug, serde::Serialize)]
+pub struct EvalOutput {
+    /// Model file.
+    pub model: String,
+    /// Inference path used.
+    pub quant: &'static str,
+    /// Whether a float model was quantized for this run.
+    pub quantized_on_the_fly: bool,
+    /// The figures.
+    pub report: EvalReport,
+}
+
 /// Evaluates `policy` for `episodes` episodes with the authors' settings
 /// ([`EvalConfig::new`]: `lambda = 20`, 50 steps).
 ///

@@ -10,8 +10,7 @@ use policy_core::network::{HIDDEN, INPUTS, OUTPUTS};
 use policy_core::reward::RewardParams;
 use policy_core::scene::Scene;
 
-use super::common::CliResult;
-use super::reproduce::{CURVES_FIGURE_SIZE, POLICY_FIGURE_SIZE};
+use super::study::{CURVES_FIGURE_SIZE, POLICY_FIGURE_SIZE};
 use crate::env::{EvalConfig, SceneGenerator};
 use crate::model_file::{load_network, read_model};
 use crate::noise::{NoiseDist, NoiseSource};
@@ -23,6 +22,7 @@ use crate::plot::{
 use crate::pool::in_pool;
 use crate::reproduce::{FlatCostRow, ModelResult, OracleResults, OracleRow, PresetSpec};
 use crate::train::TrainLog;
+use crate::CliResult;
 
 /// The flat costs a step of the study: 0, the paper's eps times L_r = 5 at a tenth and in
 /// full, and the authors' code's effective scale.

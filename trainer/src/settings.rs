@@ -1,4 +1,6 @@
-//! Pieces every subcommand shares: scene and noise options, model loading, policies.
+//! What the scene and noise settings of a command line mean: `--scenes` as a generator or a
+//! scene file, `--noise`/`--noise-cov`/`--noise-file` as training samples and evaluation noise.
+//! The CLI, the Python package and the study read them through here, so all agree.
 
 use std::path::Path;
 
@@ -8,11 +10,8 @@ use crate::cli::NoiseArgs;
 use crate::env::SceneGenerator;
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 
-/// A command's failure, printed as `error: ...` with exit code 1.
-pub type CliResult<T> = Result<T, String>;
-
 /// Parses `--scenes`: a generator name or a scene file (which also brings its dynamics).
-pub fn scene_generator(spec: &str) -> CliResult<(SceneGenerator, Option<Dynamics>)> {
+pub fn scene_generator(spec: &str) -> crate::CliResult<(SceneGenerator, Option<Dynamics>)> {
     match spec.parse::<SceneGenerator>() {
         Ok(g) => Ok((g, None)),
         Err(parse_err) => {
@@ -34,7 +33,10 @@ pub fn scene_generator(spec: &str) -> CliResult<(SceneGenerator, Option<Dynamics
 ///
 /// Generated samples come with their distribution, so the simulator draws fresh noise from
 /// it; a user's sample file is all anyone knows, so the simulator resamples the file.
-pub fn training_noise(args: &NoiseArgs, seed: u64) -> CliResult<(NoiseSamples, NoiseSource)> {
+pub fn training_noise(
+    args: &NoiseArgs,
+    seed: u64,
+) -> crate::CliResult<(NoiseSamples, NoiseSource)> {
     if let Some(path) = &args.noise_file {
         let samples = NoiseSamples::load(path).map_err(|e| e.to_string())?;
         return Ok((samples.clone(), NoiseSource::Samples(samples)));
@@ -47,7 +49,7 @@ pub fn training_noise(args: &NoiseArgs, seed: u64) -> CliResult<(NoiseSamples, N
 }
 
 /// The distribution named by `--noise-cov` or `--noise` (default N(0, 0.15 I)).
-pub fn noise_dist(args: &NoiseArgs) -> CliResult<NoiseDist> {
+pub fn noise_dist(args: &NoiseArgs) -> crate::CliResult<NoiseDist> {
     let dist = match (&args.noise, args.noise_cov) {
         (Some(spec), _) => spec
             .parse::<NoiseDist>()
@@ -60,7 +62,7 @@ pub fn noise_dist(args: &NoiseArgs) -> CliResult<NoiseDist> {
 }
 
 /// Evaluation ("true") noise: a file resampled, or a distribution.
-pub fn eval_noise(args: &NoiseArgs) -> CliResult<NoiseSource> {
+pub fn eval_noise(args: &NoiseArgs) -> crate::CliResult<NoiseSource> {
     if let Some(path) = &args.noise_file {
         let samples = NoiseSamples::load(path).map_err(|e| e.to_string())?;
         return Ok(NoiseSource::Samples(samples));
@@ -69,7 +71,7 @@ pub fn eval_noise(args: &NoiseArgs) -> CliResult<NoiseSource> {
 }
 
 /// Gaussian N(0, cov I) evaluation noise (zero noise for `cov == 0`).
-pub fn eval_noise_cov(cov: f32) -> CliResult<NoiseSource> {
+pub fn eval_noise_cov(cov: f32) -> crate::CliResult<NoiseSource> {
     let dist = if cov == 0.0 {
         NoiseDist::Zero
     } else {

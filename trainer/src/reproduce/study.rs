@@ -5,9 +5,6 @@ use std::path::{Path, PathBuf};
 use clap::Parser;
 use policy_core::model::ModelView;
 
-use super::common::CliResult;
-use super::train::{Finished, TrainSummary};
-use super::train_fitted::FittedSummary;
 use crate::cli::{Cli, Command, RecipeArg, ReportArgs, TrainArgs};
 use crate::env::{evaluate, SceneGenerator};
 use crate::files::write_atomic;
@@ -18,6 +15,9 @@ use crate::reproduce::render::results_md;
 use crate::reproduce::results::gaussian_label;
 use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, PresetSpec, Results};
 use crate::train::log::WINDOW;
+use crate::training::fitted::FittedSummary;
+use crate::training::{Finished, TrainSummary};
+use crate::CliResult;
 
 /// Pixel size of the study's policy figure (three models side by side).
 pub const POLICY_FIGURE_SIZE: (u32, u32) = (1560, 1440);
@@ -116,7 +116,7 @@ pub fn train_model(
         }
     } else {
         eprintln!("reproduce: training {instance} ({command})");
-        super::train::run_with(args, &mut |_| std::ops::ControlFlow::Continue(()))?;
+        crate::training::run_with(args, &mut |_| std::ops::ControlFlow::Continue(()))?;
     }
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
@@ -127,11 +127,11 @@ pub fn train_model(
             summary_path.display()
         )
     };
-    let dynamics = super::common::scene_generator(&args.scenes)?.1;
+    let dynamics = crate::settings::scene_generator(&args.scenes)?.1;
     let trained = if args.recipe == RecipeArg::Fitted {
         let summary: FittedSummary =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
-        let mut expected = super::train_fitted::fitted_config_from_args(args)?;
+        let mut expected = crate::training::fitted::fitted_config_from_args(args)?;
         if let Some(d) = dynamics {
             expected.dynamics = d;
         }
@@ -143,7 +143,7 @@ pub fn train_model(
         let summary: TrainSummary =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", summary_path.display()))?;
         // A model left by another preset or seed in the same directory must not pass as this one.
-        let mut expected = super::train::config_from_args(args);
+        let mut expected = crate::training::config_from_args(args);
         if let Some(d) = dynamics {
             expected.dynamics = d;
         }

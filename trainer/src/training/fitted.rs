@@ -6,8 +6,7 @@ use std::time::Instant;
 use policy_core::model::Algorithm;
 use serde::{Deserialize, Serialize};
 
-use super::common::{eval_noise_cov, scene_generator, training_noise, CliResult};
-use super::train_common::{
+use super::common::{
     check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
     radius_from_args, same_settings, ProgressHook, TrainProgress,
 };
@@ -19,9 +18,11 @@ use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
     FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
 };
+use crate::settings::{eval_noise_cov, scene_generator, training_noise};
 use crate::train::checkpoint::{load_with, save_with, FITTED_MAGIC};
 use crate::train::Algo;
 use crate::train::TrainError;
+use crate::CliResult;
 
 pub use crate::fitted::config::{LONG_FITTED_STEPS, MAIN_JOB_FITTED_STEPS};
 
@@ -319,27 +320,4 @@ fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {
         write_atomic(&curves.join(name), text.as_bytes())?;
     }
     Ok(())
-}
-
-/// Prints the summary of a fitted run the way `wdrq train` does.
-pub fn print_summary(s: &FittedSummary) {
-    println!(
-        "trained drdqn (fitted recipe) for {} steps in {:.1} s -> {}",
-        s.steps,
-        s.train_seconds,
-        s.model.display()
-    );
-    println!(
-        "  epsilon {:.4} (target radius {:.4} around {} atoms)",
-        s.epsilon, s.target_radius, s.config.atoms
-    );
-    if let Some(v) = &s.selected {
-        println!(
-            "  selected: {} network at step {} (validation: reached {:.4}, collided {:.4})",
-            v.net, v.step, v.reached, v.collided
-        );
-    }
-    if let Some(e) = &s.eval {
-        super::eval::print_report(e);
-    }
 }

@@ -9,12 +9,11 @@
 use std::path::Path;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use super::common::CliResult;
-use super::reproduce::{
+use super::authors;
+use super::study::{
     columns, evaluate_column, first_equal_column, model_file, model_result, parse_train,
     shell_words, train_argv, train_model,
 };
-use super::reproduce_authors as authors;
 use crate::cli::ReproduceArgs;
 use crate::files::write_atomic;
 use crate::model_file::read_model;
@@ -25,6 +24,7 @@ use crate::reproduce::{
     EvalNoise, EvalRow, Job, JobKind, Machine, ModelResult, OracleResults, Plan, PresetSpec,
     Results,
 };
+use crate::CliResult;
 
 /// Most seeds `--seeds` takes.
 pub const MAX_SEEDS: usize = 1000;
@@ -365,7 +365,7 @@ pub fn run_job(plan: &Plan, dir: &Path, id: &str) -> CliResult<()> {
         }
         JobKind::Oracle => {
             let models = assemble_models(plan, dir, false)?;
-            let oracle = super::reproduce_extras::oracle(&plan.spec, &models, dir, threads)?;
+            let oracle = super::extras::oracle(&plan.spec, &models, dir, threads)?;
             write_json(&dir.join(ORACLE_FILE), &oracle)
         }
         JobKind::Merge => merge(plan, dir, None),
@@ -443,7 +443,7 @@ fn merge(plan: &Plan, dir: &Path, started: Option<Instant>) -> CliResult<()> {
     } else {
         Some(read_json(&dir.join(ORACLE_FILE))?)
     };
-    let figures = super::reproduce_extras::figures(&plan.spec, &models, dir)?;
+    let figures = super::extras::figures(&plan.spec, &models, dir)?;
     let now = unix_now();
     // The program as `wdrq`, not this machine's path to it.
     let mut argv: Vec<String> = std::env::args().collect();

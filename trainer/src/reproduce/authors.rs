@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use policy_core::scene::Bounds;
 use policy_core::state::InputNorm;
 
-use super::common::CliResult;
 use crate::files::write_atomic;
 use crate::interchange::{import_model, ImportSpec};
 use crate::reproduce::{ModelResult, PresetSpec};
+use crate::CliResult;
 
 /// Where `wdrq reproduce` looks for the networks when `--authors-weights` is not given.
 pub const DEFAULT_AUTHORS_WEIGHTS: &str = "../shared/authors-weights";
@@ -115,13 +115,13 @@ pub fn row(
     let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
     let file = weights.join(format!("{}.safetensors", net.stem));
     let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-    let meta = super::import::authors_meta(&file, net.dueling, net.epsilon);
+    let meta = crate::import::authors_meta(&file, net.dueling, net.epsilon);
     let encoded = import_model(&bytes, &ImportSpec::authors(net.dueling), &norm, &meta)
         .map_err(|e| format!("{}: {e}", file.display()))?;
     let rel = format!("models/{}.wdrq", net.id);
     write_atomic(&dir.join(&rel), &encoded)?;
     eprintln!("reproduce: evaluating {}", net.id);
-    let evals = super::reproduce::evaluate_model(&encoded, spec, threads)?;
+    let evals = super::study::evaluate_model(&encoded, spec, threads)?;
     Ok(ModelResult {
         id: net.id.into(),
         label: net.label.into(),

@@ -9,11 +9,11 @@ use std::time::Duration;
 use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::radius::DiameterRule;
 
-use super::common::CliResult;
 use crate::cli::{DiameterArg, TrainArgs};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
 use crate::model_file::with_policy;
 use crate::train::RadiusChoice;
+use crate::CliResult;
 
 /// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
 pub fn radius_from_args(a: &TrainArgs) -> Option<RadiusChoice> {
