@@ -181,15 +181,14 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::{Head, Mlp};
+    use crate::nn::{test_wave, Head, Mlp};
 
     #[test]
     fn the_dispatched_update_is_bit_identical_to_the_portable_loop() {
         let n = 1003; // not a multiple of any vector width
-        let wave = |s: f32| (0..n).map(move |i| ((i as f32 + s) * 0.731).sin());
-        let (p0, g): (Vec<f32>, Vec<f32>) = (wave(0.0).collect(), wave(9.0).collect());
-        let (m0, v0): (Vec<f32>, Vec<f32>) =
-            (wave(3.0).collect(), wave(5.0).map(f32::abs).collect());
+        let (p0, g) = (test_wave(n, 0.0), test_wave(n, 9.0));
+        let m0 = test_wave(n, 3.0);
+        let v0: Vec<f32> = test_wave(n, 5.0).iter().map(|v| v.abs()).collect();
         let k = Consts {
             b1: 0.9,
             b2: 0.999,

@@ -119,13 +119,11 @@ super::avx_dispatched! {
 #[cfg(test)]
 mod tests {
     use super::relu_mask;
-    use crate::nn::add_column_sums;
+    use crate::nn::{add_column_sums, test_wave};
 
     #[test]
     fn the_dispatched_backward_loops_are_bit_identical_to_plain_ones() {
-        let n = 1003; // not a multiple of any vector width
-        let wave = |s: f32| (0..n).map(move |i| ((i as f32 + s) * 0.731).sin());
-        let (prev0, input): (Vec<f32>, Vec<f32>) = (wave(0.0).collect(), wave(4.0).collect());
+        let (prev0, input) = (test_wave(1003, 0.0), test_wave(1003, 4.0));
         let mut masked = prev0.clone();
         relu_mask(&mut masked, &input);
         let plain: Vec<f32> = prev0
@@ -137,8 +135,8 @@ mod tests {
         assert_eq!(bits(&masked), bits(&plain));
 
         let width = 17;
-        let m: Vec<f32> = wave(2.0).take(59 * width).collect();
-        let mut sums: Vec<f32> = wave(7.0).take(width).collect();
+        let m = test_wave(59 * width, 2.0);
+        let mut sums = test_wave(width, 7.0);
         let mut expected = sums.clone();
         add_column_sums(&mut sums, &m);
         for row in m.chunks_exact(width) {

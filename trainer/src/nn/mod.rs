@@ -295,6 +295,13 @@ pub(crate) fn gemm(
     }
 }
 
+/// `n` values of a sine wave with phase `s`: test inputs for the dispatched loops, of a length
+/// that is not a multiple of any vector width when `n` is odd.
+#[cfg(test)]
+pub(crate) fn test_wave(n: usize, s: f32) -> Vec<f32> {
+    (0..n).map(|i| ((i as f32 + s) * 0.731).sin()).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::gemm;
