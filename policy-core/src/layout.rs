@@ -55,11 +55,12 @@ pub mod envelope {
 
     /// Index of the middle byte of the payload of the enveloped file `file` (the byte the
     /// firmware's `corrupt-model` image and its golden test flip), or `None` when `file` is
-    /// shorter than its head says.
+    /// shorter than its head says or its payload is empty.
     pub fn payload_middle(file: &[u8]) -> Option<usize> {
         let head: &[u8; HEAD] = file.get(..HEAD)?.try_into().ok()?;
-        let len = read_head(head).1 as usize;
-        (file.len() >= HEAD + len + TAIL && len > 0).then_some(HEAD + len / 2)
+        let len = usize::try_from(read_head(head).1).ok()?;
+        let whole = len.checked_add(HEAD + TAIL)?;
+        (file.len() >= whole && len > 0).then_some(HEAD + len / 2)
     }
 }
 
@@ -150,6 +151,8 @@ mod tests {
         assert_eq!(envelope::payload_middle(&file[..file.len() - 1]), None);
         assert_eq!(envelope::payload_middle(&file[..4]), None);
         file[..envelope::HEAD].copy_from_slice(&envelope::head(0));
+        assert_eq!(envelope::payload_middle(&file), None);
+        file[..envelope::HEAD].copy_from_slice(&envelope::head(u32::MAX));
         assert_eq!(envelope::payload_middle(&file), None);
     }
 

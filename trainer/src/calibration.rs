@@ -3,7 +3,7 @@
 //! `Model.quantize` and the tests share.
 //!
 //! Which states calibrate a network can matter more than how many (docs/IMPORT.md: the
-//! authors' DQN net loses 0.1 to 0.8 pp of goal rate depending on the draw), so
+//! authors' DQN net's goal rate moves by -1.10 to +0.30 pp over 32 draws), so
 //! [`select_calibration`] quantizes with several draws and keeps the one that reaches the goal
 //! most often on validation episodes, which the caller keeps apart from its evaluation seeds.
 
@@ -185,6 +185,9 @@ pub fn select_calibration(
             "--calibration-draws {draws}: must be 1 to {MAX_CALIBRATION_DRAWS}"
         ));
     }
+    let last = first_seed
+        .checked_add(draws as u64 - 1)
+        .ok_or_else(|| format!("--seed {first_seed} with {draws} calibration draws overflows"))?;
     if validation.episodes == 0 || validation.episodes > MAX_EPISODES {
         return Err(format!(
             "--select-episodes {}: must be 1 to {MAX_EPISODES}",
@@ -195,10 +198,7 @@ pub fn select_calibration(
     let float = outcome(first_seed, file, validation)?;
     let mut best: Option<(DrawOutcome, OwnedModel, QuantReport, Vec<[f32; 8]>)> = None;
     let mut outcomes = Vec::with_capacity(draws);
-    for k in 0..draws as u64 {
-        let seed = first_seed
-            .checked_add(k)
-            .ok_or_else(|| format!("--seed {first_seed} + {k} draws overflows"))?;
+    for seed in first_seed..=last {
         let (model, report, calib) = quantize_model(
             &view,
             plan.quant,

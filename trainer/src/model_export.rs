@@ -10,7 +10,8 @@ use crate::c_array::c_array;
 use crate::calibration::{
     calibration_states, quantize_model, select_calibration, QuantPlan, Selection, Validation,
 };
-use crate::cli::{ExportArgs, ExportFormatArg};
+use crate::cli::{ExportArgs, ExportFormatArg, EVAL_DEFAULT_SEED};
+use crate::env::eval::MAX_EPISODES;
 use crate::env::SceneGenerator;
 use crate::files::write_atomic;
 use crate::interchange::to_safetensors;
@@ -134,6 +135,15 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         };
         (file.to_vec(), report)
     } else {
+        // The selection's flags are checked even when one draw leaves them unread.
+        let select_noise =
+            eval_noise_cov(a.select_noise_cov).map_err(|e| format!("--select-noise-cov: {e}"))?;
+        if a.select_episodes == 0 || a.select_episodes > MAX_EPISODES {
+            return Err(format!(
+                "--select-episodes {}: must be 1 to {MAX_EPISODES}",
+                a.select_episodes
+            ));
+        }
         let (model, q, calib, selection) = if a.calibration_draws == 1 {
             let (model, q, calib) = quantize_model(
                 &view,
@@ -145,13 +155,11 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
             )?;
             (model, q, calib, None)
         } else {
-            let noise = eval_noise_cov(a.select_noise_cov)
-                .map_err(|e| format!("--select-noise-cov: {e}"))?;
             let header = view.header();
             let validation = Validation {
                 episodes: a.select_episodes,
                 seed: a.select_seed,
-                noise: &noise,
+                noise: &select_noise,
                 generator: &generator,
                 reward: &header.reward,
                 dynamics: &scene_dynamics.unwrap_or(header.dynamics),
@@ -210,6 +218,12 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         report.inference_clamps,
         report.states_with_clamps
     )];
+    if report.calibration_selection.is_some() && a.select_seed == EVAL_DEFAULT_SEED {
+        lines.push(format!(
+            "note: --select-seed {EVAL_DEFAULT_SEED} is `wdrq eval`'s default episode seed; \
+             evaluate this export on other episodes"
+        ));
+    }
     if let Some(sel) = &report.calibration_selection {
         let draws: Vec<String> = sel
             .draws

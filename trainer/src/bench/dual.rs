@@ -66,6 +66,7 @@ fn step_ms(target: DrTarget, steps: u64) -> Result<f64, String> {
 
 /// Learning-step time of both targets at K = 64 atoms (syncs and Lipschitz estimates included).
 pub fn step_cost(scale: f64) -> Result<StepCost, String> {
+    super::check_scale(scale)?;
     let steps = ((3_000.0 * scale) as u64).max(300);
     let lipschitz_ms = step_ms(DrTarget::Lipschitz, steps)?;
     let dual_ms = step_ms(DrTarget::Dual, steps)?;

@@ -189,8 +189,23 @@ fn eval_seconds(scale: f64) -> Result<(f64, usize, f64), String> {
     ))
 }
 
+/// Largest workload scale: 1000x the README's workloads is already days of measurement.
+pub const MAX_SCALE: f64 = 1000.0;
+
+/// Refuses a workload scale outside (0, [`MAX_SCALE`]].
+pub fn check_scale(scale: f64) -> Result<(), String> {
+    if scale.is_finite() && scale > 0.0 && scale <= MAX_SCALE {
+        Ok(())
+    } else {
+        Err(format!(
+            "--scale must be a number in (0, {MAX_SCALE}], got {scale}"
+        ))
+    }
+}
+
 /// Every figure of [`BenchReport`] at workload scale `scale` (1: the README's workloads).
 pub fn measure(scale: f64) -> Result<BenchReport, String> {
+    check_scale(scale)?;
     let gemm = gemm::measure(scale);
     let dqn = in_pool(Some(1), || dqn_steps_per_second(scale))??;
     let (dr, dr_ms) = dr_target_throughput(scale)?;

@@ -6,7 +6,6 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use policy_core::header::Quantization;
 
 use crate::plot::ImageSize;
-use crate::reproduce::Preset;
 
 mod train;
 
@@ -50,6 +49,32 @@ pub enum Command {
     Plot(PlotArgs),
     /// Training curves from the `<out>.curves/` CSV files of `wdrq train` (PNG and SVG).
     PlotCurves(PlotCurvesArgs),
+}
+
+/// A named study size (`wdrq reproduce --preset`); `reproduce::PresetSpec::of` says what each
+/// holds. Defined here so that the command line imports nothing from the modules that read it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, ValueEnum)]
+pub enum Preset {
+    /// Seconds; for the test suite (numbers meaningless).
+    Tiny,
+    /// Under 10 minutes on 2 cores.
+    Quick,
+    /// The main job's budget for every model, 1e5 evaluation episodes (about half an hour).
+    Medium,
+    /// The paper's step counts and full N = 1e4 samples (many hours).
+    Paper,
+}
+
+impl Preset {
+    /// CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tiny => "tiny",
+            Self::Quick => "quick",
+            Self::Medium => "medium",
+            Self::Paper => "paper",
+        }
+    }
 }
 
 /// `wdrq reproduce`.
@@ -153,6 +178,9 @@ pub struct NoiseArgs {
     pub noise_count: usize,
 }
 
+/// `wdrq eval`'s default episode seed (calibration selection warns when it validates on it).
+pub const EVAL_DEFAULT_SEED: u64 = 1;
+
 /// `wdrq eval`.
 #[derive(Debug, Clone, Args)]
 pub struct EvalArgs {
@@ -169,7 +197,7 @@ pub struct EvalArgs {
     #[arg(long, default_value = "authors")]
     pub scenes: String,
     /// Seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = EVAL_DEFAULT_SEED)]
     pub seed: u64,
     /// Inference path (a float model is quantized on the fly for i8/i16).
     #[arg(long, value_parser = quantization_parser())]

@@ -1,6 +1,6 @@
 //! `wdrq bench`: runs [`crate::bench`]'s measurements and prints them.
 
-use crate::bench::{dual, measure};
+use crate::bench::{check_scale, dual, measure};
 use crate::cli::BenchArgs;
 
 use crate::CliResult;
@@ -39,13 +39,7 @@ fn run_dual(a: &BenchArgs) -> CliResult<()> {
 
 /// Runs `wdrq bench`.
 pub fn run(a: &BenchArgs) -> CliResult<()> {
-    // 1000x the README's workloads is already days of measurement.
-    if !a.scale.is_finite() || a.scale <= 0.0 || a.scale > 1000.0 {
-        return Err(format!(
-            "--scale must be a number in (0, 1000], got {}",
-            a.scale
-        ));
-    }
+    check_scale(a.scale)?;
     if a.dual {
         return run_dual(a);
     }

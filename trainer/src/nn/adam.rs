@@ -197,9 +197,7 @@ mod tests {
             inv_sqrt_bc2: 1.3,
             eps: 1e-8,
         };
-        let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
-        update(&mut p1, &g, &mut m1, &mut v1, &k);
-        let (mut p2, mut m2, mut v2) = (p0, m0, v0);
+        let (mut p2, mut m2, mut v2) = (p0.clone(), m0.clone(), v0.clone());
         for i in 0..n {
             let gi = g[i] * k.scale;
             m2[i] = k.b1 * m2[i] + (1.0 - k.b1) * gi;
@@ -207,9 +205,20 @@ mod tests {
             p2[i] -= k.step * m2[i] / (v2[i].sqrt() * k.inv_sqrt_bc2 + k.eps);
         }
         let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&p1), bits(&p2));
-        assert_eq!(bits(&m1), bits(&m2));
-        assert_eq!(bits(&v1), bits(&v2));
+        let check = |p1: &[f32], m1: &[f32], v1: &[f32]| {
+            assert_eq!(bits(p1), bits(&p2));
+            assert_eq!(bits(m1), bits(&m2));
+            assert_eq!(bits(v1), bits(&v2));
+        };
+        let ran = each_copy!(update, f => {
+            let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
+            f(&mut p1, &g, &mut m1, &mut v1, &k);
+            check(&p1, &m1, &v1);
+        });
+        let (mut p1, mut m1, mut v1) = (p0.clone(), m0.clone(), v0.clone());
+        update(&mut p1, &g, &mut m1, &mut v1, &k);
+        check(&p1, &m1, &v1);
+        assert!(ran.contains(&"portable"), "{ran:?}");
     }
 
     #[test]

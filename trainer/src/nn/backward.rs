@@ -124,26 +124,37 @@ mod tests {
     #[test]
     fn the_dispatched_backward_loops_are_bit_identical_to_plain_ones() {
         let (prev0, input) = (test_wave(1003, 0.0), test_wave(1003, 4.0));
-        let mut masked = prev0.clone();
-        relu_mask(&mut masked, &input);
         let plain: Vec<f32> = prev0
             .iter()
             .zip(&input)
             .map(|(&p, &h)| if h <= 0.0 { 0.0 } else { p })
             .collect();
         let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        each_copy!(relu_mask, f => {
+            let mut masked = prev0.clone();
+            f(&mut masked, &input);
+            assert_eq!(bits(&masked), bits(&plain));
+        });
+        let mut masked = prev0.clone();
+        relu_mask(&mut masked, &input);
         assert_eq!(bits(&masked), bits(&plain));
 
         let width = 17;
         let m = test_wave(59 * width, 2.0);
-        let mut sums = test_wave(width, 7.0);
-        let mut expected = sums.clone();
-        add_column_sums(&mut sums, &m);
+        let sums0 = test_wave(width, 7.0);
+        let mut expected = sums0.clone();
         for row in m.chunks_exact(width) {
             for (e, &v) in expected.iter_mut().zip(row) {
                 *e += v;
             }
         }
+        each_copy!(add_column_sums, f => {
+            let mut sums = sums0.clone();
+            f(&mut sums, &m);
+            assert_eq!(bits(&sums), bits(&expected));
+        });
+        let mut sums = sums0.clone();
+        add_column_sums(&mut sums, &m);
         assert_eq!(bits(&sums), bits(&expected));
     }
 }

@@ -13,39 +13,79 @@
 /// correctly rounded), so results are bit-identical; only the vector width differs. Used for
 /// the elementwise loops of a training step that `perf` showed. The AVX-512 copy exists when
 /// the compiler can enable the feature (Rust 1.89; `build.rs` sets `wdrq_avx512`).
+///
+/// The copies live in a module of the same name (`$name::portable`, `$name::avx`,
+/// `$name::avx512`), so that tests can run each one the CPU has, not only the one dispatched.
 macro_rules! avx_dispatched {
     ($(#[$doc:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$doc])*
-        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+
             #[inline(always)]
-            fn portable($($arg: $ty),*) $(-> $ret)? $body
-            #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
-            #[target_feature(enable = "avx512f")]
-            fn avx512($($arg: $ty),*) $(-> $ret)? {
-                portable($($arg),*)
-            }
+            pub(super) fn portable($($arg: $ty),*) $(-> $ret)? $body
+
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx")]
-            fn avx($($arg: $ty),*) $(-> $ret)? {
+            pub(super) fn avx($($arg: $ty),*) $(-> $ret)? {
                 portable($($arg),*)
             }
+
+            #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
+            #[target_feature(enable = "avx512f")]
+            pub(super) fn avx512($($arg: $ty),*) $(-> $ret)? {
+                portable($($arg),*)
+            }
+        }
+
+        $(#[$doc])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
             #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the CPU supports AVX-512F, checked just above; that is the only
                 // requirement of `avx512`, whose body is the safe `portable`.
-                return unsafe { avx512($($arg),*) };
+                return unsafe { $name::avx512($($arg),*) };
             }
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx") {
                 // SAFETY: the CPU supports AVX, checked just above; that is the only
                 // requirement of `avx`, whose body is the safe `portable`.
-                return unsafe { avx($($arg),*) };
+                return unsafe { $name::avx($($arg),*) };
             }
-            portable($($arg),*)
+            $name::portable($($arg),*)
         }
     };
 }
 pub(crate) use avx_dispatched;
+
+/// Runs `$call` once for every copy of the `avx_dispatched!` function `$name` this CPU can run,
+/// with `$f` bound to that copy, and returns the copies' names: tests check each instruction
+/// set's copy, not only the one the dispatcher picks here.
+#[cfg(test)]
+macro_rules! each_copy {
+    ($name:ident, $f:ident => $call:expr) => {{
+        let mut ran = vec!["portable"];
+        {
+            let $f = $name::portable;
+            $call;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            let $f = $name::avx;
+            // SAFETY: the CPU supports AVX, checked just above: the copy's only requirement.
+            unsafe { $call };
+            ran.push("avx");
+        }
+        #[cfg(all(target_arch = "x86_64", wdrq_avx512))]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            let $f = $name::avx512;
+            // SAFETY: the CPU supports AVX-512F, checked just above: the copy's only requirement.
+            unsafe { $call };
+            ran.push("avx512");
+        }
+        ran
+    }};
+}
 
 pub mod adam;
 mod backward;
@@ -304,7 +344,27 @@ pub(crate) fn test_wave(n: usize, s: f32) -> Vec<f32> {
 
 #[cfg(test)]
 mod tests {
-    use super::gemm;
+    use super::{gemm, sum_sq, test_wave};
+
+    #[test]
+    fn every_copy_of_the_sum_of_squares_gives_the_same_bits() {
+        let x = test_wave(1003, 1.0);
+        let mut acc = [0.0f64; 8];
+        let chunks = x.chunks_exact(8);
+        let tail: f64 = chunks
+            .remainder()
+            .iter()
+            .map(|&v| f64::from(v) * f64::from(v))
+            .sum();
+        for c in chunks {
+            for (a, &v) in acc.iter_mut().zip(c) {
+                *a += f64::from(v) * f64::from(v);
+            }
+        }
+        let expected = (acc.iter().sum::<f64>() + tail).to_bits();
+        each_copy!(sum_sq, f => assert_eq!(f(&x).to_bits(), expected));
+        assert_eq!(sum_sq(&x).to_bits(), expected);
+    }
 
     fn naive(m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
         let mut c = vec![0.0f32; m * n];

@@ -3,30 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A named study size (`wdrq reproduce --preset`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-pub enum Preset {
-    /// Seconds; for the test suite (numbers meaningless).
-    Tiny,
-    /// Under 10 minutes on 2 cores.
-    Quick,
-    /// The main job's budget for every model, 1e5 evaluation episodes (about half an hour).
-    Medium,
-    /// The paper's step counts and full N = 1e4 samples (many hours).
-    Paper,
-}
-
-impl Preset {
-    /// CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Tiny => "tiny",
-            Self::Quick => "quick",
-            Self::Medium => "medium",
-            Self::Paper => "paper",
-        }
-    }
-}
+pub use crate::cli::Preset;
 
 /// One model of the study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,6 +1,6 @@
-//! What both training recipes (`train` for the paper's, `train_fitted`) share: output and
-//! checkpoint paths, flag checks, the progress bar and the final evaluation, the progress
-//! report an embedding program sees, and atomic writes.
+//! What both training recipes (the paper's in [`crate::training`], the fitted one in
+//! [`crate::training::fitted`]) share: output and checkpoint paths, flag checks, the progress
+//! bar and the final evaluation, and the progress report an embedding program sees.
 
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -96,7 +96,8 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
     let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("");
     if crate::files::SIDE_EXTENSIONS.contains(&ext) || ext == "tmp" {
         return Err(format!(
-            "--out {}: the .{ext} name is taken by a file written next to the model;              choose another extension (e.g. .wdrq)",
+            "--out {}: the .{ext} name is taken by a file written next to the model; \
+             choose another extension (e.g. .wdrq)",
             out.display()
         ));
     }
