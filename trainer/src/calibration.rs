@@ -124,7 +124,18 @@ pub struct Selection {
     pub chosen_seed: u64,
 }
 
-fn outcome(seed: u64, bytes: &[u8], v: &Validation<'_>) -> Result<DrawOutcome, String> {
+/// Refuses a validation episode count outside 1 to [`MAX_EPISODES`], naming its flag.
+pub fn check_select_episodes(episodes: usize) -> Result<(), String> {
+    if episodes == 0 || episodes > MAX_EPISODES {
+        return Err(format!(
+            "--select-episodes {episodes}: must be 1 to {MAX_EPISODES}"
+        ));
+    }
+    Ok(())
+}
+
+/// Fractions of the validation episodes the model `bytes` reaches the goal in and collides in.
+fn rates(bytes: &[u8], v: &Validation<'_>) -> Result<(f64, f64), String> {
     let report = with_policy(bytes, |policy| {
         evaluate(
             policy,
@@ -137,11 +148,7 @@ fn outcome(seed: u64, bytes: &[u8], v: &Validation<'_>) -> Result<DrawOutcome, S
         )
     })?
     .map_err(|e| e.to_string())?;
-    Ok(DrawOutcome {
-        seed,
-        reached: report.reached,
-        collided: report.collided,
-    })
+    Ok((report.reached, report.collided))
 }
 
 /// How to quantize: format, activation scales, and the calibration states' scenes and count.
@@ -188,14 +195,9 @@ pub fn select_calibration(
     let last = first_seed
         .checked_add(draws as u64 - 1)
         .ok_or_else(|| format!("--seed {first_seed} with {draws} calibration draws overflows"))?;
-    if validation.episodes == 0 || validation.episodes > MAX_EPISODES {
-        return Err(format!(
-            "--select-episodes {}: must be 1 to {MAX_EPISODES}",
-            validation.episodes
-        ));
-    }
+    check_select_episodes(validation.episodes)?;
     let view = ModelView::from_bytes(file).map_err(|e| e.to_string())?;
-    let float = outcome(first_seed, file, validation)?;
+    let (float_reached, float_collided) = rates(file, validation)?;
     let mut best: Option<(DrawOutcome, OwnedModel, QuantReport, Vec<[f32; 8]>)> = None;
     let mut outcomes = Vec::with_capacity(draws);
     for seed in first_seed..=last {
@@ -208,7 +210,12 @@ pub fn select_calibration(
             seed,
         )?;
         let bytes = model.encode().map_err(|e| e.to_string())?;
-        let o = outcome(seed, &bytes, validation)?;
+        let (reached, collided) = rates(&bytes, validation)?;
+        let o = DrawOutcome {
+            seed,
+            reached,
+            collided,
+        };
         outcomes.push(o);
         let better = best.as_ref().is_none_or(|(b, ..)| {
             o.reached > b.reached || (o.reached == b.reached && o.collided < b.collided)
@@ -221,8 +228,8 @@ pub fn select_calibration(
     let selection = Selection {
         episodes: validation.episodes,
         seed: validation.seed,
-        float_reached: float.reached,
-        float_collided: float.collided,
+        float_reached,
+        float_collided,
         draws: outcomes,
         chosen_seed: chosen.seed,
     };

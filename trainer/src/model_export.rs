@@ -8,10 +8,10 @@ use serde_json::json;
 
 use crate::c_array::c_array;
 use crate::calibration::{
-    calibration_states, quantize_model, select_calibration, QuantPlan, Selection, Validation,
+    calibration_states, check_select_episodes, quantize_model, select_calibration, QuantPlan,
+    Selection, Validation,
 };
 use crate::cli::{ExportArgs, ExportFormatArg, EVAL_DEFAULT_SEED};
-use crate::env::eval::MAX_EPISODES;
 use crate::env::SceneGenerator;
 use crate::files::write_atomic;
 use crate::interchange::to_safetensors;
@@ -138,12 +138,7 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         // The selection's flags are checked even when one draw leaves them unread.
         let select_noise =
             eval_noise_cov(a.select_noise_cov).map_err(|e| format!("--select-noise-cov: {e}"))?;
-        if a.select_episodes == 0 || a.select_episodes > MAX_EPISODES {
-            return Err(format!(
-                "--select-episodes {}: must be 1 to {MAX_EPISODES}",
-                a.select_episodes
-            ));
-        }
+        check_select_episodes(a.select_episodes)?;
         let (model, q, calib, selection) = if a.calibration_draws == 1 {
             let (model, q, calib) = quantize_model(
                 &view,

@@ -1,6 +1,6 @@
 //! `wdrq bench`: runs [`crate::bench`]'s measurements and prints them.
 
-use crate::bench::{check_scale, dual, measure};
+use crate::bench::{dual, measure};
 use crate::cli::BenchArgs;
 
 use crate::CliResult;
@@ -39,7 +39,6 @@ fn run_dual(a: &BenchArgs) -> CliResult<()> {
 
 /// Runs `wdrq bench`.
 pub fn run(a: &BenchArgs) -> CliResult<()> {
-    check_scale(a.scale)?;
     if a.dual {
         return run_dual(a);
     }
