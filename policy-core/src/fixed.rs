@@ -218,9 +218,9 @@ impl<
 
     /// Q-values and the greedy action for a Q16.16 state.
     pub fn q_values(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") {
+            if crate::x86::cpu::has(crate::x86::cpu::AVX2) {
                 // SAFETY: AVX2 support was just checked; it is all `q_values_avx2` requires.
                 return unsafe { self.q_values_avx2(state_q16) };
             }
@@ -229,7 +229,7 @@ impl<
     }
 
     /// The same integer computation with explicit AVX2 kernels (integer results are identical).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn q_values_avx2(&self, state_q16: &[i32; I]) -> FixedOutput<O> {
         use crate::x86::dot::{dense_i16, dense_i8};
@@ -263,7 +263,7 @@ impl<
     }
 
     /// One hidden layer through the AVX2 kernels: the same values and clamp count as `hidden`.
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn hidden_avx2<const IN: usize, const OUT: usize>(
         &self,

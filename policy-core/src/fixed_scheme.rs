@@ -161,7 +161,7 @@ impl FixedScheme for Int16 {
 /// `clamp_count(requantize_i128(v, m, shift), 0, max, clamps)` for `v >= 0`, `max >= 0` and a
 /// validated record (`m > 0`, `shift` in `1..=62`), with one 64 x 64 -> 128-bit multiply and a
 /// shift below 64: for `p = v * m >= 0`, `(p + 2^(s-1)) >> s == ((p >> (s-1)) + 1) >> 1`.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub(crate) fn requant_hidden_wide(v: i64, m: i32, shift: u8, max: i64, clamps: &mut u32) -> i64 {
     let (v, m, k) = (v.max(0) as u64, m.max(0) as u64, shift.wrapping_sub(1) & 63);

@@ -2,7 +2,7 @@
 //! networks.
 
 use super::*;
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 use crate::fixed_scheme::requant_hidden_wide;
 
 #[test]
@@ -15,7 +15,7 @@ fn rounding_rule_is_nearest_ties_up() {
     assert_eq!(requantize_i128(i64::MAX, i32::MAX, 1), i64::MAX);
 }
 
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 #[test]
 fn wide_hidden_requant_equals_the_rule() {
     let mut seed = 0x1234_5678_9abc_def0u64;

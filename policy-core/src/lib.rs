@@ -33,5 +33,5 @@ mod scene_error;
 pub mod shapes;
 pub mod state;
 pub mod witness;
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 mod x86;

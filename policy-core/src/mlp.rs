@@ -128,12 +128,9 @@ impl<'a, const I: usize, const H1: usize, const H2: usize, const O: usize>
 
     /// Q-values for a state that is already normalised.
     pub fn q_values_normalised(&self, x: &[f32; I]) -> [f32; O] {
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2")
-                && std::is_x86_feature_detected!("fma")
-                && std::is_x86_feature_detected!("popcnt")
-            {
+            if crate::x86::cpu::has(crate::x86::cpu::FLOAT_KERNEL) {
                 // SAFETY: the CPU supports AVX2, FMA and POPCNT (checked just above), the only
                 // requirement `forward_avx2_fma` adds over the portable path.
                 return unsafe { forward_avx2_fma::<I, H1, H2, O>(&self.layers, x) };
@@ -201,7 +198,7 @@ impl MulAdd for Separate {
 
 /// The forward pass through the explicit AVX2/FMA kernels of `x86::mlp`: active inputs only,
 /// register-blocked, fused (see that module for the order of summation).
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,popcnt")]
 fn forward_avx2_fma<const I: usize, const H1: usize, const H2: usize, const O: usize>(
     layers: &[F32Layer<'_>; 3],

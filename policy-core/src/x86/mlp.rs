@@ -1,4 +1,4 @@
-//! Explicit AVX2 + FMA kernels for the float network (x86-64, `std` only).
+//! Explicit AVX2 + FMA kernels for the float network (x86-64, chosen at run time by `cpu`).
 //!
 //! A layer is computed from the *active* inputs only (ReLU zeroes about half of each hidden
 //! layer): [`active`] compacts their indices without branches, then [`dense`] walks the active
@@ -167,6 +167,7 @@ pub(crate) fn dense(w: &[[u8; 4]], bias: &[[u8; 4]], x: Active<'_>, out: &mut [f
 }
 
 /// The checked fallback of [`dense`]: same order of summation as its order-preserving passes.
+#[target_feature(enable = "avx2,fma,popcnt")]
 fn dense_scalar(w: &[[u8; 4]], bias: &[[u8; 4]], x: Active<'_>, out: &mut [f32], relu: bool) {
     let n_out = out.len();
     let bias = bias.iter().chain(core::iter::repeat(&[0; 4]));
@@ -178,7 +179,7 @@ fn dense_scalar(w: &[[u8; 4]], bias: &[[u8; 4]], x: Active<'_>, out: &mut [f32],
             continue;
         };
         for (o, wj) in out.iter_mut().zip(row) {
-            *o = xi.mul_add(f32::from_le_bytes(*wj), *o);
+            *o = fused(xi, f32::from_le_bytes(*wj), *o);
         }
     }
     if relu {
@@ -186,6 +187,13 @@ fn dense_scalar(w: &[[u8; 4]], bias: &[[u8; 4]], x: Active<'_>, out: &mut [f32],
             *o = o.max(0.0);
         }
     }
+}
+
+/// `a * b + c` rounded once, by the instruction the vector passes use (`f32::mul_add` needs
+/// `std`).
+#[target_feature(enable = "fma")]
+fn fused(a: f32, b: f32, c: f32) -> f32 {
+    _mm_cvtss_f32(_mm_fmadd_ss(_mm_set_ss(a), _mm_set_ss(b), _mm_set_ss(c)))
 }
 
 /// A checked layer: `bias` and `out` have `n_out >= 8` floats, `x.rows` and `x.vals` are equally
@@ -272,9 +280,7 @@ mod tests {
     use std::vec::Vec;
 
     fn have() -> bool {
-        std::is_x86_feature_detected!("avx2")
-            && std::is_x86_feature_detected!("fma")
-            && std::is_x86_feature_detected!("popcnt")
+        crate::x86::cpu::has(crate::x86::cpu::FLOAT_KERNEL)
     }
 
     struct Rng(u64);
@@ -370,6 +376,24 @@ mod tests {
             dense(&wb, &bb, a, &mut out, relu);
         }
         (out, fallback)
+    }
+
+    #[test]
+    fn fused_rounds_once_like_mul_add() {
+        if !have() {
+            return;
+        }
+        let mut rng = Rng(3);
+        // 1 + 2^-12 squared is 1 + 2^-11 + 2^-24: the separate product loses the 2^-24.
+        let e = 1.0 + f32::EPSILON * 2048.0;
+        let mut cases = vec![(e, e, -1.0), (f32::MAX, 2.0, -f32::MAX), (0.0, -1.0, 0.0)];
+        cases.extend((0..1000).map(|_| (rng.f(), rng.f(), rng.f())));
+        for (a, b, c) in cases {
+            // SAFETY: the CPU features were checked at the top of the test.
+            let got = unsafe { fused(a, b, c) };
+            assert_eq!(got.to_bits(), a.mul_add(b, c).to_bits(), "{a} * {b} + {c}");
+        }
+        assert_ne!((e * e - 1.0).to_bits(), e.mul_add(e, -1.0).to_bits());
     }
 
     #[test]

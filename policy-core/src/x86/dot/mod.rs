@@ -1,4 +1,5 @@
-//! Explicit AVX2 kernels for host-side fixed-point inference (x86-64, `std` only).
+//! Explicit AVX2 kernels for host-side fixed-point inference (x86-64, chosen at run time by
+//! `cpu`).
 //!
 //! Every kernel computes exactly what the portable code in [`crate::fixed`] computes; integer
 //! arithmetic has no rounding, so the only things to get right are lane widths and wrap-around:

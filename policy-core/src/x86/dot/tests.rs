@@ -31,7 +31,7 @@ fn one_row_short(rec: &[u8]) -> Vec<u8> {
 }
 
 fn have_avx2() -> bool {
-    std::is_x86_feature_detected!("avx2")
+    crate::x86::cpu::has(crate::x86::cpu::AVX2)
 }
 
 /// Activations of the three kinds the kernels distinguish.
