@@ -1,6 +1,7 @@
 //! The C interface from C: `tests/c/host_test.c`, compiled with the system `cc` against the
-//! committed `include/wdrq.h` and this crate's static library, answers 10,000 states per
-//! fixture bit-identically to policy-core, and every status code is provoked from C.
+//! committed `include/wdrq.h` and the static library the README's command builds, answers
+//! 10,000 states per fixture bit-identically to policy-core, and every status code is provoked
+//! from C.
 //!
 //! The test skips with a message when no C compiler is installed.
 
@@ -26,24 +27,41 @@ fn fixture(name: &str) -> PathBuf {
     repo().join("fixtures").join(name)
 }
 
-/// The static library cargo built beside this test binary (the newest, if several).
+/// The archive the README's "From C" section tells a host user to build, in its own cargo
+/// invocation: built beside this test, it would get policy-core's `std` feature from this
+/// crate's dev-dependencies (feature unification), which no user's build has. Its own target
+/// directory keeps it off the lock of the build running this test (cargo would wait forever)
+/// and persists, so reruns are incremental.
 fn static_lib() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    let deps = exe.parent().expect("deps directory");
-    let mut libs: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(deps)
-        .expect("reading the deps directory")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("libpolicy_ffi-") && n.ends_with(".a"))
-        })
-        .filter_map(|p| Some((p.metadata().ok()?.modified().ok()?, p)))
-        .collect();
-    libs.sort();
-    libs.pop()
-        .map(|(_, p)| p)
-        .unwrap_or_else(|| panic!("no libpolicy_ffi-*.a in {}", deps.display()))
+    const USER_BUILD: [&str; 4] = ["build", "--release", "-p", "policy-ffi"];
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let from_c = readme
+        .split("\n## From C")
+        .nth(1)
+        .expect("a `## From C` section");
+    let from_c = from_c.split("\n## ").next().unwrap_or_default();
+    let command = format!("cargo {}", USER_BUILD.join(" "));
+    assert!(
+        from_c
+            .lines()
+            .any(|line| line.split('#').next().unwrap_or_default().trim() == command),
+        "README's `## From C` no longer says `{command}`: build the archive as it says"
+    );
+    let target_dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("c-host-archive");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let out = Command::new(cargo)
+        .args(USER_BUILD)
+        .arg("--target-dir")
+        .arg(&target_dir)
+        .current_dir(repo())
+        .output()
+        .expect("running cargo");
+    assert!(
+        out.status.success(),
+        "`{command}` failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    target_dir.join("release").join("libpolicy_ffi.a")
 }
 
 /// The compiled C test (built once for all tests), or `None` when there is no C compiler.
@@ -202,18 +220,23 @@ fn expected_line(
     line
 }
 
+/// Every model file in `fixtures/`, by name.
+fn model_fixtures() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(repo().join("fixtures"))
+        .expect("reading fixtures/")
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".wdrq"))
+        .collect();
+    names.sort();
+    assert!(names.iter().any(|n| n.contains("f32")), "{names:?}");
+    names
+}
+
 #[test]
 fn c_answers_every_fixture_like_policy_core() {
     let Some(exe) = compile() else { return };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
-    for name in [
-        "dqn-f32.wdrq",
-        "dqn-i16.wdrq",
-        "dqn-i8.wdrq",
-        "dqn-i8a16.wdrq",
-        "dqn-i8a16o16.wdrq",
-        "placeholder-i8.wdrq",
-    ] {
+    for name in &model_fixtures() {
         let bytes = std::fs::read(fixture(name)).unwrap();
         let policy = Policy::from_bytes(&bytes).unwrap();
         let states = states(&policy);
