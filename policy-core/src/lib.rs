@@ -11,10 +11,14 @@ extern crate std;
 pub mod actions;
 pub mod arch;
 pub mod arm;
+#[cfg(feature = "calibrate")]
+pub mod calibration;
 pub mod dynamics;
 pub mod fixed;
 mod fixed_error;
 mod fixed_scheme;
+#[cfg(feature = "calibrate")]
+pub mod generator;
 pub mod header;
 pub mod hull;
 pub mod kernel_cfg;
@@ -28,6 +32,8 @@ pub mod quantize;
 pub mod query;
 pub mod radius;
 pub mod reward;
+#[cfg(feature = "calibrate")]
+pub mod rng;
 pub mod scene;
 mod scene_error;
 pub mod shapes;

@@ -330,6 +330,7 @@ impl Model {
                     calibration_states,
                     seed,
                 )
+                .map_err(|e| e.to_string())
                 .and_then(|(m, r, _)| Ok((m.encode().map_err(|e| e.to_string())?, r)))
             })
             .map_err(wdrq_error)?;

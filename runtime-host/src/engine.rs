@@ -12,13 +12,12 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use policy_core::actions::{ACTION_VECTORS, NULL_ACTION};
+use policy_core::calibration::{quantize_as_exported, CalibrationError};
 use policy_core::model::{ModelError, ModelView, Quantization};
-use policy_core::quantize::{quantize, Target};
 use policy_core::query::{Policy, Reply};
 /// Where the robot is, as the server classifies it for
 /// [`FLAG_AUTO_TERMINAL`](crate::wire::FLAG_AUTO_TERMINAL): policy-core's.
 pub use policy_core::scene::Region;
-use policy_core::scene::SceneSpec;
 
 use crate::wire::{status, ActionRequest, ActionResponse, STATE_LEN};
 
@@ -79,7 +78,7 @@ pub enum LoadError {
         requested: QuantChoice,
     },
     /// Quantizing the float model at load time failed.
-    Quantize(ModelError),
+    Quantize(CalibrationError),
     /// The path is not a regular file (a FIFO, device or directory would block or mislead).
     NotRegularFile {
         /// The path.
@@ -131,7 +130,8 @@ impl std::error::Error for LoadError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Io { source, .. } => Some(source),
-            Self::Model(e) | Self::Quantize(e) => Some(e),
+            Self::Model(e) => Some(e),
+            Self::Quantize(e) => Some(e),
             Self::InFile { error, .. } => Some(error.as_ref()),
             _ => None,
         }
@@ -183,14 +183,19 @@ pub fn load_file(path: &Path, choice: QuantChoice) -> Result<Vec<u8>, LoadError>
 
 /// Validates model bytes for `choice`, quantizing an `f32` model when an integer kernel is asked
 /// for; the returned bytes always build an [`Engine`].
+///
+/// The quantized model is byte for byte the file `wdrq export --quant` writes with its default
+/// calibration flags (policy-core's [`quantize_as_exported`]: 4,096 states from the authors'
+/// scene generator, seed 7), whatever scene the header records; a model that should be
+/// calibrated on other scenes is exported with `wdrq export --scenes` and served as it is.
 pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError> {
     let view = ModelView::from_bytes(&bytes).map_err(LoadError::Model)?;
     let file = view.header().quant;
-    let target = match choice {
+    let quant = match choice {
         QuantChoice::File => None,
         QuantChoice::Format(q) if q == file => None,
         // `q` differs from the file's format, so it is an integer one here.
-        QuantChoice::Format(q) if file == Quantization::F32 => Target::of(q),
+        QuantChoice::Format(q) if file == Quantization::F32 => Some(q),
         QuantChoice::Format(_) => {
             return Err(LoadError::QuantMismatch {
                 file: file.name(),
@@ -198,45 +203,16 @@ pub fn prepare(bytes: Vec<u8>, choice: QuantChoice) -> Result<Vec<u8>, LoadError
             })
         }
     };
-    let Some(target) = target else {
+    let Some(quant) = quant else {
         Engine::new(&bytes)?;
         return Ok(bytes);
     };
-    let states = calibration_states(&view.header().scene, 2048);
-    let refs: Vec<&[f32]> = states.iter().map(|s| s.as_slice()).collect();
-    let (owned, _report) = quantize(&view, target, &refs).map_err(LoadError::Quantize)?;
-    let out = owned.encode().map_err(LoadError::Quantize)?;
+    let (owned, _report) = quantize_as_exported(&view, quant).map_err(LoadError::Quantize)?;
+    let out = owned
+        .encode()
+        .map_err(|e| LoadError::Quantize(CalibrationError::Quantize(e)))?;
     Engine::new(&out)?;
     Ok(out)
-}
-
-/// Deterministic calibration states: robot positions spread over the map, with the goal and the
-/// obstacles of the training scene.
-fn calibration_states(scene: &SceneSpec, n: usize) -> Vec<[f32; STATE_LEN]> {
-    let mut rng = 0x9e37_79b9_7f4a_7c15_u64;
-    let mut next = move || {
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        (rng >> 40) as f32 / (1u64 << 24) as f32
-    };
-    let (lo, hi) = (scene.bounds.lo, scene.bounds.hi);
-    let mut tail = [0.0f32; 6];
-    tail[0] = scene.goal.center.x;
-    tail[1] = scene.goal.center.y;
-    for (k, o) in scene.obstacles.iter().take(2).enumerate() {
-        tail[2 + 2 * k] = o.center().x;
-        tail[3 + 2 * k] = o.center().y;
-    }
-    (0..n)
-        .map(|_| {
-            let mut s = [0.0; STATE_LEN];
-            s[0] = lo.x + (hi.x - lo.x) * next();
-            s[1] = lo.y + (hi.y - lo.y) * next();
-            s[2..].copy_from_slice(&tail);
-            s
-        })
-        .collect()
 }
 
 /// A ready-to-serve model borrowing its weights from the model bytes.

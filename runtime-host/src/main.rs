@@ -37,7 +37,8 @@ enum Command {
         #[arg(long, default_value = DEFAULT_SERVICE)]
         service: String,
         /// Weights: file (the file's own), or a format: f32, i16, i8, i8a16, i8o16, i8a16o16
-        /// (the file's own, or quantized at load from an f32 file).
+        /// (the file's own, or quantized at load from an f32 file: byte for byte what
+        /// `wdrq export --quant F` writes with its default calibration flags).
         #[arg(long, default_value = "file")]
         quant: QuantChoice,
         /// Idle strategy: spin, yield, hybrid (spin, then block) or event (always block).

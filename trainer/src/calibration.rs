@@ -1,6 +1,7 @@
-//! States for quantization calibration and fine-tuning, and the quantization of a float
-//! model on them: what `wdrq export`, `wdrq eval --quant`, the QAT fine-tuner, the Python
-//! `Model.quantize` and the tests share.
+//! States for quantization calibration and fine-tuning and the quantization of a float model
+//! on them (policy-core's, re-exported), and the choice among calibration draws: what
+//! `wdrq export`, `wdrq eval --quant`, the QAT fine-tuner, the Python `Model.quantize` and
+//! the tests share.
 //!
 //! Which states calibrate a network can matter more than how many (docs/IMPORT.md: the
 //! authors' DQN net's goal rate moves by -1.10 to +0.30 pp over 32 draws), so
@@ -9,75 +10,23 @@
 
 use policy_core::dynamics::Dynamics;
 use policy_core::model::{ModelView, OwnedModel, Quantization};
-use policy_core::quantize::{quantize_with, ChannelScales, QuantOptions, QuantReport, Target};
+use policy_core::quantize::{ChannelScales, QuantReport};
 use policy_core::reward::RewardParams;
-use policy_core::scene::Region;
-use policy_core::state::assemble;
-use rand::RngExt;
 use serde::Serialize;
 
+/// The calibration states and the quantization on them: policy-core's, which the host's
+/// `--quant` calls too, so both give the model `wdrq export` writes.
+pub use policy_core::calibration::{
+    calibration_states, quantize_model, CalibrationError, MAX_CALIBRATION_STATES,
+};
+
 use crate::env::eval::MAX_EPISODES;
-use crate::env::{episode_rng, evaluate, SceneGenerator};
+use crate::env::{evaluate, SceneGenerator};
 use crate::model_file::with_policy;
 use crate::noise::NoiseSource;
 
 /// Most calibration draws [`select_calibration`] compares.
 pub const MAX_CALIBRATION_DRAWS: usize = 64;
-
-/// Most states `--calibration-states` and `--fine-tune-states` may ask for (320 MB).
-pub const MAX_CALIBRATION_STATES: usize = 10_000_000;
-
-/// States for quantization calibration: random free positions in generated scenes.
-pub fn calibration_states(
-    generator: &SceneGenerator,
-    n: usize,
-    seed: u64,
-) -> Result<Vec<[f32; 8]>, String> {
-    if n > MAX_CALIBRATION_STATES {
-        return Err(format!(
-            "{n} calibration or fine-tuning states asked for; at most {MAX_CALIBRATION_STATES}"
-        ));
-    }
-    let mut out = Vec::with_capacity(n);
-    let mut rng = episode_rng(seed, 0);
-    while out.len() < n {
-        let (scene, start) = generator
-            .sample(&mut rng, 20.0)
-            .map_err(|e| e.to_string())?;
-        out.push(assemble(&start, &scene));
-        // A few more positions per scene, including near-obstacle ones the policy visits.
-        for _ in 0..7 {
-            let p = policy_core::scene::Point::new(
-                rng.random_range(scene.bounds.lo.x..scene.bounds.hi.x),
-                rng.random_range(scene.bounds.lo.y..scene.bounds.hi.y),
-            );
-            if scene.classify(&p) == Region::Free && out.len() < n {
-                out.push(assemble(&p, &scene));
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// Quantizes a float model for `quant` on calibration states from `generator`.
-pub fn quantize_model(
-    view: &ModelView<'_>,
-    quant: Quantization,
-    channel_scales: ChannelScales,
-    generator: &SceneGenerator,
-    states: usize,
-    seed: u64,
-) -> Result<(OwnedModel, QuantReport, Vec<[f32; 8]>), String> {
-    let target = Target::of(quant).ok_or_else(|| format!("{quant} is not a quantized format"))?;
-    let calib = calibration_states(generator, states.max(1), seed)?;
-    let refs: Vec<&[f32]> = calib.iter().map(|s| s.as_slice()).collect();
-    let options = QuantOptions {
-        channel_scales,
-        ..QuantOptions::FULL
-    };
-    let (model, report) = quantize_with(view, target, &refs, options).map_err(|e| e.to_string())?;
-    Ok((model, report, calib))
-}
 
 /// The validation episodes calibration draws are compared on.
 #[derive(Debug, Clone)]
@@ -208,7 +157,8 @@ pub fn select_calibration(
             plan.generator,
             plan.states,
             seed,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         let bytes = model.encode().map_err(|e| e.to_string())?;
         let (reached, collided) = rates(&bytes, validation)?;
         let o = DrawOutcome {

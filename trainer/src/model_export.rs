@@ -9,7 +9,7 @@ use serde_json::json;
 use crate::c_array::c_array;
 use crate::calibration::{
     calibration_states, check_select_episodes, quantize_model, select_calibration, QuantPlan,
-    Selection, Validation,
+    Selection, Validation, MAX_CALIBRATION_STATES,
 };
 use crate::cli::{ExportArgs, ExportFormatArg, EVAL_DEFAULT_SEED};
 use crate::env::SceneGenerator;
@@ -107,11 +107,8 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
         ("--calibration-states", a.calibration_states),
         ("--fine-tune-states", a.fine_tune_states),
     ] {
-        if n > crate::calibration::MAX_CALIBRATION_STATES {
-            return Err(format!(
-                "{flag} {n} is more than {}",
-                crate::calibration::MAX_CALIBRATION_STATES
-            ));
+        if n > MAX_CALIBRATION_STATES {
+            return Err(format!("{flag} {n} is more than {MAX_CALIBRATION_STATES}"));
         }
     }
     if a.fine_tune_rounds > 0 && matches!(quant, Quantization::F32 | Quantization::Int16) {
@@ -147,7 +144,8 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
                 &generator,
                 a.calibration_states,
                 a.seed,
-            )?;
+            )
+            .map_err(|e| e.to_string())?;
             (model, q, calib, None)
         } else {
             let header = view.header();
@@ -301,12 +299,14 @@ fn fine_tune_export(
 ) -> CliResult<(Vec<u8>, QatReport)> {
     let student = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
     // Seeds apart from the calibration draw, so neither set is the other.
-    let train = calibration_states(generator, a.fine_tune_states.max(1), a.seed ^ 0x5154_0001)?;
+    let train = calibration_states(generator, a.fine_tune_states.max(1), a.seed ^ 0x5154_0001)
+        .map_err(|e| e.to_string())?;
     let validation = calibration_states(
         generator,
         (a.fine_tune_states / 4).max(1),
         a.seed ^ 0x5154_0002,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let config = QatConfig {
         rounds: a.fine_tune_rounds,
         seed: a.seed,

@@ -1,35 +1,15 @@
-//! Seeded randomness: the generator type, per-episode seeding and the few sampling
-//! primitives the simulator and the noise generators share.
+//! Seeded randomness: the generator type, per-episode seeding (both policy-core's) and the
+//! few sampling primitives the simulator and the noise generators share.
 //!
 //! Everything is built on `next_u64` with explicit formulas (no `rand` distribution
 //! objects), so a seed gives the same numbers on every platform and `rand` release that
 //! keeps Xoshiro256++'s specified stream.
 
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 
-/// The simulator's random number generator (portable Xoshiro256++).
-pub type SimRng = rand::rngs::Xoshiro256PlusPlus;
-
-/// SplitMix64 finaliser: a bijective 64-bit mixer.
-pub const fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// The generator for episode `index` of a run seeded with `seed`.
-///
-/// Both inputs go through a full mixer before `seed_from_u64`, because that function's
-/// SplitMix expansion would make seeds `k` and `k + 0x9e37..` share state words.
-pub fn episode_rng(seed: u64, index: u64) -> SimRng {
-    let key = mix64(mix64(seed ^ 0x5851_f42d_4c95_7f2d) ^ mix64(index.wrapping_add(1)));
-    SimRng::seed_from_u64(key)
-}
-
-/// Uniform `f64` in `[0, 1)` from the top 53 bits of one `next_u64`.
-pub fn unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-}
+/// The generator, per-episode seeding and `[0, 1)` draws: policy-core's, which the scene
+/// generators and the calibration states draw from too.
+pub use policy_core::rng::{episode_rng, mix64, unit_f64, SimRng};
 
 /// Uniform `f64` in the open interval `(0, 1)`, safe for logarithms.
 pub fn open_unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {

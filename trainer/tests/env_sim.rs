@@ -95,11 +95,17 @@ fn uniform_and_fixed_generators() {
         }
     );
     for bad in ["", "uniform:-1", "uniform:x", "authors:1", "scene.toml"] {
-        assert!(bad.parse::<SceneGenerator>().is_err(), "{bad}");
+        let err = bad.parse::<SceneGenerator>().map_err(EnvError::from);
+        assert!(
+            matches!(&err, Err(EnvError::InvalidSpec { spec, .. }) if spec == bad),
+            "{bad}: {err:?}"
+        );
     }
     for lambda in [f32::NAN, -1.0, f32::INFINITY] {
         assert!(matches!(
-            SceneGenerator::Authors.sample(&mut rng, lambda),
+            SceneGenerator::Authors
+                .sample(&mut rng, lambda)
+                .map_err(EnvError::from),
             Err(EnvError::InvalidLambda { .. })
         ));
     }
@@ -125,7 +131,10 @@ fn impossible_scenes_give_up_with_an_error() {
         }),
     ];
     let mut rng = SimRng::seed_from_u64(1);
-    let r = SceneGenerator::Fixed(scene).sample(&mut rng, 20.0);
+    // policy-core's sampling errors keep their simulator variants in the trainer.
+    let r = SceneGenerator::Fixed(scene)
+        .sample(&mut rng, 20.0)
+        .map_err(EnvError::from);
     assert!(
         matches!(
             r,
@@ -139,7 +148,8 @@ fn impossible_scenes_give_up_with_an_error() {
     let r = SceneGenerator::Uniform {
         min_separation: 30.0,
     }
-    .sample(&mut rng, 20.0);
+    .sample(&mut rng, 20.0)
+    .map_err(EnvError::from);
     assert!(matches!(r, Err(EnvError::SamplingFailed { .. })), "{r:?}");
 }
 

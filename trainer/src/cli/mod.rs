@@ -203,7 +203,7 @@ pub struct EvalArgs {
     #[arg(long, value_parser = quantization_parser())]
     pub quant: Option<Quantization>,
     /// Calibration states for on-the-fly quantization.
-    #[arg(long, default_value_t = 4096)]
+    #[arg(long, default_value_t = policy_core::calibration::DEFAULT_STATES)]
     pub calibration_states: usize,
     /// Which activation tensors on-the-fly quantization scales per unit.
     #[arg(long, value_enum, default_value = "wide")]
@@ -235,7 +235,7 @@ pub struct ExportArgs {
     #[arg(long, default_value = "wdrq_model")]
     pub c_symbol: String,
     /// Calibration states drawn from the scene generator.
-    #[arg(long, default_value_t = 4096)]
+    #[arg(long, default_value_t = policy_core::calibration::DEFAULT_STATES)]
     pub calibration_states: usize,
     /// Which activation tensors get one scale per unit.
     #[arg(long, value_enum, default_value = "wide")]
@@ -244,7 +244,7 @@ pub struct ExportArgs {
     #[arg(long, default_value = "authors")]
     pub scenes: String,
     /// Seed for calibration states (the first draw's, with `--calibration-draws`).
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = policy_core::calibration::DEFAULT_SEED)]
     pub seed: u64,
     /// Calibration draws to choose from (seeds `--seed`, `--seed` + 1, ...): each quantized
     /// model runs `--select-episodes` validation episodes and the one reaching the goal most

@@ -45,7 +45,8 @@ pub fn run(a: &EvalArgs) -> CliResult<()> {
             &generator,
             a.calibration_states,
             a.seed,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         model.encode().map_err(|e| e.to_string())?
     } else {
         return Err(format!(

@@ -19,7 +19,7 @@ pub use eval::{
     evaluate, evaluate_batched, evaluate_with, mlp_policy, BatchPolicy, EvalConfig, EvalReport,
     RandomPolicy,
 };
-pub use generator::{Lambda, SceneGenerator};
+pub use generator::{Lambda, SampleError, SceneGenerator};
 
 use policy_core::dynamics::DynamicsError;
 use policy_core::reward::RewardError;
@@ -123,6 +123,36 @@ impl std::error::Error for EnvError {
 impl From<SceneError> for EnvError {
     fn from(e: SceneError) -> Self {
         Self::Scene(e)
+    }
+}
+
+/// Keeps the variants the simulator's callers match on: a sampling failure is the same
+/// [`EnvError`] whether the trainer or policy-core's generator drew it.
+impl From<SampleError> for EnvError {
+    fn from(e: SampleError) -> Self {
+        match e {
+            SampleError::SamplingFailed { what, tries } => Self::SamplingFailed { what, tries },
+            SampleError::InvalidLambda { lambda } => Self::InvalidLambda { lambda },
+            SampleError::Scene(e) => Self::Scene(e),
+            SampleError::InvalidSeparation { min_separation } => Self::InvalidConfig {
+                name: "min_separation",
+                reason: SampleError::separation_reason(min_separation),
+            },
+            // `SampleError` is non-exhaustive; its message is all a later variant needs.
+            other => Self::InvalidConfig {
+                name: "scene generator",
+                reason: other.to_string(),
+            },
+        }
+    }
+}
+
+impl From<generator::SpecError> for EnvError {
+    fn from(e: generator::SpecError) -> Self {
+        Self::InvalidSpec {
+            spec: e.spec,
+            reason: e.reason,
+        }
     }
 }
 

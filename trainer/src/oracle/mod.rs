@@ -129,6 +129,12 @@ impl From<EnvError> for OracleError {
     }
 }
 
+impl From<crate::env::SampleError> for OracleError {
+    fn from(e: crate::env::SampleError) -> Self {
+        Self::Env(e.into())
+    }
+}
+
 /// Settings of one value-iteration solve.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OracleConfig {

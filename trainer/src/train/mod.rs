@@ -98,6 +98,12 @@ from_error!(
     Lipschitz(crate::lipschitz::LipschitzError)
 );
 
+impl From<crate::env::SampleError> for TrainError {
+    fn from(e: crate::env::SampleError) -> Self {
+        Self::Env(e.into())
+    }
+}
+
 /// The part of the trainer that a checkpoint stores.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainerState {
