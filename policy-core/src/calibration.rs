@@ -162,6 +162,7 @@ pub fn quantize_as_exported(
 mod tests {
     use super::*;
     use crate::scene::Scene;
+    use alloc::string::ToString;
 
     const F32: &[u8] = include_bytes!("../../fixtures/placeholder-f32.wdrq");
 

@@ -35,9 +35,9 @@ pub fn unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {
 mod tests {
     use super::*;
 
-    /// The stream is pinned: a change here would change every trained and exported model.
+    /// A seed and index give one stream; other seeds or indices give others.
     #[test]
-    fn episode_streams_are_pinned_and_distinct() {
+    fn episode_streams_are_reproducible_and_distinct() {
         let mut a = episode_rng(7, 0);
         let first = a.next_u64();
         assert_eq!(episode_rng(7, 0).next_u64(), first);
