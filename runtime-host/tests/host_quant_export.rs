@@ -127,5 +127,9 @@ fn host_quant_i16_is_the_shipped_export() {
     let shipped = std::fs::read(shipped).expect("fixture");
     let served = load_file(&float_model(), QuantChoice::Format(Quantization::Int16))
         .expect("host --quant i16");
-    assert!(served == shipped, "not the shipped i16 file");
+    assert!(
+        served == shipped,
+        "host --quant i16 is not fixtures/dqn-i16.wdrq: if the quantizer or its calibration \
+         changed on purpose, rewrite the fixture with the command in fixtures/README.md"
+    );
 }
