@@ -177,12 +177,9 @@ impl<'a> Policy<'a> {
         Some(moved.classify(&robot))
     }
 
-    /// Answers one query with `flags` ([`TERMINAL`], [`AUTO_TERMINAL`]); never panics,
-    /// whatever the state holds.
-    pub fn answer(&self, s: &[f32; INPUTS], flags: u32) -> Result<Reply, Refusal> {
-        if flags & !KNOWN_FLAGS != 0 {
-            return Err(Refusal::BadFlags);
-        }
+    /// Whether `s` is a state [`Policy::answer`] accepts: every coordinate finite and within
+    /// [`Policy::state_range`].
+    pub fn check_state(&self, s: &[f32; INPUTS]) -> Result<(), Refusal> {
         if s.iter().any(|v| !v.is_finite()) {
             return Err(Refusal::NonFiniteState);
         }
@@ -190,21 +187,38 @@ impl<'a> Policy<'a> {
         if (0..INPUTS).any(|i| s[i] < lo[i] || s[i] > hi[i]) {
             return Err(Refusal::StateOutOfRange);
         }
+        Ok(())
+    }
+
+    /// The region [`AUTO_TERMINAL`] gives `s` in [`Policy::answer`], with the same refusals:
+    /// the state is checked ([`Policy::check_state`]), then classified ([`Policy::classify`]).
+    pub fn classify_state(&self, s: &[f32; INPUTS]) -> Result<Region, Refusal> {
+        self.check_state(s)?;
+        self.classify(s).ok_or(Refusal::Unsupported)
+    }
+
+    /// Answers one query with `flags` ([`TERMINAL`], [`AUTO_TERMINAL`]); never panics,
+    /// whatever the state holds.
+    pub fn answer(&self, s: &[f32; INPUTS], flags: u32) -> Result<Reply, Refusal> {
+        if flags & !KNOWN_FLAGS != 0 {
+            return Err(Refusal::BadFlags);
+        }
         let mut reply_flags = 0;
         let mut terminal = flags & TERMINAL != 0;
         if flags & AUTO_TERMINAL != 0 {
-            match self.classify(s) {
-                Some(Region::Free) => {}
-                Some(Region::Goal) => {
+            match self.classify_state(s)? {
+                Region::Free => {}
+                Region::Goal => {
                     terminal = true;
                     reply_flags |= REPLY_GOAL;
                 }
-                Some(Region::Collision) => {
+                Region::Collision => {
                     terminal = true;
                     reply_flags |= REPLY_COLLISION;
                 }
-                None => return Err(Refusal::Unsupported),
             }
+        } else {
+            self.check_state(s)?;
         }
         if terminal {
             reply_flags |= REPLY_TERMINAL;
@@ -218,5 +232,54 @@ impl<'a> Policy<'a> {
             flags: reply_flags,
             integers,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const F32: &[u8] = include_bytes!("../../fixtures/dqn-f32.wdrq");
+
+    /// `classify_state` is the rule `answer` applies with `AUTO_TERMINAL`: the same refusals,
+    /// and its region is the one the reply's flags name.
+    #[test]
+    fn classify_state_is_the_auto_terminal_rule() {
+        let policy = Policy::from_bytes(F32).unwrap();
+        let (lo, hi) = policy.state_range();
+        let on_goal = [6.0, 5.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+        // The robot on the first obstacle of the state, moved away from its training place.
+        let on_moved_obstacle = [-7.0, -6.0, 6.0, 5.0, -7.0, -6.0, 3.5, 0.0];
+        let free = [9.0, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+        let mut far = free;
+        far[4] = hi[4] + 1.0;
+        let mut nan = free;
+        nan[5] = f32::NAN;
+        let mut low = free;
+        low[0] = lo[0] - 1.0;
+        let cases = [
+            (on_goal, Ok(Region::Goal)),
+            (on_moved_obstacle, Ok(Region::Collision)),
+            (free, Ok(Region::Free)),
+            (far, Err(Refusal::StateOutOfRange)),
+            (low, Err(Refusal::StateOutOfRange)),
+            (nan, Err(Refusal::NonFiniteState)),
+        ];
+        for (s, want) in cases {
+            assert_eq!(policy.classify_state(&s), want, "{s:?}");
+            let reply = policy.answer(&s, AUTO_TERMINAL);
+            match want {
+                Ok(region) => {
+                    let flags = reply.unwrap().flags;
+                    let named = match region {
+                        Region::Free => 0,
+                        Region::Goal => REPLY_GOAL | REPLY_TERMINAL,
+                        Region::Collision => REPLY_COLLISION | REPLY_TERMINAL,
+                    };
+                    assert_eq!(flags, named, "{s:?}");
+                }
+                Err(refusal) => assert_eq!(reply.unwrap_err(), refusal, "{s:?}"),
+            }
+        }
     }
 }
