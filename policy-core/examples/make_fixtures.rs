@@ -101,6 +101,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         activation_bits: 16,
     };
     let (wide_model, _) = quantize_with(&view, wide, &calib_refs, plain)?;
+    let wide8 = Target::Int8WideOutput { activation_bits: 8 };
+    let (wide8_model, _) = quantize_with(&view, wide8, &calib_refs, plain)?;
 
     for (name, bytes) in [
         ("placeholder-f32.wdrq", f32_bytes.clone()),
@@ -108,6 +110,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("placeholder-i16.wdrq", i16_model.encode()?),
         ("placeholder-i8a16.wdrq", i8a16_model.encode()?),
         ("placeholder-i8a16o16.wdrq", wide_model.encode()?),
+        ("placeholder-i8o16.wdrq", wide8_model.encode()?),
     ] {
         ModelView::from_bytes(&bytes)?;
         std::fs::write(out_dir.join(name), &bytes)?;

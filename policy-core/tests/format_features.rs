@@ -7,11 +7,12 @@ use policy_core::model::{ModelError, ModelView};
 use policy_core::network::{is_built, Network};
 use policy_core::query::Policy;
 
-const FIXTURES: [&[u8]; 5] = [
+const FIXTURES: [&[u8]; 6] = [
     include_bytes!("../../fixtures/dqn-f32.wdrq"),
     include_bytes!("../../fixtures/dqn-i16.wdrq"),
     include_bytes!("../../fixtures/dqn-i8.wdrq"),
     include_bytes!("../../fixtures/dqn-i8a16.wdrq"),
+    include_bytes!("../../fixtures/placeholder-i8o16.wdrq"),
     include_bytes!("../../fixtures/dqn-i8a16o16.wdrq"),
 ];
 
@@ -55,6 +56,7 @@ fn a_build_runs_the_formats_it_names_and_refuses_the_rest() {
         cfg!(feature = "format-i16"),
         cfg!(feature = "format-i8"),
         cfg!(feature = "format-i8"),
+        cfg!(feature = "format-i8o16"),
         cfg!(feature = "format-i8o16"),
     ]
     .iter()

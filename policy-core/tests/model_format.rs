@@ -298,6 +298,7 @@ fn an_owned_copy_of_a_file_encodes_to_the_same_bytes() {
         "placeholder-f32.wdrq",
         "placeholder-i8.wdrq",
         "placeholder-i16.wdrq",
+        "placeholder-i8o16.wdrq",
         "placeholder-i8a16o16.wdrq",
     ] {
         let bytes = std::fs::read(root.join(name)).unwrap();

@@ -7,11 +7,16 @@ use policy_core::fixed::{to_q16, Int16};
 use policy_core::model::ModelView;
 use policy_core::network::{Network, INPUTS};
 
-const FIXTURES: [(&str, &[u8]); 5] = [
+const FIXTURES: [(&str, &[u8]); 6] = [
     ("f32", include_bytes!("../../fixtures/dqn-f32.wdrq")),
     ("i16", include_bytes!("../../fixtures/dqn-i16.wdrq")),
     ("i8", include_bytes!("../../fixtures/dqn-i8.wdrq")),
     ("i8a16", include_bytes!("../../fixtures/dqn-i8a16.wdrq")),
+    // No trained i8o16 file exists; the placeholder is the format's fixture.
+    (
+        "i8o16",
+        include_bytes!("../../fixtures/placeholder-i8o16.wdrq"),
+    ),
     (
         "i8a16o16",
         include_bytes!("../../fixtures/dqn-i8a16o16.wdrq"),

@@ -394,6 +394,7 @@ mod tests {
         for name in [
             "placeholder-i8.wdrq",
             "placeholder-i8a16.wdrq",
+            "placeholder-i8o16.wdrq",
             "placeholder-i8a16o16.wdrq",
         ] {
             let bytes = fixture(name);
