@@ -1,161 +1,23 @@
-//! The `extern "C"` functions and the structs they fill.
+//! The `extern "C"` functions.
+//!
+//! Their docs are the C header's (cbindgen copies them), so they are written for a C reader:
+//! each states its preconditions on pointers, lengths and alignment in a `Preconditions:`
+//! paragraph rather than a rustdoc `# Safety` section.
+#![allow(clippy::missing_safety_doc)]
 
-use core::ffi::{c_char, CStr};
-use core::mem::{align_of, size_of};
+use core::ffi::c_char;
+use core::mem::align_of;
 use core::ptr;
 
 use policy_core::header::Quantization;
 use policy_core::model::{ModelError, ModelView};
-use policy_core::network::{Answer, HIDDEN, INPUTS, OUTPUTS};
+use policy_core::network::Answer;
 use policy_core::query::{self, Policy};
 use policy_core::scene::{Point, Region};
 
 use crate::status::{self, *};
 use crate::text::{copy_into, write_into};
-
-/// Inputs of the network: robot, goal and two obstacle centres, `(x, y)` each, in metres.
-pub const WDRQ_INPUTS: usize = 8;
-/// Units of each hidden layer.
-pub const WDRQ_HIDDEN: usize = 150;
-/// Outputs of the network: one Q-value per action (eight moves, then the null action).
-pub const WDRQ_OUTPUTS: usize = 9;
-/// The null action (taken in terminal states).
-pub const WDRQ_NULL_ACTION: u32 = 8;
-
-/// Query flag: the caller states that the robot is in a terminal state (null action).
-pub const WDRQ_TERMINAL: u32 = 1;
-/// Query flag: classify terminal states from the state and the model's scene.
-pub const WDRQ_AUTO_TERMINAL: u32 = 2;
-/// Result flag: the state was treated as terminal.
-pub const WDRQ_REPLY_TERMINAL: u32 = 1;
-/// Result flag: the robot position was classified as inside the goal.
-pub const WDRQ_REPLY_GOAL: u32 = 2;
-/// Result flag: the robot position was classified as a collision (or off the map).
-pub const WDRQ_REPLY_COLLISION: u32 = 4;
-
-/// Weight format: f32.
-pub const WDRQ_FORMAT_F32: u32 = 0;
-/// Weight format: int16 weights and activations.
-pub const WDRQ_FORMAT_I16: u32 = 1;
-/// Weight format: int8 weights and activations.
-pub const WDRQ_FORMAT_I8: u32 = 2;
-/// Weight format: int8 weights, int16 activations.
-pub const WDRQ_FORMAT_I8A16: u32 = 3;
-/// Weight format: int8 hidden layers, int16 output layer.
-pub const WDRQ_FORMAT_I8O16: u32 = 4;
-/// Weight format: int8 hidden layers with int16 activations, int16 output layer.
-pub const WDRQ_FORMAT_I8A16O16: u32 = 5;
-
-/// Region: free space, the only non-terminal region.
-pub const WDRQ_REGION_FREE: u32 = 0;
-/// Region: inside the goal disk.
-pub const WDRQ_REGION_GOAL: u32 = 1;
-/// Region: inside an obstacle or outside the map.
-pub const WDRQ_REGION_COLLISION: u32 = 2;
-
-/// 64-bit words of a [`WdrqModel`]: room for the validated view on every supported target.
-pub const WDRQ_MODEL_WORDS: usize = 384;
-
-// cbindgen copies literals only, so policy-core's values are restated and checked here.
-const _: () = {
-    assert!(WDRQ_INPUTS == INPUTS && WDRQ_HIDDEN == HIDDEN && WDRQ_OUTPUTS == OUTPUTS);
-    assert!(WDRQ_NULL_ACTION as usize == policy_core::actions::NULL_ACTION);
-    assert!(WDRQ_TERMINAL == query::TERMINAL && WDRQ_AUTO_TERMINAL == query::AUTO_TERMINAL);
-    assert!(WDRQ_REPLY_TERMINAL == query::REPLY_TERMINAL);
-    assert!(WDRQ_REPLY_GOAL == query::REPLY_GOAL);
-    assert!(WDRQ_REPLY_COLLISION == query::REPLY_COLLISION);
-    assert!(size_of::<Slot>() <= size_of::<WdrqModel>());
-    assert!(align_of::<Slot>() <= align_of::<WdrqModel>());
-};
-
-/// Storage for one validated model, provided by the caller (static, stack or heap) and
-/// filled by [`wdrq_model_init`]. Opaque; it borrows the model bytes, not itself, so a copy of
-/// an initialised storage is an initialised storage. Its `uint64_t` words give it the
-/// 8-byte alignment the library checks.
-#[repr(C)]
-pub struct WdrqModel {
-    /// Opaque: written by [`wdrq_model_init`] only.
-    pub storage: [u64; WDRQ_MODEL_WORDS],
-}
-
-/// What an initialised storage holds.
-struct Slot {
-    magic: u64,
-    policy: Policy<'static>,
-}
-
-/// Marks an initialised storage ("WDRQMODL").
-const MAGIC: u64 = 0x5744_5251_4d4f_444c;
-
-/// A model's format, sizes and scene.
-#[repr(C)]
-#[derive(Debug, Clone, Copy)]
-pub struct WdrqInfo {
-    /// Payload CRC-32 (the id the server and the firmware print).
-    pub model_id: u32,
-    /// One of the `WDRQ_FORMAT_*` codes.
-    pub format: u32,
-    /// The format's name (`"f32"`, `"i16"`, `"i8"`, `"i8a16"`, `"i8o16"`, `"i8a16o16"`).
-    pub format_name: *const c_char,
-    /// Bits of the hidden activations (32 for f32, 16 for i16, 8 or 16 for the int8 family).
-    pub activation_bits: u32,
-    /// [`WDRQ_INPUTS`].
-    pub inputs: u32,
-    /// [`WDRQ_HIDDEN`].
-    pub hidden: u32,
-    /// [`WDRQ_OUTPUTS`].
-    pub outputs: u32,
-    /// Q-value of one output integer of an integer network (Q = integer x scale).
-    pub output_scale: f32,
-    /// Lower corner of the training map, metres.
-    pub map_lo: [f32; 2],
-    /// Upper corner of the training map, metres.
-    pub map_hi: [f32; 2],
-    /// Centre of the training goal, metres.
-    pub goal: [f32; 2],
-    /// Radius of the goal disk, metres.
-    pub goal_radius: f32,
-    /// Obstacles of the training scene.
-    pub obstacles: u32,
-    /// 1 when [`WDRQ_AUTO_TERMINAL`] and [`wdrq_classify`] work (two obstacles), else 0.
-    pub can_classify: u32,
-}
-
-/// The answer for one float state.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WdrqResult {
-    /// Q-values in the model's units.
-    pub q: [f32; WDRQ_OUTPUTS],
-    /// An integer network's own outputs (`q / output_scale`); zeros for f32.
-    pub q_int: [i32; WDRQ_OUTPUTS],
-    /// The greedy action (integer argmax for integer networks); [`WDRQ_NULL_ACTION`] when
-    /// terminal.
-    pub action: u32,
-    /// Values the integer inference clamped (inputs, activations, outputs); 0 for f32.
-    pub clamps: u32,
-    /// `WDRQ_REPLY_*` flags.
-    pub flags: u32,
-    /// 1 when `q_int` holds an integer network's outputs, else 0.
-    pub integer: u32,
-}
-
-/// The answer of an integer network for one Q16.16 state.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct WdrqIntResult {
-    /// The network's output integers (Q-value = integer x `WdrqInfo::output_scale`).
-    pub q: [i32; WDRQ_OUTPUTS],
-    /// The greedy action over the integers; [`WDRQ_NULL_ACTION`] when terminal.
-    pub action: u32,
-    /// Values the inference clamped.
-    pub clamps: u32,
-    /// [`WDRQ_REPLY_TERMINAL`] when the state was treated as terminal.
-    pub flags: u32,
-}
-
-/// The names of the formats, in `WDRQ_FORMAT_*` order (policy-core's `Quantization::ALL`).
-const FORMAT_NAMES: [&CStr; 6] = [c"f32", c"i16", c"i8", c"i8a16", c"i8o16", c"i8a16o16"];
+use crate::types::*;
 
 /// `?` for the `extern "C"` functions: the value of an `Ok`, or the function returns the
 /// status code of the `Err`.
@@ -204,16 +66,28 @@ unsafe fn put<T>(out: *mut T, value: T) -> WdrqStatus {
     WDRQ_OK
 }
 
-/// Validates the model file `bytes[0..len]` and stores its validated view in `model`.
+/// Validates a model file and stores its validated view in the caller's storage.
 ///
-/// On failure the storage is marked uninitialised, the status names the reason, and when
-/// `detail` is non-null up to `detail_len` bytes of a NUL-terminated message with the
-/// specifics (field, sizes, CRCs) are written to it.
+/// Reads the whole file (envelope, payload, CRC-32) from the `len` bytes at `bytes` and checks
+/// everything: the checksum, the shapes, the weight format and every header field. On success
+/// `*model` holds the view and later calls read the weights from `bytes` in place (nothing is
+/// copied). On failure `*model` is marked uninitialised (even if it held a model before), the
+/// status names the reason, and when `detail` is not NULL a NUL-terminated message with the
+/// specifics (field, sizes, CRCs) is written to it, truncated to `detail_len - 1` chars.
 ///
-/// # Safety
-/// `model` is null or valid for writes of a [`WdrqModel`]; `bytes` is null or valid for reads
-/// of `len` bytes that stay valid and unchanged while `model` is used; `detail` is null or
-/// valid for writes of `detail_len` bytes.
+/// Preconditions: `model` is NULL or points to a writable `WdrqModel` (8-byte aligned, else
+/// `WDRQ_MISALIGNED`). `bytes` is NULL or points to `len` readable bytes, which must stay valid
+/// and unchanged as long as `*model`, or any copy of it, is used. The parameter is
+/// `const uint8_t *`: a model held in a `char` array needs a cast, `(const uint8_t *)buf`,
+/// else the call draws `-Wpointer-sign` (part of `-Wall` and `-pedantic`; an error with
+/// `-Werror`). `detail` is NULL or points to `detail_len` writable chars.
+///
+/// Returns `WDRQ_OK`, `WDRQ_NULL_POINTER` (`model` or `bytes` NULL), `WDRQ_MISALIGNED`, or a
+/// `WDRQ_MODEL_*` code naming why the file was refused.
+///
+/// Thread safety: writes `*model`, so no other call may use the same storage while it runs
+/// (initialise once, before the threads that run the model start). Inits of different storages
+/// may run at the same time.
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_model_init(
     model: *mut WdrqModel,
@@ -226,15 +100,16 @@ pub unsafe extern "C" fn wdrq_model_init(
     unsafe { init_with(ModelView::from_bytes, model, bytes, len, detail, detail_len) }
 }
 
-/// [`wdrq_model_init`] for a model that was fully validated before it was put in flash
-/// (`wdrq export --format c` validates the file it converts): checks the envelope, the CRC-32
-/// and the structure (shapes, weight format, integer layers) but not the header's float fields
-/// (scene, reward, dynamics, f32 weight ranges), so the header validation and, on an FPU-less
-/// core, its soft-float routines are not linked. A damaged copy is still refused (CRC); a
-/// header the host never checked can make `wdrq_run` refuse states, never misbehave.
+/// Like `wdrq_model_init`, for a model that was fully validated before it was put in flash
+/// (`wdrq export --format c` validates the file it converts).
 ///
-/// # Safety
-/// As [`wdrq_model_init`].
+/// Checks the envelope, the CRC-32 and the structure (shapes, weight format, integer layers)
+/// but not the header's float fields (scene, reward, dynamics, f32 weight ranges), so the header
+/// validation and, on an FPU-less core, its soft-float routines are not linked. A damaged copy
+/// is still refused (CRC); a header the host never checked can make `wdrq_run` refuse states,
+/// never misbehave.
+///
+/// Preconditions, return values and thread safety: as `wdrq_model_init`.
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_model_init_trusted(
     model: *mut WdrqModel,
@@ -310,11 +185,16 @@ unsafe fn init_with(
     }
 }
 
-/// Fills `info` with the model's format, sizes and scene (the accepted state range is
-/// [`wdrq_state_range`]'s).
+/// Fills `*info` with the model's format, sizes and training scene (the accepted state range
+/// is `wdrq_state_range`'s).
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `info` is null or writable.
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `info` is NULL or points
+/// to a writable `WdrqInfo` (any alignment).
+///
+/// Returns `WDRQ_OK`, `WDRQ_NULL_POINTER`, `WDRQ_MISALIGNED` or `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model`; any number of threads may call it, and the other
+/// read-only functions, on one initialised model at the same time.
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_model_info(
     model: *const WdrqModel,
@@ -350,13 +230,18 @@ pub unsafe extern "C" fn wdrq_model_info(
     unsafe { put(info, value) }
 }
 
-/// Fills `lo` and `hi` with the lowest and highest value [`wdrq_run`] accepts for each state
-/// coordinate (the map box widened by half its size on every side). Kept apart from
-/// [`wdrq_model_info`], which reads no floats, so an integer-only image links no float code.
+/// Fills `lo` and `hi` with the lowest and highest value `wdrq_run` accepts for each of the
+/// `WDRQ_INPUTS` state coordinates (the map box widened by half its size on every side).
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `lo` and `hi` are null or writable
-/// for [`WDRQ_INPUTS`] floats (any alignment).
+/// Kept apart from `wdrq_model_info`, which reads no floats, so an integer-only image links no
+/// float code.
+///
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `lo` and `hi` are NULL
+/// or each point to `WDRQ_INPUTS` writable floats (any alignment).
+///
+/// Returns `WDRQ_OK`, `WDRQ_NULL_POINTER`, `WDRQ_MISALIGNED` or `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model` (as `wdrq_model_info`).
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_state_range(
     model: *const WdrqModel,
@@ -376,12 +261,26 @@ pub unsafe extern "C" fn wdrq_state_range(
     }
 }
 
-/// Answers one state in metres, as the wdrq server does: `flags` are `WDRQ_TERMINAL` and
-/// `WDRQ_AUTO_TERMINAL`; a refused state returns codes 1 to 5 and leaves `out` unwritten.
+/// Answers one state in metres as the wdrq server does: the checked query.
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `state` is null or readable for
-/// [`WDRQ_INPUTS`] floats (any alignment); `out` is null or writable.
+/// The state must be finite and within `wdrq_state_range`. `flags` may hold `WDRQ_TERMINAL`
+/// (the caller says the state is terminal: the action is `WDRQ_NULL_ACTION`) and
+/// `WDRQ_AUTO_TERMINAL` (the state is classified as `wdrq_classify_state` does; a goal or
+/// collision region is terminal and named in `out->flags`).
+///
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `state` is NULL or points
+/// to `WDRQ_INPUTS` readable floats (any alignment): robot, goal, obstacle 1, obstacle 2, `x`
+/// then `y` each; `out` is NULL or points to a writable `WdrqResult` (any alignment).
+///
+/// Returns `WDRQ_OK` with `*out` written, or leaves `*out` unwritten and returns one of the
+/// server's refusals (`WDRQ_NON_FINITE_STATE` for a NaN or infinite coordinate,
+/// `WDRQ_STATE_OUT_OF_RANGE`, `WDRQ_BAD_FLAGS`, `WDRQ_UNSUPPORTED` when `WDRQ_AUTO_TERMINAL` is
+/// set and the model cannot classify, `WDRQ_NON_FINITE_OUTPUT`) or `WDRQ_NULL_POINTER`,
+/// `WDRQ_MISALIGNED`, `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model`; any number of threads may run one initialised model at
+/// the same time, each with its own `state` and `out`, and get the answers a single thread
+/// gets.
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_run(
     model: *const WdrqModel,
@@ -398,13 +297,26 @@ pub unsafe extern "C" fn wdrq_run(
     }
 }
 
-/// Runs the network on a state in metres with no checks on the state (the firmware's and the
-/// trainer's evaluator's call): no range check, no terminal handling, so a non-finite state
-/// gives non-finite Q-values rather than an error. `wdrq_run` is the checked query.
+/// Runs the network on a state in metres without checking the state (the firmware's and the
+/// trainer's evaluator's call).
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `state` is null or readable for
-/// [`WDRQ_INPUTS`] floats (any alignment); `out` is null or writable.
+/// No finiteness check, no range check, no terminal handling: the action is the best of the
+/// eight moves and `out->flags` is 0. For an integer model the state is first converted to
+/// Q16.16 (`round(metres * 65536)`, saturated to the `int32_t` range, NaN read as 0), so the
+/// answer is `wdrq_run_q16`'s on that state, out-of-range inputs clamped and counted in
+/// `out->clamps`. A NaN or infinite coordinate is therefore no error and never undefined
+/// behaviour, but what comes out does not mean anything: for an integer model it is the answer
+/// for the converted state above; for a float model the Q-values are unspecified (they are
+/// often finite, since the hidden layers' ReLU turns NaN into 0, and may be infinite or NaN).
+/// Check with `wdrq_run`, which refuses such a state with `WDRQ_NON_FINITE_STATE`, when the
+/// state may not be finite.
+///
+/// Preconditions: as `wdrq_run`.
+///
+/// Returns `WDRQ_OK` with `*out` written, whatever the state holds, or `WDRQ_NULL_POINTER`,
+/// `WDRQ_MISALIGNED`, `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model` (as `wdrq_run`).
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_q_values(
     model: *const WdrqModel,
@@ -451,13 +363,21 @@ fn result(answer: Answer, integers: Option<[i32; WDRQ_OUTPUTS]>, flags: u32) -> 
 }
 
 /// Runs an integer network on a Q16.16 state (`round(metres * 65536)`) without floating
-/// point, as the integer firmware does; `flags` may hold `WDRQ_TERMINAL` only (classification
-/// needs float geometry: `WDRQ_AUTO_TERMINAL` returns `WDRQ_UNSUPPORTED`). Every Q16.16 state
-/// is accepted: out-of-range inputs are clamped and counted in `clamps`.
+/// point, as the integer firmware does.
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `state_q16` is null or readable for
-/// [`WDRQ_INPUTS`] `int32_t` (any alignment); `out` is null or writable.
+/// `flags` may hold `WDRQ_TERMINAL` only (classification needs float geometry:
+/// `WDRQ_AUTO_TERMINAL` returns `WDRQ_UNSUPPORTED`). Every Q16.16 state is accepted: inputs out
+/// of the network's range are clamped and counted in `out->clamps`.
+///
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `state_q16` is NULL or
+/// points to `WDRQ_INPUTS` readable `int32_t` (any alignment); `out` is NULL or points to a
+/// writable `WdrqIntResult` (any alignment).
+///
+/// Returns `WDRQ_OK` with `*out` written, or `WDRQ_NOT_INTEGER` (a float model),
+/// `WDRQ_BAD_FLAGS`, `WDRQ_UNSUPPORTED`, `WDRQ_NULL_POINTER`, `WDRQ_MISALIGNED`,
+/// `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model` (as `wdrq_run`).
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_run_q16(
     model: *const WdrqModel,
@@ -492,11 +412,22 @@ pub unsafe extern "C" fn wdrq_run_q16(
     unsafe { put(out, value) }
 }
 
-/// Classifies the position `(x, y)` in the model's training scene: `WDRQ_REGION_*` into
-/// `region` (a non-finite position is a collision).
+/// Classifies the position `(x, y)` in the model's training scene: the goal and obstacles
+/// where they were in training, not where a state puts them.
 ///
-/// # Safety
-/// `model` is null or points to a readable [`WdrqModel`]; `region` is null or writable.
+/// Writes a `WDRQ_REGION_*` code to `*region` (a non-finite position is a collision). This is
+/// not the rule of `WDRQ_AUTO_TERMINAL`, which moves the scene's shapes to the goal and obstacle
+/// centres in the state: with the robot on an obstacle the state moved, `wdrq_run` says
+/// collision and this function may say free. Use `wdrq_classify_state` for the region
+/// `wdrq_run` acts on.
+///
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `region` is NULL or
+/// points to a writable `uint32_t` (any alignment).
+///
+/// Returns `WDRQ_OK`, `WDRQ_UNSUPPORTED` (the training scene does not have two obstacles),
+/// `WDRQ_NULL_POINTER`, `WDRQ_MISALIGNED` or `WDRQ_NOT_INITIALISED`.
+///
+/// Thread safety: only reads `*model` (as `wdrq_run`).
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_classify(
     model: *const WdrqModel,
@@ -509,29 +440,73 @@ pub unsafe extern "C" fn wdrq_classify(
     let Some(scene) = policy.scene() else {
         return WDRQ_UNSUPPORTED;
     };
-    let value = match scene.classify(&Point::new(x, y)) {
+    // SAFETY: forwarded caller contract.
+    unsafe { put(region, region_code(scene.classify(&Point::new(x, y)))) }
+}
+
+/// Classifies a state as `WDRQ_AUTO_TERMINAL` does in `wdrq_run`: the training scene's shapes
+/// (map, goal radius, obstacle shapes) moved to the goal and obstacle centres the state
+/// carries, and the robot position tested against them.
+///
+/// Writes a `WDRQ_REGION_*` code to `*region`. It runs no network, but checks the state as
+/// `wdrq_run` does before it runs one, so for every state either both return the same
+/// refusal, or this returns `WDRQ_OK` and `wdrq_run(model, state, WDRQ_AUTO_TERMINAL, &r)`
+/// answers with `r.flags` naming this region (`WDRQ_REPLY_GOAL` for `WDRQ_REGION_GOAL`,
+/// `WDRQ_REPLY_COLLISION` for `WDRQ_REGION_COLLISION`, neither for `WDRQ_REGION_FREE`) or
+/// refuses the network's output with `WDRQ_NON_FINITE_OUTPUT`.
+///
+/// Preconditions: `model` is NULL or points to a readable `WdrqModel`; `state` is NULL or points
+/// to `WDRQ_INPUTS` readable floats (any alignment); `region` is NULL or points to a writable
+/// `uint32_t` (any alignment).
+///
+/// Returns `WDRQ_OK`, `WDRQ_NON_FINITE_STATE`, `WDRQ_STATE_OUT_OF_RANGE`, `WDRQ_UNSUPPORTED`
+/// (the training scene does not have two obstacles), `WDRQ_NULL_POINTER`, `WDRQ_MISALIGNED` or
+/// `WDRQ_NOT_INITIALISED`; `*region` is written only with `WDRQ_OK`.
+///
+/// Thread safety: only reads `*model` (as `wdrq_run`).
+#[no_mangle]
+pub unsafe extern "C" fn wdrq_classify_state(
+    model: *const WdrqModel,
+    state: *const f32,
+    region: *mut u32,
+) -> WdrqStatus {
+    // SAFETY: forwarded caller contract.
+    let (policy, s) = status_of!(unsafe { float_call(model, state, region) });
+    match policy.classify_state(&s) {
+        // SAFETY: forwarded caller contract.
+        Ok(r) => unsafe { put(region, region_code(r)) },
+        Err(refusal) => status::of_refusal(refusal),
+    }
+}
+
+/// The `WDRQ_REGION_*` code of a region.
+fn region_code(region: Region) -> u32 {
+    match region {
         Region::Free => WDRQ_REGION_FREE,
         Region::Goal => WDRQ_REGION_GOAL,
         Region::Collision => WDRQ_REGION_COLLISION,
-    };
-    // SAFETY: forwarded caller contract.
-    unsafe { put(region, value) }
+    }
 }
 
-/// The static, NUL-terminated message of a status code (`"unknown status"` for codes this
-/// version does not define); never null.
+/// The message of a status code: a static, NUL-terminated string, valid for the whole
+/// program and never NULL (`"unknown status"` for codes this version does not define).
+///
+/// Thread safety: reads nothing but its argument; callable from any thread at any time.
 #[no_mangle]
 pub extern "C" fn wdrq_status_message(code: WdrqStatus) -> *const c_char {
     status::message(code).as_ptr()
 }
 
 /// Writes `value` as Rust prints it (the shortest decimal that reads back as the same float,
-/// the form of the firmware's golden lines) into `buf`, `snprintf`-style: NUL-terminated,
-/// truncated to `len - 1` bytes, and returns the full length without the NUL. `buf` may be
-/// null when `len` is 0, to ask for the length.
+/// the form of the firmware's golden lines) into `buf`, `snprintf`-style.
 ///
-/// # Safety
-/// `buf` is null or writable for `len` bytes.
+/// The text is NUL-terminated and truncated to `len - 1` chars; the return value is the full
+/// length without the NUL, so a return value of `len` or more means the text was cut. `buf`
+/// may be NULL when `len` is 0, to ask for the length.
+///
+/// Preconditions: `buf` is NULL or points to `len` writable chars.
+///
+/// Thread safety: touches nothing but its arguments; callable from any thread at any time.
 #[no_mangle]
 pub unsafe extern "C" fn wdrq_format_f32(value: f32, buf: *mut c_char, len: usize) -> usize {
     let buf: &mut [u8] = if buf.is_null() {
@@ -541,29 +516,4 @@ pub unsafe extern "C" fn wdrq_format_f32(value: f32, buf: *mut c_char, len: usiz
         unsafe { core::slice::from_raw_parts_mut(buf.cast::<u8>(), len) }
     };
     write_into(buf, format_args!("{value}"))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn format_names_are_policy_cores() {
-        for (c, q) in FORMAT_NAMES.iter().zip(Quantization::ALL) {
-            assert_eq!(c.to_str().unwrap(), q.name());
-        }
-        for (i, code) in [
-            WDRQ_FORMAT_F32,
-            WDRQ_FORMAT_I16,
-            WDRQ_FORMAT_I8,
-            WDRQ_FORMAT_I8A16,
-            WDRQ_FORMAT_I8O16,
-            WDRQ_FORMAT_I8A16O16,
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            assert_eq!(code as usize, i);
-        }
-    }
 }

@@ -11,7 +11,13 @@
 //!
 //! Every pointer is checked: a null pointer, a short buffer, a misaligned or uninitialised
 //! model storage is an error code, never undefined behaviour. The model bytes must stay
-//! valid and unchanged while a [`WdrqModel`] that was initialised from them is used.
+//! valid and unchanged while a [`WdrqModel`] that was initialised from them is used. An
+//! initialised storage is only read, so any number of threads may run it at once; only the
+//! inits write it (the header states this for C, and the `c_host` test runs one model from
+//! several threads).
+//!
+//! The items' docs are the header's comments, so they are written in C terms (no rustdoc
+//! links, preconditions in C words); cbindgen.toml holds the header's general notes.
 //!
 //! The header `include/wdrq.h` (repository root) is generated from this crate by cbindgen (the `header` test
 //! fails when the committed file differs; `WDRQ_BLESS=1` rewrites it).
@@ -28,9 +34,11 @@ extern crate std;
 mod abi;
 pub mod status;
 mod text;
+mod types;
 
 pub use abi::*;
 pub use status::*;
+pub use types::*;
 
 /// Stops the core: a panic is a bug, and a C caller has no way to catch it.
 #[cfg(target_os = "none")]

@@ -7,14 +7,15 @@
 use policy_core::model::ModelError;
 use policy_core::query::Refusal;
 
-/// A status code; [`WDRQ_OK`] or one of the `WDRQ_*` errors.
+/// A status code: `WDRQ_OK` (0) or one of the `WDRQ_*` errors below; `wdrq_status_message`
+/// gives its text.
 pub type WdrqStatus = i32;
 
 /// Success.
 pub const WDRQ_OK: WdrqStatus = 0;
 /// A state value is NaN or infinite.
 pub const WDRQ_NON_FINITE_STATE: WdrqStatus = 1;
-/// A state value lies outside the range the model accepts (`wdrq_state_range`).
+/// A state value lies outside the range the model accepts (see `wdrq_state_range`).
 pub const WDRQ_STATE_OUT_OF_RANGE: WdrqStatus = 2;
 /// Unknown query flags are set.
 pub const WDRQ_BAD_FLAGS: WdrqStatus = 3;

@@ -1,6 +1,9 @@
 //! The C interface from C: `tests/c/host_test.c`, compiled with the system `cc` against the
 //! committed `include/wdrq.h` and this crate's static library, answers 10,000 states per
-//! fixture bit-identically to policy-core, and every status code is provoked from C.
+//! fixture bit-identically to policy-core, and every status code is provoked from C. The
+//! header's claims are tested from C too: one model run from several threads at once,
+//! non-finite states, the format names' length and lifetime, `wdrq_classify_state` against
+//! `WDRQ_AUTO_TERMINAL`, the README's snippet and the `char` buffer cast.
 //!
 //! The test skips with a message when no C compiler is installed.
 
@@ -15,6 +18,10 @@ use policy_core::network::INPUTS;
 use policy_core::query::{Policy, AUTO_TERMINAL, TERMINAL};
 use policy_core::scene::{Point, Region};
 use policy_ffi::status::{self, *};
+use policy_ffi::{
+    WDRQ_NULL_ACTION, WDRQ_REGION_COLLISION, WDRQ_REGION_FREE, WDRQ_REGION_GOAL,
+    WDRQ_REPLY_COLLISION, WDRQ_REPLY_GOAL, WDRQ_REPLY_TERMINAL,
+};
 
 const STATES: usize = 10_000;
 
@@ -199,25 +206,54 @@ fn expected_line(
         }
         None => write!(line, " | region {WDRQ_UNSUPPORTED} 99").unwrap(),
     }
+    match policy.classify_state(s) {
+        Ok(region) => write!(line, " | state-region 0 {}", region_code(region)).unwrap(),
+        Err(refusal) => write!(line, " | state-region {} 99", refusal.code()).unwrap(),
+    }
     line
+}
+
+fn region_code(region: Region) -> u32 {
+    match region {
+        Region::Free => WDRQ_REGION_FREE,
+        Region::Goal => WDRQ_REGION_GOAL,
+        Region::Collision => WDRQ_REGION_COLLISION,
+    }
+}
+
+/// One fixture of every weight format, in `WDRQ_FORMAT_*` order.
+const EVERY_FORMAT: [&str; 6] = [
+    "dqn-f32.wdrq",
+    "dqn-i16.wdrq",
+    "dqn-i8.wdrq",
+    "dqn-i8a16.wdrq",
+    "placeholder-i8o16.wdrq",
+    "dqn-i8a16o16.wdrq",
+];
+
+/// Writes `states` in the input format of `host_test run` and `threads`.
+fn write_states(path: &Path, states: &[([f32; INPUTS], [i32; INPUTS], u32)]) {
+    let mut input = String::new();
+    for (s, q16, flags) in states {
+        for v in s {
+            write!(input, "{:08x} ", v.to_bits()).unwrap();
+        }
+        for v in q16 {
+            write!(input, "{v} ").unwrap();
+        }
+        writeln!(input, "{flags}").unwrap();
+    }
+    std::fs::write(path, input).unwrap();
 }
 
 #[test]
 fn c_answers_every_fixture_like_policy_core() {
     let Some(exe) = compile() else { return };
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
-    for name in [
-        "dqn-f32.wdrq",
-        "dqn-i16.wdrq",
-        "dqn-i8.wdrq",
-        "dqn-i8a16.wdrq",
-        "dqn-i8a16o16.wdrq",
-        "placeholder-i8.wdrq",
-    ] {
+    for name in EVERY_FORMAT.into_iter().chain(["placeholder-i8.wdrq"]) {
         let bytes = std::fs::read(fixture(name)).unwrap();
         let policy = Policy::from_bytes(&bytes).unwrap();
         let states = states(&policy);
-        let mut input = String::new();
         let mut expected = vec![format!(
             "info id={:08x} format={} name={} bits={} classify={}",
             policy.model_id(),
@@ -244,17 +280,10 @@ fn c_answers_every_fixture_like_policy_core() {
         }
         expected.push(range);
         for (s, q16, flags) in &states {
-            for v in s {
-                write!(input, "{:08x} ", v.to_bits()).unwrap();
-            }
-            for v in q16 {
-                write!(input, "{v} ").unwrap();
-            }
-            writeln!(input, "{flags}").unwrap();
             expected.push(expected_line(&policy, s, q16, *flags));
         }
         let states_file = dir.join(format!("{name}.states"));
-        std::fs::write(&states_file, input).unwrap();
+        write_states(&states_file, &states);
         let got = run(
             &exe,
             &[
@@ -273,7 +302,156 @@ fn c_answers_every_fixture_like_policy_core() {
             answered > STATES / 2,
             "{name}: only {answered} states answered"
         );
+        // The header's promise of wdrq_classify_state: with WDRQ_AUTO_TERMINAL, wdrq_run
+        // refuses what it refuses, or acts on the region it gives.
+        let mut classified = [0usize; 3];
+        for (line, (_, _, flags)) in got[2..].iter().zip(&states) {
+            if flags & AUTO_TERMINAL == 0 {
+                continue;
+            }
+            let field = |key: &str| line.split(key).nth(1).unwrap().split([' ', '|']).next();
+            let run_code: i32 = line[4..].split(' ').next().unwrap().parse().unwrap();
+            let mut region = line.split(" | state-region ").nth(1).unwrap().split(' ');
+            let (code, region): (i32, u32) = (
+                region.next().unwrap().parse().unwrap(),
+                region.next().unwrap().parse().unwrap(),
+            );
+            match run_code {
+                WDRQ_OK => {
+                    let reply: u32 = field(" f=").unwrap().parse().unwrap();
+                    let named = match region {
+                        WDRQ_REGION_GOAL => WDRQ_REPLY_GOAL,
+                        WDRQ_REGION_COLLISION => WDRQ_REPLY_COLLISION,
+                        _ => 0,
+                    };
+                    assert_eq!(code, WDRQ_OK, "{name}: {line}");
+                    assert_eq!(reply & !WDRQ_REPLY_TERMINAL, named, "{name}: {line}");
+                    classified[region as usize] += 1;
+                }
+                WDRQ_NON_FINITE_OUTPUT => assert_eq!(code, WDRQ_OK, "{name}: {line}"),
+                refusal => assert_eq!(code, refusal, "{name}: {line}"),
+            }
+        }
+        if policy.can_classify() {
+            assert!(
+                classified.iter().all(|&n| n > 0),
+                "{name}: free, goal, collision answered {classified:?} times"
+            );
+        }
     }
+}
+
+/// The header's thread-safety claim: one initialised model, run from several threads at
+/// once (`wdrq_run`, `wdrq_q_values`, `wdrq_run_q16`, `wdrq_classify_state` on every state),
+/// gives each thread the answers one thread gets, for every weight format.
+#[test]
+fn one_model_answers_several_threads_at_once_like_one() {
+    let Some(exe) = compile() else { return };
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    for name in EVERY_FORMAT {
+        let bytes = std::fs::read(fixture(name)).unwrap();
+        let policy = Policy::from_bytes(&bytes).unwrap();
+        let states_file = dir.join(format!("{name}.thread-states"));
+        write_states(&states_file, &states(&policy)[..2_000]);
+        let out = run(
+            &exe,
+            &[
+                "threads".as_ref(),
+                fixture(name).as_os_str(),
+                states_file.as_os_str(),
+                "4".as_ref(),
+            ],
+        );
+        assert_eq!(
+            out.trim(),
+            "threads 4 states 2000 mismatches 0",
+            "{name}: {out}"
+        );
+    }
+}
+
+/// The header's non-finite claims: `wdrq_run` and `wdrq_classify_state` refuse every NaN or
+/// infinite state with `WDRQ_NON_FINITE_STATE` and leave the result unwritten;
+/// `wdrq_q_values` answers it with `WDRQ_OK`, an integer model as `wdrq_run_q16` on the
+/// header's Q16.16 conversion (NaN read as 0, infinities saturated), a float model with
+/// whatever policy-core gives (unspecified, but the same bits).
+#[test]
+fn non_finite_states_are_refused_by_run_and_answered_by_q_values_as_documented() {
+    let Some(exe) = compile() else { return };
+    let base = [9.0f32, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
+    let mut states = Vec::new();
+    for at in 0..=INPUTS {
+        for v in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            states.push(std::array::from_fn::<f32, INPUTS, _>(|i| {
+                if at == INPUTS || i == at {
+                    v
+                } else {
+                    base[i]
+                }
+            }));
+        }
+    }
+    for name in EVERY_FORMAT {
+        let bytes = std::fs::read(fixture(name)).unwrap();
+        let policy = Policy::from_bytes(&bytes).unwrap();
+        let out = run(&exe, &["nonfinite".as_ref(), fixture(name).as_os_str()]);
+        let lines: Vec<&str> = out.lines().collect();
+        assert_eq!(lines.len(), states.len(), "{name}: {out}");
+        let mut finite = 0;
+        for (k, (line, s)) in lines.iter().zip(&states).enumerate() {
+            let refused = format!(
+                "nonfinite {k} run {WDRQ_NON_FINITE_STATE} untouched 1 state-region \
+                 {WDRQ_NON_FINITE_STATE} 99 q_values 0 "
+            );
+            assert!(line.starts_with(&refused), "{name}: {line}");
+            let (answer, integers) = policy.network().answer_with_integers(s, false);
+            let q: Vec<String> = answer
+                .q
+                .iter()
+                .map(|v| format!("{:08x}", v.to_bits()))
+                .collect();
+            let want = format!(
+                "a={} c={} f=0 i={} q={}",
+                answer.action,
+                answer.clamps,
+                u32::from(integers.is_some()),
+                q.join(",")
+            );
+            assert!(line.contains(&want), "{name}: {line} (want {want})");
+            if integers.is_some() {
+                assert!(line.ends_with(" q16 same"), "{name}: {line}");
+            }
+            if line.contains(" finite 1 ") {
+                finite += 1;
+            }
+        }
+        eprintln!(
+            "{name}: wdrq_q_values gave finite Q-values for {finite} of {} non-finite states",
+            states.len()
+        );
+    }
+}
+
+/// `WdrqInfo.format_name` is one of the six names, at most `WDRQ_FORMAT_NAME_MAX` chars
+/// (the longest has exactly that many), and static: it outlives the storage and the bytes.
+#[test]
+fn format_names_are_short_and_static() {
+    let Some(exe) = compile() else { return };
+    let mut args: Vec<std::ffi::OsString> = vec!["names".into()];
+    args.extend(EVERY_FORMAT.map(|name| fixture(name).into_os_string()));
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let out = run(&exe, &args);
+    let names: Vec<String> = policy_core::model::Quantization::ALL
+        .iter()
+        .map(|q| q.name().to_string())
+        .collect();
+    let longest = names.iter().map(String::len).max().unwrap();
+    assert_eq!(longest, policy_ffi::WDRQ_FORMAT_NAME_MAX);
+    let want: Vec<String> = names
+        .iter()
+        .map(|n| format!("name {n} len {} max {longest} kept", n.len()))
+        .collect();
+    assert_eq!(out.lines().collect::<Vec<_>>(), want, "{out}");
 }
 
 /// A valid model file with its payload replaced (and the CRC fixed up).
@@ -410,6 +588,19 @@ fn every_status_code_is_provoked_from_c() {
     );
     assert!(out.contains("format_f32 needs 10, wrote \"-0.\""), "{out}");
     assert!(out.contains("unknown status: unknown status"), "{out}");
+    // The robot on an obstacle the state moved: run and classify_state say collision, the
+    // training-scene classify says free (as the header documents).
+    let terminal_collision = WDRQ_REPLY_TERMINAL | WDRQ_REPLY_COLLISION;
+    assert!(
+        out.contains(&format!(
+            "on the state's obstacle: run flags {terminal_collision} action {WDRQ_NULL_ACTION}\n\
+             code 0 classify_state on the state's obstacle: ok\n\
+             on the state's obstacle: classify_state {WDRQ_REGION_COLLISION}\n\
+             code 0 classify on the state's obstacle: ok\n\
+             on the state's obstacle: classify {WDRQ_REGION_FREE}\n"
+        )),
+        "{out}"
+    );
 
     let bad = bad_models();
     let mut args: Vec<std::ffi::OsString> = vec!["load".into()];
@@ -589,6 +780,51 @@ fn the_header_compiles_as_cpp() {
     assert!(status.success(), "include/wdrq.h does not compile as C++11");
 }
 
+/// The header of `wdrq export --format c` a C file includes, as `trainer::c_array` writes it
+/// for the default symbol (declarations only).
+fn write_model_h(dir: &Path) {
+    std::fs::write(
+        dir.join("model.h"),
+        "#include <stddef.h>\n#include <stdint.h>\n#define WDRQ_MODEL_LEN 28025u\n\
+         extern const uint8_t wdrq_model[WDRQ_MODEL_LEN];\nextern const size_t wdrq_model_len;\n",
+    )
+    .unwrap();
+}
+
+/// Compiles `source` (to an object, so warnings are errors) as a user would, with every
+/// warning the README names; the compiler's stderr on failure.
+fn compile_user_c(cc: &str, name: &str, source: &str) -> Result<(), String> {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    write_model_h(&dir);
+    let src = dir.join(format!("{name}.c"));
+    std::fs::write(&src, source).unwrap();
+    let out = Command::new(cc)
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Wpointer-sign",
+            "-pedantic",
+            "-Werror",
+            "-c",
+            "-o",
+        ])
+        .arg(dir.join(format!("{name}.o")))
+        .arg("-I")
+        .arg(repo().join("include"))
+        .arg("-I")
+        .arg(&dir)
+        .arg(&src)
+        .output()
+        .unwrap();
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).into_owned())
+    }
+}
+
 #[test]
 fn the_readme_c_example_compiles() {
     let Some(cc) = compiler("CC", "cc") else {
@@ -604,46 +840,31 @@ fn the_readme_c_example_compiles() {
         .nth(1)
         .and_then(|b| b.split("```").next())
         .expect("a ```c block in `## From C`");
-    let (includes, body): (Vec<&str>, Vec<&str>) =
-        block.lines().partition(|l| l.starts_with("#include"));
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("readme-c");
-    std::fs::create_dir_all(&dir).unwrap();
-    // What `wdrq export --format c --out model.c` declares.
-    std::fs::write(
-        dir.join("model.h"),
-        "#include <stddef.h>\n#include <stdint.h>\n\
-         extern const uint8_t wdrq_model[];\nextern const size_t wdrq_model_len;\n",
-    )
-    .unwrap();
-    let src = dir.join("readme.c");
-    std::fs::write(
-        &src,
+    // The block is a whole file: init once, then a step function.
+    assert!(block.contains("policy_init(void)") && block.contains("policy_step("));
+    if let Err(stderr) = compile_user_c(&cc, "readme-c", block) {
+        panic!("the README's C example does not compile:\n{block}\n{stderr}");
+    }
+}
+
+/// The header's note on the model pointer: a `char` array passes with the cast it names and
+/// draws `-Wpointer-sign` without it.
+#[test]
+fn a_char_model_buffer_needs_the_cast_the_header_names() {
+    let Some(cc) = compiler("CC", "cc") else {
+        return;
+    };
+    let source = |arg: &str| {
         format!(
-            "{}\nvoid move(uint32_t action);\nvoid control_step(const float state[WDRQ_INPUTS]) {{\n{}\n}}\n",
-            includes.join("\n"),
-            body.join("\n")
-        ),
-    )
-    .unwrap();
-    let status = Command::new(&cc)
-        .args([
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-fsyntax-only",
-            "-I",
-        ])
-        .arg(repo().join("include"))
-        .arg("-I")
-        .arg(&dir)
-        .arg(&src)
-        .status()
-        .unwrap();
-    assert!(
-        status.success(),
-        "the README's C example does not compile: {}",
-        src.display()
-    );
+            "#include \"wdrq.h\"\n\
+             extern const char model_text[];\nextern const size_t model_text_len;\n\
+             int init(WdrqModel *m) {{\n\
+             return wdrq_model_init(m, {arg}, model_text_len, NULL, 0) == WDRQ_OK;\n}}\n"
+        )
+    };
+    compile_user_c(&cc, "char-cast", &source("(const uint8_t *)model_text"))
+        .unwrap_or_else(|e| panic!("the cast the header names does not compile: {e}"));
+    let err = compile_user_c(&cc, "char-plain", &source("model_text"))
+        .expect_err("a char array without the cast compiled under -Werror");
+    assert!(err.contains("pointer-sign"), "{err}");
 }
