@@ -14,11 +14,12 @@
  * The library keeps a pointer to those bytes: they must stay valid and unchanged while the
  * WdrqModel initialised from them, or a copy of it, is used. The library allocates nothing.
  *
- * Thread safety: every function is reentrant and keeps no state of its own between calls.
- * After wdrq_model_init (or wdrq_model_init_trusted) returned WDRQ_OK, a WdrqModel is only
- * read: any number of threads may call wdrq_run, wdrq_q_values, wdrq_run_q16,
- * wdrq_classify, wdrq_classify_state, wdrq_model_info and wdrq_state_range on it at the same
- * time, without a lock, and get the answers one thread gets. The two init functions write
+ * Thread safety: every function is reentrant (it works on its arguments, never on shared
+ * state that another call could change). After wdrq_model_init (or wdrq_model_init_trusted)
+ * returned WDRQ_OK, a WdrqModel is only read: any number of threads may call wdrq_run,
+ * wdrq_q_values, wdrq_run_q16, wdrq_classify, wdrq_classify_state, wdrq_model_info and
+ * wdrq_state_range on it at the same time, without a lock, and get the answers one thread
+ * gets. The two init functions write
  * the WdrqModel: none of these calls may run on the same storage while an init does
  * (initialise before the threads start, or hold a lock); inits of different storages do not
  * interfere. wdrq_status_message and wdrq_format_f32 touch nothing but their arguments. */
