@@ -10,6 +10,9 @@
 //!   Slurm it starts here.
 //! * `cargo xtask python [--no-sb3] [--release | --bench]` installs the Python package into a
 //!   fresh venv and runs its pytest suite (or its benchmarks against onnxruntime and torch).
+//!
+//! Each command first installs the tools it needs and lacks ([`tools::needs`]; `ci` in its
+//! `ensure-tools` step), or says in one line what to run.
 
 mod ci;
 mod deploy;
@@ -97,10 +100,28 @@ fn main() -> ExitCode {
     }
 }
 
+/// What `command` needs installed, for [`tools::needs`]; `ci` ensures its tools in its own
+/// `ensure-tools` step (which `--skip` can leave out), so it is `None` here.
+fn task_of(command: &Cmd) -> Option<tools::Task> {
+    use tools::Task;
+    match command {
+        Cmd::Ci { .. } => None,
+        Cmd::Firmware { .. } => Some(Task::Firmware),
+        Cmd::Python { .. } => Some(Task::Python),
+        Cmd::Slurm => Some(Task::Slurm),
+        Cmd::Bench { peer: false, .. } => Some(Task::Bench),
+        Cmd::Bench { install: true, .. } => Some(Task::BenchPeerInstall),
+        Cmd::Bench { .. } => Some(Task::BenchPeer),
+    }
+}
+
 fn run(command: Cmd) -> Result<(), String> {
     let ctx = Context {
         root: workspace_root(),
     };
+    if let Some(task) = task_of(&command) {
+        tools::ensure_for(task, &tools::Host::current())?;
+    }
     match command {
         Cmd::Ci { skip, list } => {
             let steps = ci::steps();
@@ -154,4 +175,36 @@ fn run(command: Cmd) -> Result<(), String> {
 fn workspace_root() -> PathBuf {
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
     manifest.parent().unwrap_or(manifest).to_path_buf()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tools::Task;
+
+    fn task(args: &[&str]) -> Option<Task> {
+        let cli = Cli::try_parse_from([&["cargo xtask"], args].concat()).expect(&args.join(" "));
+        task_of(&cli.command)
+    }
+
+    #[test]
+    fn every_command_names_its_tools() {
+        assert_eq!(task(&["ci"]), None);
+        assert_eq!(task(&["firmware"]), Some(Task::Firmware));
+        assert_eq!(
+            task(&["firmware", "--model", "m.wdrq"]),
+            Some(Task::Firmware)
+        );
+        assert_eq!(task(&["python", "--bench"]), Some(Task::Python));
+        assert_eq!(task(&["slurm"]), Some(Task::Slurm));
+        assert_eq!(
+            task(&["bench", "--", "--save-baseline", "x"]),
+            Some(Task::Bench)
+        );
+        assert_eq!(task(&["bench", "--peer"]), Some(Task::BenchPeer));
+        assert_eq!(
+            task(&["bench", "--peer", "--install"]),
+            Some(Task::BenchPeerInstall)
+        );
+    }
 }

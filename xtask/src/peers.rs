@@ -188,7 +188,9 @@ mod tests {
     fn a_report_is_the_json_a_command_prints() {
         let v = json_of(Command::new("echo").arg(r#"{"a": 1}"#)).unwrap();
         assert_eq!(v["a"], 1);
-        assert!(json_of(Command::new("echo").arg("not json")).is_err());
-        assert!(json_of(&mut Command::new("false")).is_err());
+        let err = json_of(Command::new("echo").arg("not json")).unwrap_err();
+        assert!(err.contains("output is not JSON"), "{err}");
+        let err = json_of(&mut Command::new("false")).unwrap_err();
+        assert!(err.contains("exited with"), "{err}");
     }
 }

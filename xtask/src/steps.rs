@@ -138,13 +138,6 @@ pub fn display_command(program: &OsStr, args: &[&OsStr]) -> String {
     parts.join(" ")
 }
 
-/// Runs `program args...` in `dir` with inherited stdio, echoing it first; non-zero exit is an error.
-pub fn run<S: AsRef<OsStr>>(dir: &Path, program: &str, args: &[S]) -> StepResult {
-    let mut cmd = Command::new(program);
-    cmd.args(args).current_dir(dir);
-    run_command(&mut cmd)
-}
-
 /// Runs a prepared command with inherited stdio, echoing it first; non-zero exit is an error.
 pub fn run_command(cmd: &mut Command) -> StepResult {
     let args: Vec<&OsStr> = cmd.get_args().collect();

@@ -177,8 +177,8 @@ pub(crate) fn check(
     };
     let runs = parse_runs(&text).map_err(|e| format!("{}: {e}", runs_path.display()))?;
     let gcc = find_on_path("arm-none-eabi-gcc").ok_or(
-        "arm-none-eabi-gcc is not on PATH; `cargo xtask ci` (ensure-tools) installs Debian's \
-         gcc-arm-none-eabi and libnewlib-arm-none-eabi",
+        "arm-none-eabi-gcc is not on PATH; `cargo xtask firmware` installs Debian's \
+         gcc-arm-none-eabi and libnewlib-arm-none-eabi before it builds (tools::needs)",
     )?;
     let target = steps::target_dir(root);
     let build = target.join("firmware-c");
@@ -397,7 +397,8 @@ mod tests {
         assert!(h.contains("0x3f800000u"), "{h}");
         let err = golden_header("s00 q16 1 2 3\n").unwrap_err();
         assert!(err.contains("line 1"), "{err}");
-        assert!(golden_header("s00 q16 1 2 3 4 5 6 7 x f32 0 0 0 0 0 0 0 0\n").is_err());
+        let err = golden_header("s00 q16 1 2 3 4 5 6 7 x f32 0 0 0 0 0 0 0 0\n").unwrap_err();
+        assert!(err.contains("states.txt line 1: expected"), "{err}");
     }
 
     #[test]

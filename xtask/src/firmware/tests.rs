@@ -107,8 +107,16 @@ fn snapshot_round_trip_and_growth() {
         snap.get(&("policy-i8".into(), "thumbv7m-none-eabi".into())),
         Some(&(100, 20))
     );
-    assert!(parse_snapshot("a b flash=1\n").is_err());
-    assert!(parse_snapshot("a b flash=x ram=1\n").is_err());
+    let err = parse_snapshot("a b flash=1\n").unwrap_err();
+    assert!(
+        err.contains("line 1: expected `<bin> <target> flash="),
+        "{err}"
+    );
+    let err = parse_snapshot("a b flash=x ram=1\n").unwrap_err();
+    assert!(
+        err.contains("expected `flash=<bytes>`, got `flash=x`"),
+        "{err}"
+    );
     assert!(!grew_too_much(100, 105));
     assert!(grew_too_much(100, 106));
     assert!(!grew_too_much(1000, 1050));
@@ -206,8 +214,14 @@ fn elf_sections_symbols_and_fp_scan() {
     assert_eq!(e.code_ranges(), vec![(0x400, 0x406)]);
     assert_eq!(e.coprocessor_instructions(), 1);
     assert_eq!(soft_float_symbols(&e), vec!["__addsf3".to_owned()]);
-    assert!(elf::Elf::parse(b"\x7fELF\x02\x01").is_err());
-    assert!(elf::Elf::parse(b"MZ").is_err());
+    assert_eq!(
+        elf::Elf::parse(b"\x7fELF\x02\x01").err().as_deref(),
+        Some("not a 32-bit little-endian ELF file")
+    );
+    assert_eq!(
+        elf::Elf::parse(b"MZ").err().as_deref(),
+        Some("not an ELF file")
+    );
 }
 
 #[test]
