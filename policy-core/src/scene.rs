@@ -420,8 +420,14 @@ mod tests {
             f32::NEG_INFINITY
         );
         assert_eq!(s.obstacles[0].center(), Point::zeros());
-        assert!(QRect::new(Point::zeros(), 1.0, 0).is_err());
-        assert!(QRect::new(Point::zeros(), 0.0, 2).is_err());
+        assert!(matches!(
+            QRect::new(Point::zeros(), 1.0, 0),
+            Err(SceneError::InvalidExponent { q: 0, .. })
+        ));
+        assert!(matches!(
+            QRect::new(Point::zeros(), 0.0, 2),
+            Err(SceneError::InvalidRadius { value: 0.0, .. })
+        ));
         assert!(QRect::new(Point::zeros(), 1.0, 254).is_ok());
     }
 

@@ -238,7 +238,12 @@ mod tests {
             lo: Point::new(-f32::MAX, 0.0),
             hi: Point::new(f32::MAX, 1.0),
         };
-        assert!(InputNorm::<4>::for_bounds(&huge).is_err());
+        // Refused by the bounds' own check (an extent past MAX_MAP_EXTENT), before hi - lo
+        // could overflow.
+        assert_eq!(
+            InputNorm::<4>::for_bounds(&huge),
+            Err(StateError::InvalidBounds)
+        );
     }
 
     #[test]

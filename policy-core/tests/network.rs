@@ -4,7 +4,7 @@
 
 use policy_core::actions::{policy_action, NULL_ACTION};
 use policy_core::fixed::{to_q16, Int16};
-use policy_core::model::ModelView;
+use policy_core::model::{ModelError, ModelView};
 use policy_core::network::{Network, INPUTS};
 
 const FIXTURES: [(&str, &[u8]); 5] = [
@@ -87,8 +87,14 @@ fn a_damaged_file_has_no_network() {
     let mut bytes = FIXTURES[2].1.to_vec();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 1;
-    assert!(Network::from_bytes(&bytes).is_err());
-    assert!(Network::from_bytes(&bytes[..10]).is_err());
+    assert!(matches!(
+        Network::from_bytes(&bytes),
+        Err(ModelError::ChecksumMismatch { .. })
+    ));
+    assert!(matches!(
+        Network::from_bytes(&bytes[..10]),
+        Err(ModelError::Truncated { .. })
+    ));
 }
 
 #[test]

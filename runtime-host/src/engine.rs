@@ -512,6 +512,9 @@ mod tests {
             .parse::<QuantChoice>()
             .unwrap_err()
             .contains("i8a16o16"));
-        assert!("i4".parse::<QuantChoice>().is_err());
+        assert!("i4"
+            .parse::<QuantChoice>()
+            .unwrap_err()
+            .contains("unknown weight format \"i4\""));
     }
 }

@@ -352,12 +352,25 @@ fn sources_sample_from_their_origin() {
         "{hits:?}"
     );
     let empty = NoiseSource::Samples(NoiseSamples::default());
-    assert!(empty.validate().is_err());
+    assert!(matches!(
+        empty.validate(),
+        Err(NoiseError::InvalidParameter {
+            name: "samples",
+            value: 0.0
+        })
+    ));
     let nan = NoiseSource::Samples(NoiseSamples {
         samples: vec![[f32::NAN, 0.0]],
     });
-    assert!(nan.validate().is_err());
-    assert!(NoiseSource::Dist(NoiseDist::Gaussian { cov: -1.0 })
-        .validate()
-        .is_err());
+    assert!(matches!(
+        nan.validate(),
+        Err(NoiseError::InvalidParameter { name: "samples", value }) if value.is_nan()
+    ));
+    assert!(matches!(
+        NoiseSource::Dist(NoiseDist::Gaussian { cov: -1.0 }).validate(),
+        Err(NoiseError::InvalidParameter {
+            name: "cov",
+            value: -1.0
+        })
+    ));
 }

@@ -95,7 +95,10 @@ fn uniform_and_fixed_generators() {
         }
     );
     for bad in ["", "uniform:-1", "uniform:x", "authors:1", "scene.toml"] {
-        assert!(bad.parse::<SceneGenerator>().is_err(), "{bad}");
+        assert!(
+            matches!(bad.parse::<SceneGenerator>(), Err(EnvError::InvalidSpec { spec, .. }) if spec == bad),
+            "{bad}"
+        );
     }
     for lambda in [f32::NAN, -1.0, f32::INFINITY] {
         assert!(matches!(
@@ -228,7 +231,12 @@ fn step_limit_and_bad_inputs() {
         env.step(0, [f32::NAN, 0.0]),
         Err(EnvError::NonFinite { .. })
     ));
-    assert!(env.reset_position(Point::new(f32::INFINITY, 0.0)).is_err());
+    assert!(matches!(
+        env.reset_position(Point::new(f32::INFINITY, 0.0)),
+        Err(EnvError::NonFinite {
+            what: "start position"
+        })
+    ));
     let bad_reward = RewardParams {
         delta: 0.0,
         ..RewardParams::paper()
@@ -244,9 +252,13 @@ fn step_limit_and_bad_inputs() {
     let short = paper_env(Point::zeros(), Mode::Eval)
         .with_max_steps(3)
         .unwrap();
-    assert!(paper_env(Point::zeros(), Mode::Eval)
-        .with_max_steps(0)
-        .is_err());
+    assert!(matches!(
+        paper_env(Point::zeros(), Mode::Eval).with_max_steps(0),
+        Err(EnvError::InvalidConfig {
+            name: "max_steps",
+            ..
+        })
+    ));
     let mut short = short;
     for _ in 0..3 {
         short.step(NULL_ACTION, [0.0, 0.0]).unwrap();
@@ -405,7 +417,13 @@ fn evaluation_rejects_bad_configurations() {
         evaluate(&bad_action, 10, &g, &noise, &rw, &d, 0),
         Err(EnvError::InvalidAction { action: 9 })
     ));
-    assert!(evaluate(&toward_goal, 0, &g, &noise, &rw, &d, 0).is_err());
+    assert!(matches!(
+        evaluate(&toward_goal, 0, &g, &noise, &rw, &d, 0),
+        Err(EnvError::InvalidConfig {
+            name: "episodes",
+            ..
+        })
+    ));
     let bad_noise = NoiseSource::Dist(NoiseDist::Gaussian { cov: f32::NAN });
     assert!(matches!(
         evaluate(&toward_goal, 10, &g, &bad_noise, &rw, &d, 0),
@@ -413,7 +431,10 @@ fn evaluation_rejects_bad_configurations() {
     ));
     let mut cfg = EvalConfig::new(10, 0);
     cfg.lambda = -1.0;
-    assert!(evaluate_with(&toward_goal, &cfg, &g, &noise, &rw, &d).is_err());
+    assert!(matches!(
+        evaluate_with(&toward_goal, &cfg, &g, &noise, &rw, &d),
+        Err(EnvError::InvalidLambda { lambda }) if lambda == -1.0
+    ));
     let cfg = EvalConfig {
         max_steps: 5,
         ..EvalConfig::new(200, 0)

@@ -4,7 +4,8 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use std::time::Instant;
 use trainer::lipschitz::{
-    estimate, lipsdp::lipsdp_layer, sampled_gradient_lower_bound, LayerWeights, LipschitzMethod,
+    estimate, lipsdp::lipsdp_layer, sampled_gradient_lower_bound, LayerWeights, LipschitzError,
+    LipschitzMethod,
 };
 use trainer::nn::{Head, Mlp};
 
@@ -192,18 +193,35 @@ fn analytic_cases() {
 #[test]
 fn bad_inputs_are_errors() {
     let w = [1.0f32; 6];
-    assert!(estimate(LipschitzMethod::Naive, &[], &[]).is_err());
-    assert!(estimate(LipschitzMethod::Naive, &[single(&w, 2, 2)], &[]).is_err());
-    assert!(estimate(
-        LipschitzMethod::Naive,
-        &[single(&w, 2, 3), single(&w, 2, 3)],
-        &[]
-    )
-    .is_err());
-    assert!(estimate(LipschitzMethod::NaivePosition, &[single(&w, 2, 3)], &[3]).is_err());
-    assert!(estimate(LipschitzMethod::NaivePosition, &[single(&w, 2, 3)], &[1, 1]).is_err());
+    assert!(matches!(
+        estimate(LipschitzMethod::Naive, &[], &[]),
+        Err(LipschitzError::Invalid(m)) if m.contains("no layers")
+    ));
+    assert!(matches!(
+        estimate(LipschitzMethod::Naive, &[single(&w, 2, 2)], &[]),
+        Err(LipschitzError::Invalid(m)) if m.contains("layer 0: 6 values for 2x2")
+    ));
+    assert!(matches!(
+        estimate(
+            LipschitzMethod::Naive,
+            &[single(&w, 2, 3), single(&w, 2, 3)],
+            &[]
+        ),
+        Err(LipschitzError::Invalid(m)) if m.contains("layer 1 does not chain onto layer 0")
+    ));
+    assert!(matches!(
+        estimate(LipschitzMethod::NaivePosition, &[single(&w, 2, 3)], &[3]),
+        Err(LipschitzError::Invalid(m)) if m.contains("input columns [3] must be distinct and < 3")
+    ));
+    assert!(matches!(
+        estimate(LipschitzMethod::NaivePosition, &[single(&w, 2, 3)], &[1, 1]),
+        Err(LipschitzError::Invalid(m)) if m.contains("input columns [1, 1] must be distinct")
+    ));
     let nan = [f32::NAN; 6];
-    assert!(estimate(LipschitzMethod::Naive, &[single(&nan, 2, 3)], &[]).is_err());
+    assert!(matches!(
+        estimate(LipschitzMethod::Naive, &[single(&nan, 2, 3)], &[]),
+        Err(LipschitzError::Invalid(m)) if m.contains("layer 0 has non-finite weights")
+    ));
     let sq = [1.0f32; 4];
     let deep = [
         single(&sq, 2, 2),
@@ -211,14 +229,23 @@ fn bad_inputs_are_errors() {
         single(&sq, 2, 2),
         single(&sq, 2, 2),
     ];
-    assert!(estimate(LipschitzMethod::LipSdpLayer, &deep, &[]).is_err());
+    assert!(matches!(
+        estimate(LipschitzMethod::LipSdpLayer, &deep, &[]),
+        Err(LipschitzError::Unsupported(m)) if m.contains("<= 2 hidden layers, got 3")
+    ));
     assert!(estimate(LipschitzMethod::Naive, &deep, &[]).is_ok());
     let net = Mlp::new(&[3, 4, 2], Head::Plain, 1).unwrap();
-    assert!(sampled_gradient_lower_bound(&net, &[0.0; 4], &[]).is_err());
+    assert!(matches!(
+        sampled_gradient_lower_bound(&net, &[0.0; 4], &[]),
+        Err(LipschitzError::Invalid(m)) if m.contains("4 sample values is not a multiple of 3")
+    ));
     for m in LipschitzMethod::ALL {
         assert_eq!(m.to_string().parse::<LipschitzMethod>().unwrap(), m);
     }
-    assert!("lipsdp".parse::<LipschitzMethod>().is_err());
+    assert!(matches!(
+        "lipsdp".parse::<LipschitzMethod>(),
+        Err(LipschitzError::Invalid(m)) if m.contains("unknown Lipschitz method \"lipsdp\"")
+    ));
 }
 
 #[test]

@@ -2,7 +2,16 @@
 
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
-use trainer::nn::{Head, Mlp, TileScratch, Workspace, DEFAULT_SIZES, TILE_ROWS};
+use trainer::nn::{Head, Mlp, NnError, TileScratch, Workspace, DEFAULT_SIZES, TILE_ROWS};
+
+/// Checks that `r` failed with an error `expected` accepts.
+#[track_caller]
+fn assert_err<T>(r: Result<T, NnError>, expected: impl Fn(&NnError) -> bool) {
+    match r {
+        Err(e) => assert!(expected(&e), "unexpected error {e:?}"),
+        Ok(_) => panic!("expected an error, got Ok"),
+    }
+}
 
 fn inputs(rows: usize, width: usize, seed: u64) -> Vec<f32> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -35,8 +44,14 @@ fn init_is_reproducible_and_shaped() {
     assert_eq!((d.actions(), d.layers[2].outputs), (9, 10));
     let bound = (6.0f32 / 150.0).sqrt();
     assert!(a.layers[1].w.iter().all(|w| w.abs() <= bound));
-    assert!(Mlp::new(&[8], Head::Plain, 0).is_err());
-    assert!(Mlp::new(&[8, 0, 9], Head::Plain, 0).is_err());
+    assert_err(
+        Mlp::new(&[8], Head::Plain, 0),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("need >= 2 non-zero layer sizes")),
+    );
+    assert_err(
+        Mlp::new(&[8, 0, 9], Head::Plain, 0),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("need >= 2 non-zero layer sizes")),
+    );
     assert!(Mlp::new(&[8, 1], Head::Dueling, 0).is_ok());
 }
 
@@ -94,7 +109,10 @@ fn workspace_is_reused_across_batch_sizes() {
     // A workspace filled by a different net is rejected by backward.
     let other = Mlp::new(&[3, 4, 2], Head::Plain, 1).unwrap();
     let mut g = trainer::nn::Grads::zeros_like(&other);
-    assert!(other.backward(&mut ws, &[0.0; 4], &mut g).is_err());
+    assert_err(
+        other.backward(&mut ws, &[0.0; 4], &mut g),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("workspace was filled by another net")),
+    );
 }
 
 #[test]
@@ -129,7 +147,10 @@ fn fold_dueling_matches_dueling_forward() {
     let plain = Mlp::default_arch(Head::Plain, 1);
     assert_eq!(plain.fold_dueling(), plain);
     assert!(plain.layer_weights().is_ok());
-    assert!(Mlp::default_arch(Head::Dueling, 1).layer_weights().is_err());
+    assert_err(
+        Mlp::default_arch(Head::Dueling, 1).layer_weights(),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("fold a dueling net")),
+    );
 }
 
 #[test]
@@ -141,13 +162,22 @@ fn serde_round_trip_and_validation() {
     back.validate().unwrap();
     let mut broken = net.clone();
     broken.layers[1].w.pop();
-    assert!(broken.validate().is_err());
+    assert_err(
+        broken.validate(),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("layer 1 buffers do not match")),
+    );
     let mut chain = net.clone();
     chain.layers.swap(0, 1);
-    assert!(chain.validate().is_err());
+    assert_err(
+        chain.validate(),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("layer 1 input width does not chain")),
+    );
     let mut nan = net;
     nan.layers[0].b[0] = f32::NAN;
-    assert!(nan.validate().is_err());
+    assert_err(
+        nan.validate(),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("layer 0 has non-finite parameters")),
+    );
 }
 
 #[test]
@@ -156,27 +186,59 @@ fn copy_params_and_bad_inputs() {
     let online = Mlp::default_arch(Head::Plain, 2);
     target.copy_params_from(&online).unwrap();
     assert_eq!(target, online);
-    assert!(target
-        .copy_params_from(&Mlp::default_arch(Head::Dueling, 2))
-        .is_err());
+    assert_err(
+        target.copy_params_from(&Mlp::default_arch(Head::Dueling, 2)),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("copy between different nets")),
+    );
     let mut s = TileScratch::new();
     let mut out = vec![0.0; 9];
-    assert!(online
-        .forward_batch(&[0.0; 7], 1, &mut out, &mut s)
-        .is_err());
-    assert!(online
-        .forward_batch(&[0.0; 8], 1, &mut out[..8], &mut s)
-        .is_err());
+    assert_err(online.forward_batch(&[0.0; 7], 1, &mut out, &mut s), |e| {
+        matches!(
+            e,
+            NnError::Shape {
+                what: "batch input",
+                expected: 8,
+                got: 7
+            }
+        )
+    });
+    assert_err(
+        online.forward_batch(&[0.0; 8], 1, &mut out[..8], &mut s),
+        |e| {
+            matches!(
+                e,
+                NnError::Shape {
+                    what: "batch output",
+                    expected: 9,
+                    got: 8
+                }
+            )
+        },
+    );
     let mut m = [0.0];
-    assert!(online
-        .max_q_tiles(&[0.0; 8], 1, &[9], &mut m, &mut s)
-        .is_err());
-    assert!(online
-        .max_q_tiles(&[0.0; 8], 1, &[], &mut m, &mut s)
-        .is_err());
-    assert!(online.par_max_q_tiles(&[0.0; 8], 1, &[9], &mut m).is_err());
+    assert_err(
+        online.max_q_tiles(&[0.0; 8], 1, &[9], &mut m, &mut s),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("action subset [9] must be non-empty and < 9")),
+    );
+    assert_err(
+        online.max_q_tiles(&[0.0; 8], 1, &[], &mut m, &mut s),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("action subset [] must be non-empty")),
+    );
+    assert_err(
+        online.par_max_q_tiles(&[0.0; 8], 1, &[9], &mut m),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("action subset [9] must be non-empty and < 9")),
+    );
     let mut ws = Workspace::new();
-    assert!(online.forward(&[0.0; 9], 1, &mut ws).is_err());
+    assert_err(online.forward(&[0.0; 9], 1, &mut ws), |e| {
+        matches!(
+            e,
+            NnError::Shape {
+                what: "forward input",
+                expected: 8,
+                got: 9
+            }
+        )
+    });
     // Empty batches are fine.
     online.forward_batch(&[], 0, &mut [], &mut s).unwrap();
     assert_eq!(DEFAULT_SIZES, [8, 150, 150, 9]);
@@ -208,22 +270,33 @@ fn corrupt_nets_give_errors_not_panics() {
     let mut ws = Workspace::new();
     let x = [0.0f32; 8];
     let mut out = [0.0f32; 9];
-    assert!(net.forward(&x, 1, &mut ws).is_err());
-    assert!(net.forward_batch(&x, 1, &mut out, &mut s).is_err());
-    assert!(net.par_max_q_tiles(&x, 1, &[0], &mut out[..1]).is_err());
+    let corrupt = |e: &NnError| matches!(e, NnError::Architecture(m) if m.contains("layer 1 buffers do not match"));
+    assert_err(net.forward(&x, 1, &mut ws), corrupt);
+    assert_err(net.forward_batch(&x, 1, &mut out, &mut s), corrupt);
+    assert_err(net.par_max_q_tiles(&x, 1, &[0], &mut out[..1]), corrupt);
     assert_eq!(net.fold_dueling(), net);
     let empty = Mlp {
         layers: vec![],
         head: Head::Dueling,
     };
     assert_eq!((empty.inputs(), empty.actions()), (0, 0));
-    assert!(empty.forward(&[], 0, &mut ws).is_err());
-    assert!(empty.fold_dueling().layer_weights().is_err());
+    assert_err(
+        empty.forward(&[], 0, &mut ws),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("no layers")),
+    );
+    // An invalid net folds to a clone of itself: still dueling.
+    assert_err(
+        empty.fold_dueling().layer_weights(),
+        |e| matches!(e, NnError::Invalid(m) if m.contains("fold a dueling net")),
+    );
     let plain_empty = Mlp {
         layers: vec![],
         head: Head::Plain,
     };
-    assert!(plain_empty.layer_weights().is_err());
+    assert_err(
+        plain_empty.layer_weights(),
+        |e| matches!(e, NnError::Architecture(m) if m.contains("no layers")),
+    );
 }
 
 /// A network read back (as from a checkpoint) must have a structure inference can run on: no
@@ -250,8 +323,12 @@ fn decoding_refuses_a_network_without_a_valid_structure() {
     broken.push(overflowing);
     for bad in broken {
         let bytes = postcard::to_allocvec(&bad).unwrap();
+        // The structure check's refusal (postcard keeps no message), not a decoding error.
         assert!(
-            postcard::from_bytes::<Mlp>(&bytes).is_err(),
+            matches!(
+                postcard::from_bytes::<Mlp>(&bytes),
+                Err(postcard::Error::SerdeDeCustom)
+            ),
             "{:?}",
             bad.layers.len()
         );

@@ -212,7 +212,10 @@ fn rollouts_report_a_bad_start_and_noise() {
         noise: NoiseSource::Dist(NoiseDist::Gaussian { cov: -1.0 }),
         ..spec
     };
-    assert!(rollouts(&paper_scene(), &zero, &bad_noise).is_err());
+    assert!(matches!(
+        rollouts(&paper_scene(), &zero, &bad_noise),
+        Err(EnvError::Noise(m)) if m.contains("cov")
+    ));
 }
 
 fn synthetic_log(with_syncs: bool) -> TrainLog {
@@ -281,7 +284,13 @@ fn training_curves_of_dqn_drdqn_and_empty_runs_render() {
     ] {
         assert!(text.contains(needle), "no {needle:?} in the SVG text");
     }
-    assert!(!text.contains("DQN L_h") || text.contains("DRDQN L_h"));
+    // The DQN run logged no Lipschitz syncs: every Lipschitz series is DRDQN's, none DQN's
+    // (whose label is a suffix of DRDQN's, so count the two).
+    for series in ["L_h", "max K_a", "L_r", "eps*L_h"] {
+        let dqn = text.matches(&format!("DQN {series}")).count();
+        let drdqn = text.matches(&format!("DRDQN {series}")).count();
+        assert_eq!(dqn, drdqn, "a DQN {series:?} series in the SVG text");
+    }
 
     // Only DQN runs and an empty log: the Lipschitz panels say why they are empty.
     let only = [NamedLog {

@@ -181,10 +181,26 @@ fn uniform_mode_and_errors() {
         "{counts:?}"
     );
     buf.update_priorities(&[0], &[5.0]).unwrap();
-    assert!(buf.update_priorities(&[4], &[1.0]).is_err());
-    assert!(buf.update_priorities(&[0], &[f32::NAN]).is_err());
-    assert!(buf.update_priorities(&[0, 1], &[1.0]).is_err());
-    assert!(buf.sample(0, 0.0, &mut rng, &mut b).is_err());
+    assert_eq!(
+        buf.update_priorities(&[4], &[1.0]),
+        Err(ReplayError::Index(4))
+    );
+    assert!(matches!(
+        buf.update_priorities(&[0], &[f32::NAN]),
+        Err(ReplayError::Priority(p)) if p.is_nan()
+    ));
+    assert_eq!(
+        buf.update_priorities(&[0, 1], &[1.0]),
+        Err(ReplayError::Shape {
+            what: "td_errors",
+            expected: 2,
+            got: 1
+        })
+    );
+    assert_eq!(
+        buf.sample(0, 0.0, &mut rng, &mut b),
+        Err(ReplayError::Empty)
+    );
     let bad = Transition {
         state: &[0.0; 2],
         action: 0,
@@ -193,23 +209,35 @@ fn uniform_mode_and_errors() {
         terminal: false,
         position: &[0.0; 2],
     };
-    assert!(buf.push(&bad).is_err());
+    assert_eq!(
+        buf.push(&bad),
+        Err(ReplayError::Shape {
+            what: "state",
+            expected: 3,
+            got: 2
+        })
+    );
     let nan = Transition {
         state: &[f32::NAN; 3],
         ..bad
     };
     assert_eq!(buf.push(&nan), Err(ReplayError::NonFinite("transition")));
     assert_eq!(buf.len(), 4);
-    assert!(ReplayBuffer::new(cfg(0), 3, 2).is_err());
-    assert!(ReplayBuffer::new(
-        ReplayConfig {
-            alpha: f64::NAN,
-            ..cfg(4)
-        },
-        3,
-        2
-    )
-    .is_err());
+    assert!(matches!(
+        ReplayBuffer::new(cfg(0), 3, 2),
+        Err(ReplayError::Config(m)) if m.contains("capacity and state_dim must be > 0")
+    ));
+    assert!(matches!(
+        ReplayBuffer::new(
+            ReplayConfig {
+                alpha: f64::NAN,
+                ..cfg(4)
+            },
+            3,
+            2
+        ),
+        Err(ReplayError::Config(m)) if m.contains("alpha must be finite")
+    ));
     // Position width 0 is allowed (e.g. DQN does not need positions).
     let mut nopos = ReplayBuffer::new(cfg(4), 3, 0).unwrap();
     nopos
@@ -300,10 +328,18 @@ fn serde_round_trip_preserves_sampling() {
     );
     // A corrupted checkpoint is an error, not a panic.
     let bad = json.replacen("\"len\":8", "\"len\":9", 1);
-    assert!(serde_json::from_str::<ReplayBuffer>(&bad).is_err());
+    let err = serde_json::from_str::<ReplayBuffer>(&bad)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("inconsistent len/next in checkpoint"), "{err}");
     let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
     v["states"].as_array_mut().unwrap().pop();
-    assert!(serde_json::from_value::<ReplayBuffer>(v).is_err());
+    let err = serde_json::from_value::<ReplayBuffer>(v)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("states: expected length 24, got 23"), "{err}");
 }
 
 /// A checkpointed buffer that claims a huge capacity but holds few bytes is refused before

@@ -267,20 +267,26 @@ mod tests {
         assert!((info.grad_norm - 50.0).abs() < 1e-9 && info.clipped);
         g.layers[0].w[1] = f32::NAN;
         let snapshot = net.clone();
-        assert!(adam.step(&mut net, &g).is_err());
+        assert!(matches!(
+            adam.step(&mut net, &g),
+            Err(NnError::NonFinite("gradient"))
+        ));
         assert_eq!(net, snapshot);
         assert_eq!(adam.steps(), 1);
         let other = Mlp::new(&[3, 2], Head::Plain, 1).unwrap();
-        assert!(adam
-            .step(&mut other.clone(), &Grads::zeros_like(&other))
-            .is_err());
-        assert!(Adam::new(
-            AdamConfig {
-                beta1: 1.0,
-                ..Default::default()
-            },
-            &net
-        )
-        .is_err());
+        assert!(matches!(
+            adam.step(&mut other.clone(), &Grads::zeros_like(&other)),
+            Err(NnError::Invalid(m)) if m.contains("another net")
+        ));
+        assert!(matches!(
+            Adam::new(
+                AdamConfig {
+                    beta1: 1.0,
+                    ..Default::default()
+                },
+                &net
+            ),
+            Err(NnError::Invalid(m)) if m.contains("bad Adam config")
+        ));
     }
 }

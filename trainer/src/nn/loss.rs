@@ -228,8 +228,14 @@ mod tests {
         // Errors equal across a row's actions cost only their square: the gaps are right.
         let same = action_gap_loss(&[1.0, 1.5, 9.0], 3, &[0.5, 1.0], 4.0, &mut [0.0; 3]).unwrap();
         assert!((same - 0.25).abs() < 1e-6 && loss > 0.0);
-        assert!(action_gap_loss(&q, 3, &y[..3], 4.0, &mut dq).is_err());
-        assert!(action_gap_loss(&q, 3, &y, f32::NAN, &mut dq).is_err());
+        assert!(matches!(
+            action_gap_loss(&q, 3, &y[..3], 4.0, &mut dq),
+            Err(NnError::Invalid(m)) if m.contains("3 targets do not fit 2 rows")
+        ));
+        assert!(matches!(
+            action_gap_loss(&q, 3, &y, f32::NAN, &mut dq),
+            Err(NnError::Invalid(m)) if m.contains("gap weight")
+        ));
     }
 
     #[test]
@@ -271,32 +277,46 @@ mod tests {
     fn bad_inputs_are_errors() {
         let mut dq = [0.0; 3];
         let mut td = [0.0; 1];
-        assert!(q_loss(
-            LossKind::Mse,
-            &[0.0; 3],
-            3,
-            &[3],
-            &[0.0],
-            None,
-            &mut dq,
-            &mut td
-        )
-        .is_err());
-        assert!(q_loss(
-            LossKind::Mse,
-            &[0.0; 2],
-            3,
-            &[0],
-            &[0.0],
-            None,
-            &mut dq,
-            &mut td
-        )
-        .is_err());
+        assert!(matches!(
+            q_loss(
+                LossKind::Mse,
+                &[0.0; 3],
+                3,
+                &[3],
+                &[0.0],
+                None,
+                &mut dq,
+                &mut td
+            ),
+            Err(NnError::Invalid(m)) if m == "action 3 >= 3"
+        ));
+        assert_eq!(
+            q_loss(
+                LossKind::Mse,
+                &[0.0; 2],
+                3,
+                &[0],
+                &[0.0],
+                None,
+                &mut dq,
+                &mut td
+            ),
+            Err(NnError::Shape {
+                what: "Q-values",
+                expected: 3,
+                got: 2
+            })
+        );
         let bad = LossKind::Huber { delta: -1.0 };
-        assert!(q_loss(bad, &[0.0; 3], 3, &[0], &[0.0], None, &mut dq, &mut td).is_err());
+        assert!(matches!(
+            q_loss(bad, &[0.0; 3], 3, &[0], &[0.0], None, &mut dq, &mut td),
+            Err(NnError::Invalid(m)) if m.contains("Huber delta must be positive")
+        ));
         let mut g = [0.0; 1];
-        assert!(elementwise_loss(LossKind::Mse, &[f32::NAN], &[0.0], None, &mut g).is_err());
+        assert_eq!(
+            elementwise_loss(LossKind::Mse, &[f32::NAN], &[0.0], None, &mut g),
+            Err(NnError::NonFinite("loss"))
+        );
         let l = elementwise_loss(LossKind::huber(), &[2.0], &[0.0], None, &mut g).unwrap();
         assert_eq!((l, g[0]), (1.5, 1.0));
     }

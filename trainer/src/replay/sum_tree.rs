@@ -175,10 +175,15 @@ mod tests {
         // Past the end clamps to the last non-zero slot, never to padding.
         assert_eq!(t.find_prefix(1e9), Some(4));
         assert_eq!(t.find_prefix(-1.0), Some(0));
-        assert!(t.set(5, 1.0).is_err() && t.set(0, -1.0).is_err() && t.set(0, f64::NAN).is_err());
+        assert_eq!(t.set(5, 1.0), Err(ReplayError::Index(5)));
+        assert_eq!(t.set(0, -1.0), Err(ReplayError::Priority(-1.0)));
+        assert!(matches!(t.set(0, f64::NAN), Err(ReplayError::Priority(p)) if p.is_nan()));
         let empty = SumTree::new(3).unwrap();
         assert_eq!(empty.find_prefix(0.5), None);
-        assert!(SumTree::new(0).is_err());
+        assert!(matches!(
+            SumTree::new(0),
+            Err(ReplayError::Config(m)) if m.contains("capacity must be > 0")
+        ));
     }
 
     #[test]
