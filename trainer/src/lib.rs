@@ -23,6 +23,7 @@ pub mod noise;
 pub mod oracle;
 pub mod plot;
 pub mod pool;
+pub mod progress;
 pub mod qat;
 pub mod replay;
 pub mod reproduce;

@@ -1,5 +1,6 @@
 //! `wdrq reproduce` and `wdrq report`: the paper's study in one command, and its results page.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
@@ -102,7 +103,12 @@ pub fn train_model(
     let command = shell_words(&argv);
     let mut resumable = argv.clone();
     resumable.push("--resume".into());
-    let args = &parse_train(&resumable, &m.id)?;
+    let mut args = parse_train(&resumable, &m.id)?;
+    // The study trains `--quiet` (its commands are recorded so): no bar on a terminal, where
+    // its own lines say what runs; off one (nohup, Slurm) the plain progress lines, or a long
+    // training says nothing for its whole run.
+    args.quiet &= std::io::stderr().is_terminal();
+    let args = &args;
     let reuse = model_path.exists() && summary_path.exists();
     if !reuse && !train {
         return Err(format!(

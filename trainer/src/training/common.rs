@@ -6,12 +6,12 @@ use std::ops::ControlFlow;
 use std::path::Path;
 use std::time::Duration;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::radius::DiameterRule;
 
 use crate::cli::{DiameterArg, TrainArgs};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
 use crate::model_file::with_policy;
+use crate::progress::Progress;
 use crate::train::RadiusChoice;
 use crate::CliResult;
 
@@ -30,21 +30,10 @@ pub fn radius_from_args(a: &TrainArgs) -> Option<RadiusChoice> {
     }
 }
 
-/// The training progress bar (hidden for `--quiet` and `--json`), at `done` of `steps`.
-pub fn progress_bar(a: &TrainArgs, steps: u64, done: u64) -> CliResult<ProgressBar> {
-    let bar = if a.quiet || a.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(steps)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} train {bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    bar.set_position(done);
-    Ok(bar)
+/// The training progress (hidden for `--quiet` and `--json`), at `done` of `steps`: the bar
+/// on a terminal, plain lines when stderr is not one ([`crate::progress`]).
+pub fn progress_bar(a: &TrainArgs, steps: u64, done: u64) -> CliResult<Progress> {
+    Progress::new("train", steps, done, !(a.quiet || a.json))
 }
 
 /// Refuses a checkpoint whose run had other settings than the flags ask for.
