@@ -13,6 +13,7 @@ pub mod intervals;
 pub mod jobs;
 pub mod plan;
 pub mod preset;
+pub mod provenance;
 pub mod render;
 pub mod results;
 pub mod stats;

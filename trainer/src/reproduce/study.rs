@@ -12,6 +12,7 @@ use crate::files::write_atomic;
 use crate::model_file::with_policy;
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 use crate::pool::in_pool;
+use crate::reproduce::provenance::PathBase;
 use crate::reproduce::render::results_md;
 use crate::reproduce::results::gaussian_label;
 use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, PresetSpec, Results};
@@ -424,7 +425,8 @@ pub fn report(a: &ReportArgs) -> CliResult<()> {
     }
     let json = serde_json::to_string_pretty(&copied).map_err(|e| e.to_string())?;
     write_atomic(&fig_dir.join("results.json"), json.as_bytes())?;
-    let page = results_md(&copied, &format!("{fig_dir_name}/"));
+    let base = PathBase::for_page(&a.out);
+    let page = results_md(&copied, &format!("{fig_dir_name}/"), &base);
     write_atomic(&a.out, page.as_bytes())?;
     println!("report: wrote {}", a.out.display());
     Ok(())
