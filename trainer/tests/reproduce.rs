@@ -233,6 +233,16 @@ fn tiny_study_is_complete_consistent_and_resumable() {
     assert!(md.contains("Do not edit by hand"));
     assert!(md.contains(&results.machine.cpu_model));
     assert!(md.contains("Table II"));
+    // The provenance names no machine path: the study directory is the page's parent, the
+    // noise file (beside it) only by name.
+    let command = md.lines().find(|l| l.starts_with("- Command: ")).unwrap();
+    assert!(!command.contains(&*dir.to_string_lossy()), "{command}");
+    assert!(command.contains(" --out .. "), "{command}");
+    let noise_name = noise_file.file_name().unwrap().to_string_lossy();
+    assert!(
+        command.contains(&format!("`{noise_name}`")) && command.contains("lay outside it: only"),
+        "{command}"
+    );
     for f in results.figures.iter().filter(|f| f.ends_with(".png")) {
         let name = Path::new(f).file_name().unwrap().to_string_lossy();
         assert!(md.contains(&format!("results-figures/{name}")));
