@@ -183,7 +183,8 @@ mod tests {
     use tools::Task;
 
     fn task(args: &[&str]) -> Option<Task> {
-        let cli = Cli::try_parse_from([&["cargo xtask"], args].concat()).expect(&args.join(" "));
+        let cli = Cli::try_parse_from([&["cargo xtask"], args].concat())
+            .unwrap_or_else(|e| panic!("{}: {e}", args.join(" ")));
         task_of(&cli.command)
     }
 

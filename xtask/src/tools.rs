@@ -100,6 +100,7 @@ impl Host {
 
     /// A host whose programs are those of the `PATH` value `path` (tests point it at a
     /// directory without a tool).
+    #[cfg(test)]
     pub fn with_path(path: impl Into<OsString>) -> Self {
         Self {
             path: Some(path.into()),
