@@ -1,5 +1,6 @@
 //! `wdrq reproduce` and `wdrq report`: the paper's study in one command, and its results page.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
@@ -11,6 +12,7 @@ use crate::files::write_atomic;
 use crate::model_file::with_policy;
 use crate::noise::{NoiseDist, NoiseSamples, NoiseSource};
 use crate::pool::in_pool;
+use crate::reproduce::provenance::PathBase;
 use crate::reproduce::render::results_md;
 use crate::reproduce::results::gaussian_label;
 use crate::reproduce::{EvalNoise, EvalRow, ModelResult, ModelSpec, PresetSpec, Results};
@@ -102,7 +104,12 @@ pub fn train_model(
     let command = shell_words(&argv);
     let mut resumable = argv.clone();
     resumable.push("--resume".into());
-    let args = &parse_train(&resumable, &m.id)?;
+    let mut args = parse_train(&resumable, &m.id)?;
+    // The study trains `--quiet` (its commands are recorded so): no bar on a terminal, where
+    // its own lines say what runs; off one (nohup, Slurm) the plain progress lines, or a long
+    // training says nothing for its whole run.
+    args.quiet &= std::io::stderr().is_terminal();
+    let args = &args;
     let reuse = model_path.exists() && summary_path.exists();
     if !reuse && !train {
         return Err(format!(
@@ -418,7 +425,8 @@ pub fn report(a: &ReportArgs) -> CliResult<()> {
     }
     let json = serde_json::to_string_pretty(&copied).map_err(|e| e.to_string())?;
     write_atomic(&fig_dir.join("results.json"), json.as_bytes())?;
-    let page = results_md(&copied, &format!("{fig_dir_name}/"));
+    let base = PathBase::for_page(&a.out);
+    let page = results_md(&copied, &format!("{fig_dir_name}/"), &base);
     write_atomic(&a.out, page.as_bytes())?;
     println!("report: wrote {}", a.out.display());
     Ok(())
