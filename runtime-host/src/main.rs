@@ -55,15 +55,15 @@ enum Command {
         /// Also reload when the model file changes on disk.
         #[arg(long)]
         watch: bool,
-        /// Seconds between statistics lines.
+        /// Seconds between statistics lines (0.1 to 86400, a day).
         #[arg(long, default_value_t = 10.0)]
         stats_interval: f64,
         /// Pin the server to this CPU (recommended with --wait spin).
         #[arg(long)]
         cpu: Option<usize>,
         /// Log level: error, warn, info, debug or trace (WDRQ_LOG overrides).
-        #[arg(long, default_value = "info")]
-        log_level: String,
+        #[arg(long, default_value = "info", value_parser = parse_log_level)]
+        log_level: tracing::Level,
     },
     /// Ask a running server for the action of one state.
     Query {
@@ -128,6 +128,16 @@ enum Command {
 }
 
 /// A `usize` flag limited to `lo..=hi`, refused by clap with the range in the message.
+/// The `--stats-interval`s accepted, in seconds: a tenth of a second to a day.
+const STATS_INTERVAL_SECONDS: std::ops::RangeInclusive<f64> = 0.1..=86_400.0;
+
+/// `--log-level`: one of the levels [`runtime_host::logging::parse_level`] knows, or an error
+/// listing them.
+fn parse_log_level(s: &str) -> Result<tracing::Level, String> {
+    runtime_host::logging::parse_level(s)
+        .ok_or_else(|| format!("{s:?} is no log level: expected error, warn, info, debug or trace"))
+}
+
 fn ranged(lo: usize, hi: usize) -> clap::builder::RangedU64ValueParser<usize> {
     clap::builder::RangedU64ValueParser::new().range(lo as u64..=hi as u64)
 }
@@ -183,15 +193,16 @@ fn main() -> ExitCode {
             cpu,
             log_level,
         } => {
-            if !(stats_interval.is_finite() && stats_interval > 0.0) {
+            if !STATS_INTERVAL_SECONDS.contains(&stats_interval) {
                 eprintln!(
-                    "error: --stats-interval must be a positive number of seconds, got {stats_interval}"
+                    "error: --stats-interval must be between {} and {} seconds (a day), got \
+                     {stats_interval}",
+                    STATS_INTERVAL_SECONDS.start(),
+                    STATS_INTERVAL_SECONDS.end()
                 );
                 return ExitCode::FAILURE;
             }
-            let level =
-                runtime_host::logging::parse_level(&log_level).unwrap_or(tracing::Level::INFO);
-            runtime_host::logging::init(level);
+            runtime_host::logging::init(log_level);
             let control = Control::new();
             if let Err(e) = control.install_signal_handlers() {
                 tracing::error!(error = %e, "cannot install signal handlers");
@@ -205,7 +216,7 @@ fn main() -> ExitCode {
                 max_clients,
                 max_active_requests,
                 watch,
-                stats_interval: Duration::from_secs_f64(stats_interval.clamp(0.1, 86_400.0)),
+                stats_interval: Duration::from_secs_f64(stats_interval),
                 cpu,
                 ..ServerConfig::new(model)
             };

@@ -93,3 +93,47 @@ fn extreme_numbers_on_every_numeric_flag_never_panic() {
     }
     assert_eq!(tried, 8 * 10);
 }
+
+#[test]
+fn out_of_range_intervals_and_unknown_log_levels_are_refused_not_clamped_or_ignored() {
+    let model = fixture("f32");
+    let model = model.to_str().expect("utf-8 path");
+    let serve = |extra: &[&str]| {
+        let mut args = strings(&["serve", "--model", model, "--service"]);
+        args.push(unique_service("refused"));
+        args.extend(strings(extra));
+        args
+    };
+    let runs = vec![
+        serve(&["--stats-interval=1e300"]),
+        serve(&["--stats-interval=86401"]),
+        serve(&["--stats-interval=0.01"]),
+        serve(&["--log-level", "bogus"]),
+    ];
+    let command = |args: &[String]| {
+        let mut cmd = Command::new(EXE);
+        cmd.args(args);
+        cmd
+    };
+    // A server that accepted the value would serve until stopped: the bound ends it, and the
+    // assertion below then fails instead of the test hanging.
+    for (args, code, err) in run_each_capped(&runs, command, Duration::from_secs(60)) {
+        assert!(
+            code.is_some_and(|c| c != 0),
+            "{args:?} was not refused: {err}"
+        );
+        if args.iter().any(|a| a.starts_with("--stats-interval")) {
+            assert!(
+                err.contains("--stats-interval") && err.contains("between 0.1 and 86400"),
+                "{args:?}: {err}"
+            );
+        } else {
+            assert!(
+                err.contains("--log-level")
+                    && err.contains("bogus")
+                    && err.contains("error, warn, info, debug or trace"),
+                "{args:?}: {err}"
+            );
+        }
+    }
+}
