@@ -181,6 +181,25 @@ fn cross_field_errors_use_policy_core_validation() {
         }
         e => panic!("unexpected {e:?}"),
     }
+    // A map too large for the normalisation is the bounds' fault: the error points there,
+    // not at the obstacles after them.
+    let huge = PAPER.replace("hi = [10, 10]", "hi = [1e30, 10]");
+    match toml_err(&huge) {
+        SceneFileError::Scene {
+            line,
+            field,
+            source,
+            ..
+        } => {
+            assert!(
+                matches!(source, SceneError::MapTooLarge { .. }),
+                "{source:?}"
+            );
+            assert_eq!(field, "bounds");
+            assert_eq!(line, Some(2));
+        }
+        e => panic!("unexpected {e:?}"),
+    }
     let separated = format!("min_separation = 2.0\n{PAPER}");
     match toml_err(&separated) {
         SceneFileError::Scene {

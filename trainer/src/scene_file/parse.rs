@@ -171,7 +171,7 @@ fn error_path(e: &SceneError, f: &SceneFile) -> Vec<Seg> {
             part_path(part)
         }
         SceneError::EmptyObstacle { obstacle: i } => obstacle(*i),
-        SceneError::InvalidBounds => vec![Seg::Key("bounds")],
+        SceneError::InvalidBounds | SceneError::MapTooLarge { .. } => vec![Seg::Key("bounds")],
         SceneError::GoalOutOfBounds => vec![Seg::Key("goal"), Seg::Key("center")],
         SceneError::InvalidMinSeparation { .. } => vec![Seg::Key("min_separation")],
         SceneError::SeparationViolated { obstacle: i, .. } => obstacle(*i),
