@@ -85,7 +85,8 @@ pub struct TrainArgs {
     /// docs/RESULTS.md) or the paper's Lipschitz penalty.
     #[arg(long, value_enum, default_value_t = DrTarget::Dual)]
     pub dr_target: DrTarget,
-    /// Dual target: collision-witness depths in units of the reward's delta, comma-separated.
+    /// Dual target: collision-witness depths in units of the reward's delta, comma-separated
+    /// (at most 16).
     #[arg(long, value_name = "D,D,...", value_delimiter = ',', default_values_t = [0.0, 1.0, 2.0])]
     pub dual_depths: Vec<f32>,
     /// Dual target: side of an extra square grid of candidates around each next state.

@@ -196,6 +196,7 @@ impl FittedConfig {
         {
             return Err("witness depths must be finite and >= 0".into());
         }
+        crate::train::config::check_witness_count(&self.witness_depths)?;
         finite_in("lr_start", self.lr_start as f64, 1e-9, 1.0)?;
         finite_in("lr_end", self.lr_end as f64, 1e-9, 1.0)?;
         if let Some(c) = self.clip_norm {

@@ -11,6 +11,22 @@ use crate::nn::loss::LossKind;
 /// Largest side of the dual target's extra candidate grid (its points cost network calls).
 pub const MAX_DUAL_GRID: usize = 15;
 
+/// Most collision-witness depths the dual target takes (`--dual-depths`): each one adds a
+/// candidate per atom and action to every target, so the cost grows with their number.
+pub const MAX_WITNESS_DEPTHS: usize = 16;
+
+/// Refuses more witness depths than [`MAX_WITNESS_DEPTHS`] (both recipes' check).
+pub fn check_witness_count(depths: &[f32]) -> Result<(), String> {
+    if depths.len() <= MAX_WITNESS_DEPTHS {
+        Ok(())
+    } else {
+        Err(format!(
+            "--dual-depths takes at most {MAX_WITNESS_DEPTHS} witness depths, got {}",
+            depths.len()
+        ))
+    }
+}
+
 /// The learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum Algo {
@@ -301,6 +317,7 @@ impl TrainConfig {
         {
             return Err("dual witness depths must be finite and >= 0".into());
         }
+        check_witness_count(&self.dual.witness_depths)?;
         if self.dual.grid > MAX_DUAL_GRID {
             return Err(format!(
                 "dual grid side must be at most {MAX_DUAL_GRID}, got {}",
