@@ -15,6 +15,14 @@ use policy_core::model::ModelView;
 pub enum CArrayError {
     /// The symbol is not a C identifier.
     Symbol(String),
+    /// The symbol is an identifier the generated files cannot declare: a C or C++ keyword,
+    /// a name reserved to the implementation, or one their headers define.
+    ReservedSymbol {
+        /// The symbol.
+        symbol: String,
+        /// Why it is taken.
+        why: &'static str,
+    },
     /// The bytes are not a valid model file.
     Model(policy_core::model::ModelError),
 }
@@ -26,6 +34,10 @@ impl std::fmt::Display for CArrayError {
                 f,
                 "C symbol {s:?} is not an identifier (letters, digits and '_', not starting \
                  with a digit, at most 63 characters)"
+            ),
+            Self::ReservedSymbol { symbol, why } => write!(
+                f,
+                "C symbol {symbol:?} cannot be declared: {why}; choose another name"
             ),
             Self::Model(e) => write!(f, "model file: {e}"),
         }
@@ -51,6 +63,152 @@ fn is_identifier(s: &str) -> bool {
         && !b[0].is_ascii_digit()
         && b.iter().all(|c| c.is_ascii_alphanumeric() || *c == b'_')
         && !(b[0] == b'_' && b.len() > 1 && (b[1] == b'_' || b[1].is_ascii_uppercase()))
+}
+
+/// Keywords of C (to C23) and C++ (to C++23), in either of which the header is compiled.
+const KEYWORDS: [&str; 106] = [
+    "_Alignas",
+    "_Alignof",
+    "_Atomic",
+    "_BitInt",
+    "_Bool",
+    "_Complex",
+    "_Decimal128",
+    "_Decimal32",
+    "_Decimal64",
+    "_Generic",
+    "_Imaginary",
+    "_Noreturn",
+    "_Static_assert",
+    "_Thread_local",
+    "alignas",
+    "alignof",
+    "and",
+    "and_eq",
+    "asm",
+    "auto",
+    "bitand",
+    "bitor",
+    "bool",
+    "break",
+    "case",
+    "catch",
+    "char",
+    "char16_t",
+    "char32_t",
+    "char8_t",
+    "class",
+    "co_await",
+    "co_return",
+    "co_yield",
+    "compl",
+    "concept",
+    "const",
+    "const_cast",
+    "consteval",
+    "constexpr",
+    "constinit",
+    "continue",
+    "decltype",
+    "default",
+    "delete",
+    "do",
+    "double",
+    "dynamic_cast",
+    "else",
+    "enum",
+    "explicit",
+    "export",
+    "extern",
+    "false",
+    "float",
+    "for",
+    "friend",
+    "goto",
+    "if",
+    "inline",
+    "int",
+    "long",
+    "mutable",
+    "namespace",
+    "new",
+    "noexcept",
+    "not",
+    "not_eq",
+    "nullptr",
+    "operator",
+    "or",
+    "or_eq",
+    "private",
+    "protected",
+    "public",
+    "register",
+    "reinterpret_cast",
+    "requires",
+    "restrict",
+    "return",
+    "short",
+    "signed",
+    "sizeof",
+    "static",
+    "static_assert",
+    "static_cast",
+    "struct",
+    "switch",
+    "template",
+    "this",
+    "thread_local",
+    "throw",
+    "true",
+    "try",
+    "typedef",
+    "typeid",
+    "typename",
+    "typeof",
+    "typeof_unqual",
+    "union",
+    "unsigned",
+    "using",
+    "virtual",
+    "void",
+    "volatile",
+    "wchar_t",
+];
+
+/// Macros the generated files and the headers they include (`stddef.h`, `stdint.h`) define.
+const DEFINED: [&str; 3] = ["NULL", "offsetof", "WDRQ_MODEL_ALIGNED"];
+
+/// Why the identifier `s` cannot name the array, if it cannot (see [`CArrayError`]).
+fn reserved(s: &str) -> Option<&'static str> {
+    if KEYWORDS.contains(&s) {
+        Some("it is a C or C++ keyword")
+    } else if s.starts_with('_') {
+        // `_x` is reserved at file scope, and the include guard `_X_H` made from it always.
+        Some("names starting with '_' are reserved to the C implementation")
+    } else if s.contains("__") {
+        Some("names containing \"__\" are reserved to the C++ implementation")
+    } else if s.ends_with("_t") {
+        Some("names ending in \"_t\" are reserved for types (stdint.h, POSIX)")
+    } else if DEFINED.contains(&s) {
+        Some("the generated files or the headers they include define it")
+    } else {
+        None
+    }
+}
+
+/// Checks that `symbol` can name the array in C and C++ (what [`c_array`] checks first), so
+/// a command can refuse it before any work.
+pub fn check_symbol(symbol: &str) -> Result<(), CArrayError> {
+    if !is_identifier(symbol) {
+        return Err(CArrayError::Symbol(symbol.to_string()));
+    }
+    match reserved(symbol) {
+        Some(why) => Err(CArrayError::ReservedSymbol {
+            symbol: symbol.to_string(),
+            why,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// A one-paragraph description of the model: format, id, size, network and scene.
@@ -84,9 +242,7 @@ fn describe(view: &ModelView<'_>, len: usize) -> String {
 /// The C files for `bytes` (a valid model file), declaring `symbol` and `symbol_len`;
 /// `header_name` is what the source `#include`s.
 pub fn c_array(bytes: &[u8], symbol: &str, header_name: &str) -> Result<CArray, CArrayError> {
-    if !is_identifier(symbol) {
-        return Err(CArrayError::Symbol(symbol.to_string()));
-    }
+    check_symbol(symbol)?;
     let view = ModelView::from_bytes(bytes).map_err(CArrayError::Model)?;
     let about: String = describe(&view, bytes.len())
         .lines()
@@ -147,7 +303,34 @@ mod tests {
                 "{bad:?}"
             );
         }
-        assert!(c_array(I8, "_model", "m.h").is_ok());
+        assert!(c_array(I8, "model_2", "m.h").is_ok());
+    }
+
+    #[test]
+    fn keywords_and_reserved_names_are_refused() {
+        for taken in [
+            "int",
+            "static",
+            "class",
+            "bool",
+            "typename",
+            "wchar_t",
+            "void",
+            "_model",
+            "a__b",
+            "size_t",
+            "NULL",
+            "WDRQ_MODEL_ALIGNED",
+        ] {
+            let err = c_array(I8, taken, "m.h").unwrap_err();
+            assert!(
+                matches!(err, CArrayError::ReservedSymbol { .. }),
+                "{taken:?}: {err}"
+            );
+            assert!(err.to_string().contains(taken), "{err}");
+        }
+        let err = c_array(I8, "int", "m.h").unwrap_err().to_string();
+        assert!(err.contains("keyword"), "{err}");
     }
 
     #[test]

@@ -2,18 +2,20 @@
 //! fine-tuned), as safetensors, or as a C array: the work of `wdrq export`, which the command
 //! and the Python package share.
 
+use std::path::PathBuf;
+
 use policy_core::model::{ModelView, Quantization};
 use serde::Serialize;
 use serde_json::json;
 
-use crate::c_array::c_array;
+use crate::c_array::{c_array, check_symbol};
 use crate::calibration::{
     calibration_states, check_select_episodes, quantize_model, select_calibration, QuantPlan,
     Selection, Validation,
 };
 use crate::cli::{ExportArgs, ExportFormatArg, EVAL_DEFAULT_SEED};
 use crate::env::SceneGenerator;
-use crate::files::write_atomic;
+use crate::files::{check_output, write_atomic, OutputKind, StagedFiles};
 use crate::interchange::to_safetensors;
 use crate::model_file::load_network;
 use crate::qat::{fine_tune, Agreement, QatConfig, QatReport};
@@ -61,6 +63,7 @@ pub struct Written {
 pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
     let view = ModelView::from_bytes(file).map_err(|e| e.to_string())?;
     let own = view.header().quant;
+    check_outputs(a)?;
     if a.format == ExportFormatArg::C && a.quant.is_none_or(|q| q == own) {
         return write_c(a, file);
     }
@@ -254,8 +257,21 @@ pub fn export_model(file: &[u8], a: &ExportArgs) -> CliResult<Written> {
     Ok(Written { report, lines })
 }
 
-/// Writes `bytes` (a valid model file) as `--out` (C source) and the header beside it.
-fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<Written> {
+/// Refuses, before any work, outputs that cannot be written: an `--out` (and for C, its
+/// header) that something else stands in, a C source named like its header, or a
+/// `--c-symbol` C cannot declare.
+fn check_outputs(a: &ExportArgs) -> CliResult<()> {
+    check_output(&a.out, OutputKind::File)?;
+    if a.format == ExportFormatArg::C {
+        check_symbol(&a.c_symbol).map_err(|e| format!("--c-symbol: {e}"))?;
+        let header_path = c_header_path(a)?;
+        check_output(&header_path, OutputKind::File)?;
+    }
+    Ok(())
+}
+
+/// The header `--format c` writes beside `--out`: its name with the extension `.h`.
+fn c_header_path(a: &ExportArgs) -> CliResult<PathBuf> {
     let header_path = a.out.with_extension("h");
     if header_path == a.out {
         return Err(format!(
@@ -263,13 +279,22 @@ fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<Written> {
             a.out.display()
         ));
     }
+    Ok(header_path)
+}
+
+/// Writes `bytes` (a valid model file) as `--out` (C source) and the header beside it.
+fn write_c(a: &ExportArgs, bytes: &[u8]) -> CliResult<Written> {
+    let header_path = c_header_path(a)?;
     let header_name = header_path
         .file_name()
         .and_then(|n| n.to_str())
         .ok_or_else(|| format!("--out {}: not a file name", a.out.display()))?;
     let c = c_array(bytes, &a.c_symbol, header_name).map_err(|e| format!("--c-symbol: {e}"))?;
-    write_atomic(&header_path, c.header.as_bytes())?;
-    write_atomic(&a.out, c.source.as_bytes())?;
+    // Both or neither: the source, which includes the header, goes into place last.
+    let mut staged = StagedFiles::default();
+    staged.write(&header_path, c.header.as_bytes())?;
+    staged.write(&a.out, c.source.as_bytes())?;
+    staged.commit()?;
     let view = ModelView::from_bytes(bytes).map_err(|e| e.to_string())?;
     Ok(Written {
         report: json!({

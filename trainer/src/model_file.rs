@@ -8,7 +8,7 @@ use policy_core::network::Network;
 
 /// Reads a model file, naming the file in any error.
 pub fn read_model(path: &Path) -> Result<Vec<u8>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = crate::files::read_regular(path).map_err(|e| format!("{}: {e}", path.display()))?;
     ModelView::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(bytes)
 }

@@ -115,6 +115,55 @@ fn bad_symbols_and_names_are_refused_naming_the_flag() {
         stderr.contains("--c-symbol") && stderr.contains("9lives"),
         "{stderr}"
     );
+    // Identifiers C or C++ cannot declare (gcc rejects `const uint8_t int[...]`), refused
+    // before anything is written, a float model's quantization included.
+    for (taken, why) in [
+        ("int", "keyword"),
+        ("class", "keyword"),
+        ("_model", "reserved"),
+        ("a__b", "reserved"),
+        ("size_t", "reserved"),
+    ] {
+        for (model, quant) in [(I8, None), (F32, Some("i8"))] {
+            let mut cmd = wdrq();
+            cmd.args([
+                "export",
+                "--format",
+                "c",
+                "--c-symbol",
+                taken,
+                "--model",
+                model,
+            ]);
+            if let Some(q) = quant {
+                cmd.args(["--quant", q]);
+            }
+            let (ok, _, stderr) = run(cmd.arg("--out").arg(dir.join("k.c")));
+            assert!(!ok, "{taken}");
+            assert!(
+                stderr.contains("--c-symbol") && stderr.contains(taken) && stderr.contains(why),
+                "{taken}: {stderr}"
+            );
+            assert!(!dir.join("k.c").exists() && !dir.join("k.h").exists());
+        }
+    }
+    // A header name a directory stands in is refused before the source is written.
+    std::fs::create_dir_all(dir.join("d.h")).unwrap();
+    let (ok, _, stderr) = run(wdrq()
+        .args(["export", "--format", "c", "--model", I8, "--out"])
+        .arg(dir.join("d.c")));
+    assert!(!ok);
+    assert!(
+        stderr.contains("d.h") && stderr.contains("is a directory"),
+        "{stderr}"
+    );
+    assert!(!dir.join("d.c").exists());
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporaries left: {left:?}");
     let (ok, _, stderr) = run(wdrq()
         .args(["export", "--format", "c", "--model", I8, "--out"])
         .arg(dir.join("m.h")));

@@ -11,7 +11,8 @@ use crate::CliResult;
 /// Runs `wdrq import`.
 pub fn run(a: &ImportArgs) -> CliResult<()> {
     check_out_path(&a.out)?;
-    let bytes = std::fs::read(&a.file).map_err(|e| format!("{}: {e}", a.file.display()))?;
+    let bytes =
+        crate::files::read_regular(&a.file).map_err(|e| format!("{}: {e}", a.file.display()))?;
     let Imported {
         model: out,
         spec,

@@ -12,7 +12,8 @@ use crate::CliResult;
 
 /// Reads a CSV of states: 8 finite numbers a line, `#` comments and blank lines skipped.
 pub fn read_states(path: &Path) -> CliResult<Vec<[f32; INPUTS]>> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = crate::files::read_regular_to_string(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut states = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();

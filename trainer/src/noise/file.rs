@@ -21,7 +21,7 @@ impl NoiseSamples {
     /// Loads a CSV (`.csv`) or JSON (`.json`) file; other extensions are sniffed by content.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, NoiseError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| NoiseError::Io {
+        let text = crate::files::read_regular_to_string(path).map_err(|source| NoiseError::Io {
             file: path.to_path_buf(),
             source,
         })?;

@@ -10,6 +10,7 @@ use plotters::prelude::{BitMapBackend, DrawingArea, DrawingBackend, IntoDrawingA
 
 use super::font::ensure_font;
 use super::PlotError;
+use crate::files::{check_output, OutputKind, StagedFiles};
 
 /// Smallest accepted image side; below it the axes' labels leave no room for data.
 pub const MIN_SIDE: u32 = 120;
@@ -110,6 +111,10 @@ pub(crate) fn render(
     }
     ensure_font()?;
     let svg = svg_path(png);
+    let unwritable = |message| PlotError::Write { message };
+    for out in [png, &svg] {
+        check_output(out, OutputKind::File).map_err(unwritable)?;
+    }
     let dims = (size.width, size.height);
     let draw_err = |file: &Path| {
         let file = file.to_path_buf();
@@ -135,8 +140,11 @@ pub(crate) fn render(
             source,
         })?;
     }
-    write_atomic(png, &png_bytes)?;
-    write_atomic(&svg, text.as_bytes())?;
+    // Both or neither, the PNG (the file named on the command line) last.
+    let mut staged = StagedFiles::default();
+    staged.write(&svg, text.as_bytes()).map_err(unwritable)?;
+    staged.write(png, &png_bytes).map_err(unwritable)?;
+    staged.commit().map_err(unwritable)?;
     Ok(FigureFiles {
         png: png.to_path_buf(),
         svg,
@@ -162,19 +170,4 @@ fn encode_png(rgb: &[u8], size: ImageSize) -> Result<Vec<u8>, String> {
     writer.write_image_data(rgb).map_err(|e| e.to_string())?;
     writer.finish().map_err(|e| e.to_string())?;
     Ok(out)
-}
-
-/// Writes through a temporary name, so a reader never sees half an image.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PlotError> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|source| PlotError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
-    std::fs::rename(&tmp, path).map_err(|source| PlotError::Io {
-        file: path.to_path_buf(),
-        source,
-    })
 }

@@ -19,7 +19,7 @@ struct Table {
 
 impl Table {
     fn read(file: PathBuf) -> Result<Self, PlotError> {
-        let text = std::fs::read_to_string(&file).map_err(|source| PlotError::Io {
+        let text = crate::files::read_regular_to_string(&file).map_err(|source| PlotError::Io {
             file: file.clone(),
             source,
         })?;

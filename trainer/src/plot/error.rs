@@ -42,6 +42,11 @@ pub enum PlotError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// An output cannot be written (the message names the path and why).
+    Write {
+        /// What went wrong, with the path.
+        message: String,
+    },
     /// A training-curve CSV file is malformed.
     Csv {
         /// The file.
@@ -64,6 +69,7 @@ impl fmt::Display for PlotError {
                 write!(f, "{}: drawing failed: {message}", file.display())
             }
             Self::Io { file, source } => write!(f, "{}: {source}", file.display()),
+            Self::Write { message } => write!(f, "{message}"),
             Self::Csv {
                 file,
                 line,

@@ -114,7 +114,8 @@ pub fn row(
         .ok_or_else(|| format!("no published network {stem:?}"))?;
     let norm = InputNorm::<8>::for_bounds(&Bounds::default()).map_err(|e| e.to_string())?;
     let file = weights.join(format!("{}.safetensors", net.stem));
-    let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let bytes =
+        crate::files::read_regular(&file).map_err(|e| format!("{}: {e}", file.display()))?;
     let meta = crate::import::authors_meta(&file, net.dueling, net.epsilon);
     let encoded = import_model(&bytes, &ImportSpec::authors(net.dueling), &norm, &meta)
         .map_err(|e| format!("{}: {e}", file.display()))?;

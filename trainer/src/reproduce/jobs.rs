@@ -262,7 +262,7 @@ fn save_plan(plan: &Plan, dir: &Path) -> CliResult<()> {
 /// Reads `DIR/plan.json`.
 pub fn load_plan(dir: &Path) -> CliResult<Plan> {
     let path = dir.join(PLAN_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
+    let text = crate::files::read_regular_to_string(&path).map_err(|e| {
         format!(
             "{}: {e} (write a plan with `wdrq reproduce --plan {}` first)",
             path.display(),
@@ -277,6 +277,8 @@ pub fn load_plan(dir: &Path) -> CliResult<Plan> {
             plan.version
         ));
     }
+    plan.check_names()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(plan)
 }
 
@@ -389,7 +391,8 @@ fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> CliResult<()> {
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> CliResult<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = crate::files::read_regular_to_string(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
 }
 

@@ -103,7 +103,81 @@ pub struct Plan {
     pub jobs: Vec<Job>,
 }
 
+/// Longest name a plan may give a file or directory of the study (a model id, an instance).
+pub const MAX_NAME_LEN: usize = 100;
+
+/// Why `name` cannot be one component of a path inside the study directory, if it cannot:
+/// it must be 1 to [`MAX_NAME_LEN`] ASCII letters, digits, `-`, `_` and `.`, not starting
+/// with `.` (so never `.`, `..` or hidden), hence no separator, NUL or drive.
+pub fn plain_name_problem(name: &str) -> Option<String> {
+    if name.is_empty() {
+        Some("is empty".into())
+    } else if name.len() > MAX_NAME_LEN {
+        Some(format!("is longer than {MAX_NAME_LEN} bytes"))
+    } else if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
+    {
+        Some(format!(
+            "holds {c:?}: a name in the study directory takes only ASCII letters, digits, \
+             '-', '_' and '.'"
+        ))
+    } else if name.starts_with('.') {
+        Some("starts with '.' ('..' would leave the study directory)".into())
+    } else {
+        None
+    }
+}
+
+/// Why the relative path `path` (components separated by `/`) could lead out of the study
+/// directory, if it could: each component must be a plain name ([`plain_name_problem`]).
+fn relative_path_problem(path: &str) -> Option<String> {
+    path.split('/').find_map(|part| {
+        plain_name_problem(part).map(|why| format!("has a component {part:?} that {why}"))
+    })
+}
+
 impl Plan {
+    /// Refuses a plan with a name that would become a path outside the study directory (or
+    /// no valid name at all): every model id, instance and network name must be a plain
+    /// name, every input and output a relative path of plain names. The error names the job
+    /// (or model) and the field.
+    pub fn check_names(&self) -> Result<(), String> {
+        let bad = |what: String, field: &str, value: &str, why: String| {
+            Err(format!(
+                "{what}: field `{field}` is {value:?}, which {why}; names in a plan must \
+                 stay inside its directory"
+            ))
+        };
+        for job in &self.jobs {
+            let what = || format!("job {:?}", job.id);
+            let name = match &job.job {
+                JobKind::Train { model, .. } => Some(("model", model)),
+                JobKind::Eval { instance, .. } => Some(("instance", instance)),
+                JobKind::Authors { net } => Some(("net", net)),
+                JobKind::Oracle | JobKind::Merge => None,
+            };
+            if let Some((field, value)) = name {
+                if let Some(why) = plain_name_problem(value) {
+                    return bad(what(), field, value, why);
+                }
+            }
+            for (field, paths) in [("inputs", &job.inputs), ("outputs", &job.outputs)] {
+                for path in paths {
+                    if let Some(why) = relative_path_problem(path) {
+                        return bad(what(), field, path, why);
+                    }
+                }
+            }
+        }
+        for (k, m) in self.spec.models.iter().enumerate() {
+            if let Some(why) = plain_name_problem(&m.id) {
+                return bad(format!("spec.models[{k}]"), "id", &m.id, why);
+            }
+        }
+        Ok(())
+    }
+
     /// The job `id`.
     pub fn job(&self, id: &str) -> Option<&Job> {
         self.jobs.iter().find(|j| j.id == id)

@@ -21,7 +21,7 @@ pub struct Machine {
 impl Machine {
     /// Reads this machine's description.
     pub fn this() -> Self {
-        let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
+        let cpu_model = crate::files::read_regular_to_string(std::path::Path::new("/proc/cpuinfo"))
             .ok()
             .and_then(|s| {
                 s.lines()

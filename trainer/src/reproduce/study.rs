@@ -118,7 +118,7 @@ pub fn train_model(
         eprintln!("reproduce: training {instance} ({command})");
         crate::training::run_with(args, &mut |_| std::ops::ControlFlow::Continue(()))?;
     }
-    let text = std::fs::read_to_string(&summary_path)
+    let text = crate::files::read_regular_to_string(&summary_path)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
     let other = || {
         format!(
@@ -381,8 +381,8 @@ fn fitted_result(
 /// Runs `wdrq report`: `docs/RESULTS.md` (or `--out`) from a `results.json`, with its PNG
 /// figures and a copy of the results copied to `results-figures/` beside the page.
 pub fn report(a: &ReportArgs) -> CliResult<()> {
-    let text =
-        std::fs::read_to_string(&a.results).map_err(|e| format!("{}: {e}", a.results.display()))?;
+    let text = crate::files::read_regular_to_string(&a.results)
+        .map_err(|e| format!("{}: {e}", a.results.display()))?;
     let results: Results =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", a.results.display()))?;
     let study_dir = a.results.parent().unwrap_or(Path::new("."));
@@ -412,7 +412,9 @@ pub fn report(a: &ReportArgs) -> CliResult<()> {
             _ => false,
         };
         if !same {
-            std::fs::copy(&from, &to).map_err(|e| format!("{}: {e}", from.display()))?;
+            let bytes = crate::files::read_regular(&from)
+                .map_err(|e| format!("{}: {e}", from.display()))?;
+            write_atomic(&to, &bytes)?;
         }
         copied.figures.push(name.to_string_lossy().into_owned());
     }

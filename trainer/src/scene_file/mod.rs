@@ -444,7 +444,7 @@ impl SceneFile {
 /// Reads, parses and validates a scene file (format by extension, else sniffed).
 pub fn load_file(path: impl AsRef<Path>) -> Result<SceneFile, SceneFileError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| SceneFileError::Io {
+    let text = crate::files::read_regular_to_string(path).map_err(|source| SceneFileError::Io {
         file: path.to_path_buf(),
         source,
     })?;

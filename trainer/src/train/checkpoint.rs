@@ -34,26 +34,52 @@ pub fn load(path: &Path) -> Result<TrainerState, TrainError> {
 pub fn save_with<T: Serialize>(path: &Path, magic: &[u8; 8], state: &T) -> Result<(), TrainError> {
     let bytes = encode_with(magic, state)?;
     let tmp = temporary_path(path);
-    let io = |e: std::io::Error| TrainError::Checkpoint(format!("{}: {e}", tmp.display()));
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(&bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    std::fs::rename(&tmp, path)
-        .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
-    Ok(())
+    let written = write_synced(&tmp, &bytes)
+        .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", tmp.display())))
+        .and_then(|()| {
+            std::fs::rename(&tmp, path)
+                .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))
+        });
+    if written.is_err() {
+        // No temporary outlives a failed save.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+/// Writes `bytes` to a new file `path` and flushes it to disk.
+fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = std::fs::File::create(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
 }
 
 /// [`load`] for any state under its own magic; checks the magic and the checksum.
 pub fn load_with<T: DeserializeOwned>(path: &Path, magic: &[u8; 8]) -> Result<T, TrainError> {
-    let bytes = std::fs::read(path)
+    let bytes = crate::files::read_regular(path)
         .map_err(|e| TrainError::Checkpoint(format!("{}: {e}", path.display())))?;
     decode_with(&bytes, magic)
         .map_err(|m| TrainError::Checkpoint(format!("{}: {m}", path.display())))
 }
 
+/// Whether `path` holds a whole checkpoint of either recipe (its magic and a matching
+/// checksum): only such a file is ours to replace or delete.
+pub fn is_checkpoint(path: &Path) -> bool {
+    crate::files::read_regular(path).is_ok_and(|bytes| {
+        [CHECKPOINT_MAGIC, FITTED_MAGIC]
+            .iter()
+            .any(|magic| checked_body(&bytes, magic).is_ok())
+    })
+}
+
 /// The state in checkpoint bytes (magic, checksum, body); the error says what is wrong.
 pub fn decode_with<T: DeserializeOwned>(bytes: &[u8], magic: &[u8; 8]) -> Result<T, String> {
+    let body = checked_body(bytes, magic)?;
+    postcard::from_bytes(body).map_err(|e| format!("damaged checkpoint ({e})"))
+}
+
+/// The body of checkpoint bytes once their magic and checksum are checked.
+fn checked_body<'a>(bytes: &'a [u8], magic: &[u8; 8]) -> Result<&'a [u8], String> {
     let rest = bytes.strip_prefix(magic.as_slice()).ok_or_else(|| {
         format!(
             "not a checkpoint of this recipe (expected magic {:?})",
@@ -72,7 +98,7 @@ pub fn decode_with<T: DeserializeOwned>(bytes: &[u8], magic: &[u8; 8]) -> Result
              start over"
         ));
     }
-    postcard::from_bytes(body).map_err(|e| format!("damaged checkpoint ({e})"))
+    Ok(body)
 }
 
 /// Checkpoint bytes for `state` under `magic` (what [`save_with`] writes).

@@ -1,6 +1,7 @@
 //! What both training recipes (the paper's in [`crate::training`], the fitted one in
-//! [`crate::training::fitted`]) share: output and checkpoint paths, flag checks, the progress
-//! bar and the final evaluation, and the progress report an embedding program sees.
+//! [`crate::training::fitted`]) share: output and checkpoint paths checked before the run and
+//! written together after it, flag checks, the progress bar and the final evaluation, and the
+//! progress report an embedding program sees.
 
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -11,8 +12,9 @@ use policy_core::radius::DiameterRule;
 
 use crate::cli::{DiameterArg, TrainArgs};
 use crate::env::{evaluate, EvalReport, SceneGenerator};
+use crate::files::{check_output, side_file, OutputKind, StagedFiles};
 use crate::model_file::with_policy;
-use crate::train::RadiusChoice;
+use crate::train::{checkpoint, RadiusChoice};
 use crate::CliResult;
 
 /// The radius `--epsilon` or `--beta` (with `--diameter`) asks for, if either is given.
@@ -112,6 +114,61 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
     std::fs::write(&probe, b"")
         .map_err(|e| format!("--out {}: cannot write there ({e})", out.display()))?;
     let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Refuses, before any work, every output of a training run that something else stands in
+/// the way of: `--out` itself ([`check_out_path`]), the summary `.json`, the `.curves`
+/// directory and its CSV files `curves`, and a `.ckpt` that is not a checkpoint (which the
+/// run would overwrite and then delete; `--resume` reads it instead and says what is wrong).
+pub fn check_train_outputs(out: &Path, curves: &[&str], resume: bool) -> CliResult<()> {
+    check_out_path(out)?;
+    check_output(out, OutputKind::File)?;
+    check_output(&side_file(out, "json"), OutputKind::File)?;
+    let dir = side_file(out, "curves");
+    check_output(&dir, OutputKind::Dir)?;
+    for name in curves {
+        check_output(&dir.join(name), OutputKind::File)?;
+    }
+    let ckpt = side_file(out, "ckpt");
+    check_output(&ckpt, OutputKind::File)?;
+    if !resume && ckpt.exists() && !checkpoint::is_checkpoint(&ckpt) {
+        return Err(format!(
+            "{}: is not a checkpoint of wdrq train, and this run would replace it and delete \
+             it at the end; move it away or choose another --out",
+            ckpt.display()
+        ));
+    }
+    Ok(())
+}
+
+/// Writes a finished run's outputs: the curves, the summary, and the model last, each
+/// through a temporary file, so a failure leaves the old model and no temporary; then
+/// deletes the checkpoint the model supersedes (only a checkpoint: anything else is kept).
+pub fn write_train_outputs(
+    out: &Path,
+    model: &[u8],
+    curves: Vec<(&str, String)>,
+    summary_json: &str,
+) -> CliResult<()> {
+    let mut staged = StagedFiles::default();
+    let dir = side_file(out, "curves");
+    staged.create_dir(&dir)?;
+    for (name, text) in curves {
+        staged.write(&dir.join(name), text.as_bytes())?;
+    }
+    staged.write(&side_file(out, "json"), summary_json.as_bytes())?;
+    staged.write(out, model)?;
+    staged.commit()?;
+    let ckpt = side_file(out, "ckpt");
+    if checkpoint::is_checkpoint(&ckpt) {
+        let _ = std::fs::remove_file(&ckpt);
+    } else if ckpt.exists() {
+        eprintln!(
+            "warning: {} is not a checkpoint of wdrq train; kept it",
+            ckpt.display()
+        );
+    }
     Ok(())
 }
 

@@ -1,19 +1,18 @@
 //! `wdrq train --recipe fitted` (the default): the fitted-Q recipe of docs/LEARNING.md.
 
-use std::path::Path;
 use std::time::Instant;
 
 use policy_core::model::Algorithm;
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
-    radius_from_args, same_settings, ProgressHook, TrainProgress,
+    check_eval_episodes, check_train_outputs, checkpoint_every, final_eval, progress_bar,
+    radius_from_args, same_settings, write_train_outputs, ProgressHook, TrainProgress,
 };
 use crate::cli::{ShapingArg, TrainArgs, TrainPresetArg};
 use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
-use crate::files::{side_file, write_atomic};
+use crate::files::side_file;
 use crate::fitted::shaping::DEFAULT_GEODESIC_MARGIN;
 use crate::fitted::{
     FittedConfig, FittedLog, FittedState, FittedTrainer, Shaping, ValidationRecord,
@@ -219,7 +218,12 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<FittedS
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
     check_eval_episodes(a.eval_episodes)?;
     let every = checkpoint_every(a.checkpoint_minutes)?;
-    check_out_path(&a.out)?;
+    let curve_names: Vec<&str> = FittedLog::default()
+        .to_csv()
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect();
+    check_train_outputs(&a.out, &curve_names, a.resume)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
     let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
@@ -284,8 +288,6 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<FittedS
     };
     let model = to_model(&net, trainer.norm(), &meta).map_err(|e| e.to_string())?;
     let bytes = model.encode().map_err(|e| e.to_string())?;
-    write_atomic(&a.out, &bytes)?;
-    write_curves(&a.out, trainer.log())?;
     let eval = final_eval(
         a,
         &bytes,
@@ -307,17 +309,6 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<FittedS
         log: trainer.log().clone(),
     };
     let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-    write_atomic(&side_file(&a.out, "json"), json.as_bytes())?;
-    // The finished model supersedes the checkpoint.
-    let _ = std::fs::remove_file(&ckpt);
+    write_train_outputs(&a.out, &bytes, trainer.log().to_csv(), &json)?;
     Ok(summary)
-}
-
-fn write_curves(out: &Path, log: &FittedLog) -> CliResult<()> {
-    let curves = side_file(out, "curves");
-    std::fs::create_dir_all(&curves).map_err(|e| format!("{}: {e}", curves.display()))?;
-    for (name, text) in log.to_csv() {
-        write_atomic(&curves.join(name), text.as_bytes())?;
-    }
-    Ok(())
 }

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::cli::{LossArg, RecipeArg, TrainArgs};
 use crate::env::EvalReport;
 use crate::export::{to_model, ExportMeta};
-use crate::files::{side_file, write_atomic};
+use crate::files::side_file;
 use crate::nn::loss::LossKind;
 use crate::settings::{eval_noise_cov, scene_generator, training_noise};
 use crate::train::checkpoint;
@@ -23,8 +23,8 @@ use crate::train::{Algo, DrTarget, DualConfig, RadiusChoice, TrainConfig, Traine
 use crate::train::{TrainError, TrainLog};
 use crate::CliResult;
 use common::{
-    check_eval_episodes, check_out_path, checkpoint_every, final_eval, progress_bar,
-    radius_from_args, same_settings,
+    check_eval_episodes, check_train_outputs, checkpoint_every, final_eval, progress_bar,
+    radius_from_args, same_settings, write_train_outputs,
 };
 pub use common::{ProgressHook, TrainProgress};
 
@@ -177,7 +177,12 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
     check_eval_episodes(a.eval_episodes)?;
     let every = checkpoint_every(a.checkpoint_minutes)?;
-    check_out_path(&a.out)?;
+    let curve_names: Vec<&str> = TrainLog::default()
+        .to_csv()
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect();
+    check_train_outputs(&a.out, &curve_names, a.resume)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
     let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
@@ -251,13 +256,6 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
     };
     let model = to_model(trainer.network(), trainer.norm(), &meta).map_err(|e| e.to_string())?;
     let bytes = model.encode().map_err(|e| e.to_string())?;
-    write_atomic(&a.out, &bytes)?;
-    let curves = side_file(&a.out, "curves");
-    std::fs::create_dir_all(&curves).map_err(|e| format!("{}: {e}", curves.display()))?;
-    for (name, text) in state.log.to_csv() {
-        write_atomic(&curves.join(name), text.as_bytes())?;
-    }
-
     let eval = final_eval(
         a,
         &bytes,
@@ -280,8 +278,6 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
         log: state.log.clone(),
     };
     let finished = Finished::Paper(Box::new(summary));
-    write_atomic(&side_file(&a.out, "json"), finished.to_json()?.as_bytes())?;
-    // The finished model supersedes the checkpoint.
-    let _ = std::fs::remove_file(&ckpt);
+    write_train_outputs(&a.out, &bytes, state.log.to_csv(), &finished.to_json()?)?;
     Ok(finished)
 }
