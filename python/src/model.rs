@@ -93,8 +93,8 @@ impl Model {
     /// Loads and validates a `.wdrq` file.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        let bytes =
-            std::fs::read(&path).map_err(|e| wdrq_error(format!("{}: {e}", path.display())))?;
+        let bytes = trainer::files::read_regular(&path)
+            .map_err(|e| wdrq_error(format!("{}: {e}", path.display())))?;
         Self::new(bytes, Some(path))
     }
 
@@ -109,8 +109,8 @@ impl Model {
     #[staticmethod]
     #[pyo3(signature = (path, **options))]
     fn import_safetensors(path: PathBuf, options: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let bytes =
-            std::fs::read(&path).map_err(|e| wdrq_error(format!("{}: {e}", path.display())))?;
+        let bytes = trainer::files::read_regular(&path)
+            .map_err(|e| wdrq_error(format!("{}: {e}", path.display())))?;
         Self::import_with(&bytes, path, options)
     }
 

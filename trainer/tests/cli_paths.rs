@@ -159,7 +159,11 @@ fn an_output_in_the_way_is_refused_before_the_run_and_the_old_model_kept() {
     let cases = [
         ("m.curves", false, "is a file, but a directory"),
         ("m.json", true, "is a directory, but a file"),
-        ("m.curves/validation.csv", true, "is a directory, but a file"),
+        (
+            "m.curves/validation.csv",
+            true,
+            "is a directory, but a file",
+        ),
         ("m.ckpt", false, "not a checkpoint"),
     ];
     for (name, is_dir, why) in cases {
