@@ -317,13 +317,22 @@ fn plan_names_that_would_leave_the_study_directory_are_refused() {
         err.contains("\"merge\"") && err.contains("`outputs`") && err.contains("/tmp/results.json"),
         "{err}"
     );
-    let mut plan = pristine;
+    let mut plan = pristine.clone();
     plan["spec"]["models"][0]["id"] = "".into();
     save(&study, &plan);
     let (ok, _, err) = run(wdrq().arg("reproduce").arg("--merge").arg(&study));
     assert!(!ok);
     assert!(
         err.contains("spec.models[0]") && err.contains("empty"),
+        "{err}"
+    );
+    // The merge's own outputs are checked before it gathers anything.
+    save(&study, &pristine);
+    std::fs::create_dir_all(study.join("tables.md")).unwrap();
+    let (ok, _, err) = run(wdrq().arg("reproduce").arg("--merge").arg(&study));
+    assert!(!ok);
+    assert!(
+        err.contains("tables.md") && err.contains("is a directory"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&root);

@@ -15,7 +15,7 @@ use super::study::{
     shell_words, train_argv, train_model,
 };
 use crate::cli::ReproduceArgs;
-use crate::files::write_atomic;
+use crate::files::{check_output, write_atomic, OutputKind, StagedFiles};
 use crate::model_file::read_model;
 use crate::noise::NoiseSamples;
 use crate::reproduce::plan::{instance_id, Cost, PLAN_FILE, PLAN_VERSION};
@@ -182,7 +182,7 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
         ],
         detail: None,
         inputs: Vec::new(),
-        outputs: vec!["results.json".into(), "tables.md".into()],
+        outputs: MERGE_OUTPUTS.iter().map(|o| o.to_string()).collect(),
         deps: all,
         cpu_seconds: Cost::MERGE,
         threads: 1,
@@ -199,6 +199,9 @@ pub fn build_plan(a: &ReproduceArgs, dir: &Path) -> CliResult<Plan> {
         jobs,
     })
 }
+
+/// The files the merge writes (besides the figures).
+const MERGE_OUTPUTS: [&str; 2] = ["results.json", "tables.md"];
 
 /// Where the oracle job writes its results.
 const ORACLE_FILE: &str = "oracle.json";
@@ -440,6 +443,9 @@ fn assemble_models(plan: &Plan, dir: &Path, evals: bool) -> CliResult<Vec<ModelR
 /// Gathers the jobs' outputs into `results.json` and `tables.md` (and the figures).
 /// `started` is the single-process run's start; a merge of a plan counts from its creation.
 fn merge(plan: &Plan, dir: &Path, started: Option<Instant>) -> CliResult<()> {
+    for out in MERGE_OUTPUTS {
+        check_output(&dir.join(out), OutputKind::File)?;
+    }
     let models = assemble_models(plan, dir, true)?;
     let oracle: Option<OracleResults> = if plan.no_oracle {
         None
@@ -469,12 +475,16 @@ fn merge(plan: &Plan, dir: &Path, started: Option<Instant>) -> CliResult<()> {
         notes: plan.notes.clone(),
     };
     let json = serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?;
-    write_atomic(&dir.join("results.json"), json.as_bytes())?;
-    write_atomic(&dir.join("tables.md"), tables_md(&results).as_bytes())?;
+    let [results_file, tables_file] = MERGE_OUTPUTS.map(|o| dir.join(o));
+    // Both or neither: a merge is done when both are there.
+    let mut staged = StagedFiles::default();
+    staged.write(&results_file, json.as_bytes())?;
+    staged.write(&tables_file, tables_md(&results).as_bytes())?;
+    staged.commit()?;
     println!(
         "reproduce: wrote {} and {} in {:.0} s",
-        dir.join("results.json").display(),
-        dir.join("tables.md").display(),
+        results_file.display(),
+        tables_file.display(),
         results.wall_seconds
     );
     Ok(())
