@@ -4,6 +4,12 @@ use crate::actions::action_vector;
 use crate::scene::Point;
 use nalgebra::Matrix2;
 
+/// Largest magnitude of an entry of `A` or `B`. A robot's per-step dynamics are near the
+/// identity; with entries this large a successor of any accepted state (coordinates below
+/// 2e13 for a map of at most [`crate::scene::MAX_MAP_EXTENT`] metres) stays below 1e20, far
+/// inside `f32`.
+pub const MAX_DYNAMICS_ENTRY: f32 = 1e6;
+
 /// Errors from validating a [`Dynamics`] loaded from an untrusted source.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
@@ -13,12 +19,33 @@ pub enum DynamicsError {
         /// Which matrix (`"a"` or `"b"`).
         field: &'static str,
     },
+    /// A matrix entry is finite but beyond [`MAX_DYNAMICS_ENTRY`] in magnitude.
+    TooLarge {
+        /// Which matrix (`"a"` or `"b"`).
+        field: &'static str,
+        /// The entry's row.
+        row: usize,
+        /// The entry's column.
+        col: usize,
+        /// The entry.
+        value: f32,
+    },
 }
 
 impl core::fmt::Display for DynamicsError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::NonFinite { field } => write!(f, "dynamics matrix `{field}` is not finite"),
+            Self::TooLarge {
+                field,
+                row,
+                col,
+                value,
+            } => write!(
+                f,
+                "dynamics matrix `{field}` entry ({row}, {col}) = {value:e} exceeds \
+                 {MAX_DYNAMICS_ENTRY:e} in magnitude"
+            ),
         }
     }
 }
@@ -45,13 +72,28 @@ impl Default for Dynamics {
 }
 
 impl Dynamics {
-    /// Rejects non-finite matrices, which would silently turn every successor into NaN.
+    /// Rejects non-finite matrices, which would silently turn every successor into NaN, and
+    /// entries beyond [`MAX_DYNAMICS_ENTRY`], whose successors could overflow.
     pub fn validate(&self) -> Result<(), DynamicsError> {
-        if !self.a.iter().all(|v| v.is_finite()) {
-            return Err(DynamicsError::NonFinite { field: "a" });
+        for (field, m) in [("a", &self.a), ("b", &self.b)] {
+            if !m.iter().all(|v| v.is_finite()) {
+                return Err(DynamicsError::NonFinite { field });
+            }
         }
-        if !self.b.iter().all(|v| v.is_finite()) {
-            return Err(DynamicsError::NonFinite { field: "b" });
+        for (field, m) in [("a", &self.a), ("b", &self.b)] {
+            for row in 0..2 {
+                for col in 0..2 {
+                    let value = m[(row, col)];
+                    if libm::fabsf(value) > MAX_DYNAMICS_ENTRY {
+                        return Err(DynamicsError::TooLarge {
+                            field,
+                            row,
+                            col,
+                            value,
+                        });
+                    }
+                }
+            }
         }
         Ok(())
     }
@@ -104,5 +146,42 @@ mod tests {
             ..d
         };
         assert_eq!(bad.validate(), Err(DynamicsError::NonFinite { field: "b" }));
+    }
+
+    #[test]
+    fn finite_but_absurd_entries_are_refused_with_their_place() {
+        let mut d = Dynamics::default();
+        d.a[(0, 1)] = MAX_DYNAMICS_ENTRY;
+        d.b[(1, 1)] = -MAX_DYNAMICS_ENTRY;
+        assert_eq!(d.validate(), Ok(()));
+        d.a[(1, 0)] = 1e30;
+        let e = d.validate().unwrap_err();
+        assert_eq!(
+            e,
+            DynamicsError::TooLarge {
+                field: "a",
+                row: 1,
+                col: 0,
+                value: 1e30
+            }
+        );
+        let text = std::string::ToString::to_string(&e);
+        assert!(
+            text.contains("`a` entry (1, 0) = 1e30 exceeds 1e6"),
+            "{text}"
+        );
+        let b = Dynamics {
+            b: Matrix2::new(1.0, 0.0, -3e38, 1.0),
+            ..Dynamics::default()
+        };
+        assert!(matches!(
+            b.validate(),
+            Err(DynamicsError::TooLarge {
+                field: "b",
+                row: 1,
+                col: 0,
+                ..
+            })
+        ));
     }
 }

@@ -29,7 +29,9 @@ pub use crate::header::{
     Algorithm, Architecture, ModelHeader, QuantScales, Quantization, TrainingMeta, MAX_INPUTS,
 };
 use crate::layout::envelope;
-pub use crate::model_error::{ModelError, MAX_F32_WEIGHT};
+pub use crate::model_error::{
+    f32_sum_bounds, ModelError, MAX_F32_WEIGHT, MAX_INTEGER_SCALE, MAX_NORMALISED_INPUT,
+};
 
 pub use crate::layout::envelope::{FORMAT_VERSION, MAGIC, OLDEST_FLOAT_VERSION};
 /// File extension of model files.
@@ -169,13 +171,17 @@ fn validate_body(body: &ModelBody<'_>) -> Result<(), ModelError> {
     validate_contents(body)
 }
 
-/// The numbers a structurally sound file holds: header scene, reward, dynamics and training
-/// record, and `f32` weights within [`MAX_F32_WEIGHT`].
+/// The numbers a structurally sound file holds: header scene, reward, dynamics, input
+/// normalisation over the accepted states, quantization scales and training record, and
+/// `f32` weights within [`MAX_F32_WEIGHT`]. Together they keep every Q-value of an accepted
+/// state finite (see [`MAX_NORMALISED_INPUT`]).
 fn validate_contents(body: &ModelBody<'_>) -> Result<(), ModelError> {
     let h = &body.header;
     h.scene.validate(0.0).map_err(ModelError::Scene)?;
     h.reward.validate().map_err(ModelError::Reward)?;
     h.dynamics.validate().map_err(ModelError::Dynamics)?;
+    check_normalisation_reach(h)?;
+    check_quant_scales(h)?;
     let t = &h.training;
     if !(t.gamma >= 0.0 && t.gamma < 1.0) {
         return Err(ModelError::InvalidTraining { field: "gamma" });
@@ -187,6 +193,68 @@ fn validate_contents(body: &ModelBody<'_>) -> Result<(), ModelError> {
         for (k, layer) in body.layers.iter().enumerate() {
             check_f32_range(layer.weights, k, "weights")?;
             check_f32_range(layer.bias, k, "bias")?;
+        }
+    }
+    Ok(())
+}
+
+/// Every accepted state (each coordinate within its [`crate::scene::Bounds::accepted_range`]
+/// of the header's validated scene) normalises to inputs of at most [`MAX_NORMALISED_INPUT`]
+/// in magnitude. Evaluated in `f64`, where nothing of this size overflows.
+fn check_normalisation_reach(h: &ModelHeader) -> Result<(), ModelError> {
+    let limit = f64::from(MAX_NORMALISED_INPUT);
+    for (input, (&offset, &scale)) in h.norm_offset.iter().zip(&h.norm_scale).enumerate() {
+        let (lo, hi) = h.scene.bounds.accepted_range(input);
+        let (lo, hi, o, s) = (
+            f64::from(lo),
+            f64::from(hi),
+            f64::from(offset),
+            f64::from(scale),
+        );
+        let reach = libm::fabs(lo - o).max(libm::fabs(hi - o)) * libm::fabs(s);
+        if reach <= limit {
+            continue;
+        }
+        // Centred on the range, the offset reaches least: beyond the limit even then, the
+        // scale is what is wrong.
+        let (field, value) = if (hi - lo) * 0.5 * libm::fabs(s) > limit {
+            ("norm_scale", scale)
+        } else {
+            ("norm_offset", offset)
+        };
+        return Err(ModelError::NormalisationOutOfRange {
+            field,
+            input,
+            value,
+            reach,
+        });
+    }
+    Ok(())
+}
+
+/// An `f32` file carries [`QuantScales::UNIT`] (what every float writer writes); an integer
+/// file's scales are positive and at most [`MAX_INTEGER_SCALE`] (the output scale turns its
+/// integers into Q-values).
+fn check_quant_scales(h: &ModelHeader) -> Result<(), ModelError> {
+    let s = h.scales;
+    let float = h.quant == Quantization::F32;
+    for (field, value) in [
+        ("input", s.input),
+        ("hidden1", s.hidden1),
+        ("hidden2", s.hidden2),
+        ("output", s.output),
+    ] {
+        let fits = if float {
+            value == 1.0
+        } else {
+            value > 0.0 && value <= MAX_INTEGER_SCALE
+        };
+        if !fits {
+            return Err(ModelError::InvalidQuantScale {
+                field,
+                value,
+                format: h.quant.name(),
+            });
         }
     }
     Ok(())
@@ -227,7 +295,7 @@ impl<'a> ModelView<'a> {
         let (payload, version) = open_envelope(bytes)?;
         let body: ModelBody<'a> = match postcard::take_from_bytes(payload) {
             Ok((body, [])) => body,
-            Ok((_, rest)) => return Err(ModelError::TrailingBytes { extra: rest.len() }),
+            Ok((_, rest)) => return Err(ModelError::TrailingPayload { extra: rest.len() }),
             Err(_) => return Err(ModelError::Malformed),
         };
         if version != FORMAT_VERSION && body.header.quant != Quantization::F32 {
@@ -451,6 +519,14 @@ pub fn encode_into(body: &ModelBody<'_>, out: &mut [u8]) -> Result<usize, ModelE
 #[cfg(feature = "alloc")]
 pub fn encode(body: &ModelBody<'_>) -> Result<alloc::vec::Vec<u8>, ModelError> {
     validate_body(body)?;
+    encode_unvalidated(body)
+}
+
+/// Encodes a body into a new buffer without validating it: a CRC-valid file that
+/// [`ModelView::from_bytes`] may refuse. For tests and fuzz harnesses that need such files;
+/// every reader still validates what it reads.
+#[cfg(feature = "alloc")]
+pub fn encode_unvalidated(body: &ModelBody<'_>) -> Result<alloc::vec::Vec<u8>, ModelError> {
     let payload = postcard::to_allocvec(body).map_err(|_| ModelError::Encode { needed: 0 })?;
     let len32 = u32::try_from(payload.len()).map_err(|_| ModelError::Encode {
         needed: payload.len(),

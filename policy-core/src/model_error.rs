@@ -12,6 +12,32 @@ use crate::scene::SceneError;
 /// would overflow to infinities in a 150-wide layer.
 pub const MAX_F32_WEIGHT: f32 = 1e6;
 
+/// Largest magnitude a normalised network input `(s - offset) * scale` may reach for a state
+/// the policy accepts (each coordinate within [`crate::scene::Bounds::accepted_range`]).
+///
+/// With every weight and bias within [`MAX_F32_WEIGHT`], at most [`crate::header::MAX_INPUTS`]
+/// inputs and [`crate::model::MAX_UNITS`] units a layer, the layers' sums stay below 3.3e13,
+/// 1.4e23 and 5.5e32 (see [`f32_sum_bounds`]): every Q-value of such a state is finite. The
+/// trainer maps the map to `[-1, 1]`, so its models reach 2.
+pub const MAX_NORMALISED_INPUT: f32 = 1e6;
+
+/// Largest quantization scale of an integer file: any `i32` output (below 2.2e9) times it
+/// stays below 2.2e38, finite in `f32`. The quantizer's scales of a valid float model stay
+/// below 1e28 (its Q-values are below 5.5e32 and the output has 20 fractional bits).
+pub const MAX_INTEGER_SCALE: f32 = 1e29;
+
+/// Upper bounds on the magnitudes of the three layers' outputs of a network whose inputs lie
+/// within [`MAX_NORMALISED_INPUT`], weights and biases within [`MAX_F32_WEIGHT`], and widths
+/// within `inputs` and `units`; computed in `f64`, so an overflow of `f32` shows as a bound
+/// above `f32::MAX`.
+pub fn f32_sum_bounds(inputs: usize, units: usize) -> [f64; 3] {
+    let w = f64::from(MAX_F32_WEIGHT);
+    let layer = |fan_in: usize, x: f64| fan_in as f64 * w * x + w;
+    let h1 = layer(inputs, f64::from(MAX_NORMALISED_INPUT));
+    let h2 = layer(units, h1);
+    [h1, h2, layer(units, h2)]
+}
+
 /// Why bytes are not a usable model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
@@ -37,6 +63,11 @@ pub enum ModelError {
     },
     /// Bytes follow the checksum.
     TrailingBytes {
+        /// How many.
+        extra: usize,
+    },
+    /// The checksum matched, but the payload holds bytes after the model body.
+    TrailingPayload {
         /// How many.
         extra: usize,
     },
@@ -69,6 +100,46 @@ pub enum ModelError {
     InvalidNormalisation {
         /// Input index.
         input: usize,
+    },
+    /// A normalisation offset or scale maps a state the policy accepts to a network input
+    /// beyond [`MAX_NORMALISED_INPUT`] in magnitude, where the Q-values may overflow.
+    NormalisationOutOfRange {
+        /// `"norm_offset"` or `"norm_scale"`: the scale when even the best offset could not
+        /// keep the input in range, the offset otherwise.
+        field: &'static str,
+        /// Input index.
+        input: usize,
+        /// The field's value.
+        value: f32,
+        /// Largest `|(s - offset) * scale|` over the accepted range (may be infinite).
+        reach: f64,
+    },
+    /// A quantization scale of the header is not what the file's weight format requires:
+    /// exactly 1 ([`crate::header::QuantScales::UNIT`]) in an `f32` file, positive and at
+    /// most [`MAX_INTEGER_SCALE`] in an integer one.
+    InvalidQuantScale {
+        /// `"input"`, `"hidden1"`, `"hidden2"` or `"output"`.
+        field: &'static str,
+        /// The value found.
+        value: f32,
+        /// The file's weight format (`Quantization::name`).
+        format: &'static str,
+    },
+    /// A calibration state normalises to a non-finite network input (a state far outside the
+    /// accepted range, or a normalisation only the trusted reader lets through).
+    NonFiniteCalibration {
+        /// Input index.
+        input: usize,
+    },
+    /// The quantizer found no integer multiplier and shift for a requantization factor: the
+    /// calibration activations are zero, infinite or beyond every integer range.
+    Unquantizable {
+        /// `"input"` (a network input's record) or `"layer"` (a layer's shift).
+        part: &'static str,
+        /// Input or layer index.
+        index: usize,
+        /// The factor that has no representation.
+        factor: f64,
     },
     /// The header's scene is not a valid scene.
     Scene(SceneError),
@@ -125,6 +196,10 @@ impl core::fmt::Display for ModelError {
                 "model format version {found} is not supported (this build reads {FORMAT_VERSION})"
             ),
             Self::TrailingBytes { extra } => write!(f, "{extra} unexpected bytes after the checksum"),
+            Self::TrailingPayload { extra } => write!(
+                f,
+                "payload has {extra} unexpected bytes after the model body (checksum matches)"
+            ),
             Self::ChecksumMismatch { stored, computed } => write!(
                 f,
                 "checksum mismatch: stored {stored:#010x}, computed {computed:#010x} (file is damaged)"
@@ -143,6 +218,61 @@ impl core::fmt::Display for ModelError {
             }
             // Without `std` (the firmware) the details are left out: they format floats,
             // which would link soft-float formatting into integer-only images.
+            #[cfg(feature = "std")]
+            Self::NormalisationOutOfRange {
+                field,
+                input,
+                value,
+                reach,
+            } => write!(
+                f,
+                "{field}[{input}] = {value:e}: |(s - offset) * scale| over the accepted state \
+                 range reaches {reach:e}, which must not exceed {MAX_NORMALISED_INPUT:e}"
+            ),
+            #[cfg(not(feature = "std"))]
+            Self::NormalisationOutOfRange { field, input, .. } => write!(
+                f,
+                "{field}[{input}]: |(s - offset) * scale| over the accepted state range must not \
+                 exceed 1e6"
+            ),
+            #[cfg(feature = "std")]
+            Self::InvalidQuantScale {
+                field,
+                value,
+                format,
+            } => write!(
+                f,
+                "quantization scale {field} = {value:e} in a {format} file; {}",
+                scale_rule(format)
+            ),
+            #[cfg(not(feature = "std"))]
+            Self::InvalidQuantScale { field, format, .. } => write!(
+                f,
+                "quantization scale {field} in a {format} file; {}",
+                scale_rule(format)
+            ),
+            Self::NonFiniteCalibration { input } => write!(
+                f,
+                "cannot quantize: a calibration state normalises input {input} to a non-finite \
+                 value"
+            ),
+            #[cfg(feature = "std")]
+            Self::Unquantizable {
+                part,
+                index,
+                factor,
+            } => write!(
+                f,
+                "cannot quantize: {part} {index}'s requantization factor {factor:e} has no \
+                 integer multiplier and shift (its calibration activations are zero, infinite \
+                 or beyond the integer range)"
+            ),
+            #[cfg(not(feature = "std"))]
+            Self::Unquantizable { part, index, .. } => write!(
+                f,
+                "cannot quantize: {part} {index}'s requantization factor has no integer \
+                 multiplier and shift"
+            ),
             #[cfg(feature = "std")]
             Self::Scene(e) => write!(f, "header scene: {e}"),
             #[cfg(feature = "std")]
@@ -170,6 +300,15 @@ impl core::fmt::Display for ModelError {
             ),
             Self::Encode { needed } => write!(f, "cannot encode model ({needed} bytes needed)"),
         }
+    }
+}
+
+/// What the scales of a file of weight format `format` must be.
+fn scale_rule(format: &str) -> &'static str {
+    if format == "f32" {
+        "an f32 file carries the unit scales (exactly 1)"
+    } else {
+        "an integer file's scales must be positive and at most 1e29"
     }
 }
 

@@ -145,14 +145,7 @@ impl<'a> Policy<'a> {
         let mut lo = [0.0; INPUTS];
         let mut hi = [0.0; INPUTS];
         for i in 0..INPUTS {
-            let (a, b) = if i % 2 == 0 {
-                (bounds.lo.x, bounds.hi.x)
-            } else {
-                (bounds.lo.y, bounds.hi.y)
-            };
-            let margin = (b - a) * 0.5;
-            lo[i] = a - margin;
-            hi[i] = b + margin;
+            (lo[i], hi[i]) = bounds.accepted_range(i);
         }
         (lo, hi)
     }

@@ -30,6 +30,16 @@
 use crate::scene::{Bounds, Disk, Obstacle, Point, QRect, Region, Scene};
 use core::f32::consts::SQRT_2;
 
+/// Largest magnitude of `r_travel`, `r_goal`, `r_obs` and `scale`.
+///
+/// With these and `delta >= ` [`MIN_DELTA`], a reward is below 1.5e13 in magnitude and
+/// [`lipschitz`] below 3e19 for any scene (at most 10 terms of amplitude `|r| / (2 delta)`,
+/// times 4 pieces), so rewards, Lipschitz constants and the penalties built from them stay
+/// finite in `f32`.
+pub const MAX_REWARD_MAGNITUDE: f32 = 1e6;
+/// Smallest tanh slope `delta`: `1 / delta` and `|r| / (2 delta)` stay far inside `f32`.
+pub const MIN_DELTA: f32 = 1e-6;
+
 /// Errors from validating [`RewardParams`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
@@ -39,12 +49,19 @@ pub enum RewardError {
         /// The field name.
         field: &'static str,
     },
-    /// `delta` is not a finite positive number.
+    /// A reward constant is finite but beyond [`MAX_REWARD_MAGNITUDE`] in magnitude.
+    TooLarge {
+        /// The field name.
+        field: &'static str,
+        /// The offending value.
+        value: f32,
+    },
+    /// `delta` is not a finite number of at least [`MIN_DELTA`].
     InvalidDelta {
         /// The offending value.
         delta: f32,
     },
-    /// `scale` is zero or not finite.
+    /// `scale` is zero, not finite or beyond [`MAX_REWARD_MAGNITUDE`] in magnitude.
     InvalidScale {
         /// The offending value.
         scale: f32,
@@ -60,10 +77,20 @@ impl core::fmt::Display for RewardError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::NonFinite { field } => write!(f, "reward parameter `{field}` is not finite"),
-            Self::InvalidDelta { delta } => write!(f, "tanh slope delta = {delta} must be > 0"),
-            Self::InvalidScale { scale } => {
-                write!(f, "reward scale {scale} must be finite and non-zero")
-            }
+            Self::TooLarge { field, value } => write!(
+                f,
+                "reward parameter `{field}` = {value:e} exceeds {MAX_REWARD_MAGNITUDE:e} in \
+                 magnitude"
+            ),
+            Self::InvalidDelta { delta } => write!(
+                f,
+                "tanh slope delta = {delta} must be > 0 (at least {MIN_DELTA:e}) and finite"
+            ),
+            Self::InvalidScale { scale } => write!(
+                f,
+                "reward scale {scale} must be finite, non-zero and at most \
+                 {MAX_REWARD_MAGNITUDE:e} in magnitude"
+            ),
             Self::InvalidGoalCenterFrac { frac } => {
                 write!(f, "goal_center_frac {frac} must be in (0, 1]")
             }
@@ -135,21 +162,29 @@ impl RewardParams {
         }
     }
 
-    /// Checks that all constants are finite, `delta > 0`, `scale != 0`, frac in `(0, 1]`.
+    /// Checks that the constants are finite and within [`MAX_REWARD_MAGNITUDE`],
+    /// `delta >= ` [`MIN_DELTA`], `scale != 0` and within [`MAX_REWARD_MAGNITUDE`], frac in
+    /// `(0, 1]`.
     pub fn validate(&self) -> Result<(), RewardError> {
-        for (v, field) in [
+        for (value, field) in [
             (self.r_travel, "r_travel"),
             (self.r_goal, "r_goal"),
             (self.r_obs, "r_obs"),
         ] {
-            if !v.is_finite() {
+            if !value.is_finite() {
                 return Err(RewardError::NonFinite { field });
             }
+            if libm::fabsf(value) > MAX_REWARD_MAGNITUDE {
+                return Err(RewardError::TooLarge { field, value });
+            }
         }
-        if !(self.delta.is_finite() && self.delta > 0.0) {
+        if !(self.delta.is_finite() && self.delta >= MIN_DELTA) {
             return Err(RewardError::InvalidDelta { delta: self.delta });
         }
-        if !self.scale.is_finite() || self.scale == 0.0 {
+        if !self.scale.is_finite()
+            || self.scale == 0.0
+            || libm::fabsf(self.scale) > MAX_REWARD_MAGNITUDE
+        {
             return Err(RewardError::InvalidScale { scale: self.scale });
         }
         let frac = self.goal_center_frac;

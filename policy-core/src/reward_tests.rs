@@ -42,6 +42,67 @@ fn params_validation() {
 }
 
 #[test]
+fn finite_but_absurd_constants_are_refused_and_the_limits_keep_everything_finite() {
+    for (field, value) in [("r_goal", 3e38), ("r_obs", -1e7), ("r_travel", 2e6)] {
+        let mut p = RewardParams::paper();
+        match field {
+            "r_goal" => p.r_goal = value,
+            "r_obs" => p.r_obs = value,
+            _ => p.r_travel = value,
+        }
+        let e = p.validate().unwrap_err();
+        assert!(
+            matches!(e, RewardError::TooLarge { field: f, .. } if f == field),
+            "{e:?}"
+        );
+        assert!(std::string::ToString::to_string(&e).contains("exceeds 1e6"));
+        assert_eq!(lipschitz(&Scene::paper_default(), &p), f32::INFINITY);
+    }
+    for bad in [
+        RewardParams {
+            delta: 1e-30,
+            ..RewardParams::paper()
+        },
+        RewardParams {
+            scale: 3e38,
+            ..RewardParams::paper()
+        },
+    ] {
+        assert!(matches!(
+            bad.validate(),
+            Err(RewardError::InvalidDelta { .. } | RewardError::InvalidScale { .. })
+        ));
+    }
+    // Every constant at its limit, the slope at its smallest, paper's sum rule: still finite.
+    let s = Scene::paper_default();
+    for stitch in [StitchRule::Union, StitchRule::PaperSum] {
+        let p = RewardParams {
+            r_travel: -MAX_REWARD_MAGNITUDE,
+            r_goal: MAX_REWARD_MAGNITUDE,
+            r_obs: -MAX_REWARD_MAGNITUDE,
+            delta: MIN_DELTA,
+            scale: -MAX_REWARD_MAGNITUDE,
+            goal_center_frac: 1.0,
+            stitch,
+        };
+        assert_eq!(p.validate(), Ok(()));
+        let l = lipschitz(&s, &p);
+        assert!(l.is_finite() && l > 0.0, "{l}");
+        assert!(lipschitz_paper(&s, &p).is_finite());
+        for pt in [
+            Point::new(0.0, 0.0),
+            Point::new(10.0, 10.0),
+            Point::new(-1e7, 3e7),
+            s.goal.center,
+        ] {
+            for r in [smooth(&s, &p, &pt), discontinuous(&s, &p, &pt)] {
+                assert!(r.is_finite(), "{pt:?}: {r}");
+            }
+        }
+    }
+}
+
+#[test]
 fn hand_computed_values() {
     let s = Scene::paper_default();
     let rp = RewardParams::paper();

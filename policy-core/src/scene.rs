@@ -59,6 +59,20 @@ impl Bounds {
         Ok(())
     }
 
+    /// Inclusive bounds `(lo, hi)` of state coordinate `index` that a policy accepts: the
+    /// map's side on that coordinate's axis (x for even indices, y for odd ones) widened by
+    /// half its length on both ends. Room for a robot that stepped off the map; the model
+    /// validation bounds the normalised inputs over exactly this box.
+    pub fn accepted_range(&self, index: usize) -> (f32, f32) {
+        let (a, b) = if index % 2 == 0 {
+            (self.lo.x, self.hi.x)
+        } else {
+            (self.lo.y, self.hi.y)
+        };
+        let margin = (b - a) * 0.5;
+        (a - margin, b + margin)
+    }
+
     /// Whether the closed boxes `[lo, hi]` and this one share a point.
     pub fn intersects(&self, lo: &Point, hi: &Point) -> bool {
         lo.x <= self.hi.x && hi.x >= self.lo.x && lo.y <= self.hi.y && hi.y >= self.lo.y

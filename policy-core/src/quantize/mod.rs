@@ -187,8 +187,13 @@ impl QuantOptions {
     };
 }
 
-fn requant_record(real: f64) -> Result<(i32, u8), ModelError> {
-    multiplier(real).ok_or(ModelError::Encode { needed: 0 })
+/// The multiplier and shift of input `index`'s record for the factor `real`.
+fn requant_record(real: f64, index: usize) -> Result<(i32, u8), ModelError> {
+    multiplier(real).ok_or(ModelError::Unquantizable {
+        part: "input",
+        index,
+        factor: real,
+    })
 }
 
 /// Float activations of every calibration state, `states x n` row-major per tensor.
@@ -283,8 +288,18 @@ pub fn quantize_with(
                 found: s.len(),
             });
         }
-        for ((v, o), sc) in s.iter().zip(&header.norm_offset).zip(&scale_abs) {
-            x0.push(f64::from((v - o) * sc));
+        for (input, ((v, o), sc)) in s
+            .iter()
+            .zip(&header.norm_offset)
+            .zip(&scale_abs)
+            .enumerate()
+        {
+            let x = (v - o) * sc;
+            // One infinite input would make its tensor's scale infinite and every factor 0.
+            if !x.is_finite() {
+                return Err(ModelError::NonFiniteCalibration { input });
+            }
+            x0.push(f64::from(x));
         }
     }
     let float = float_acts(&layers, x0, states.len());
@@ -354,14 +369,15 @@ pub fn quantize_with(
 
     let mut input_quant = Vec::with_capacity(inputs * INPUT_RECORD_BYTES);
     let mut input_records = Vec::with_capacity(inputs);
-    for ((o, sc), s_in) in header
+    for (index, ((o, sc), s_in)) in header
         .norm_offset
         .iter()
         .zip(&scale_abs)
         .zip(&act_scales[0])
+        .enumerate()
     {
         let offset = to_q16(*o);
-        let rec = requant_record(*sc as f64 / (65536.0 * s_in))?;
+        let rec = requant_record(*sc as f64 / (65536.0 * s_in), index)?;
         let record = InputRecord {
             offset,
             multiplier: rec.0,
@@ -437,8 +453,12 @@ pub fn quantize_with(
             .zip(&s_out)
             .map(|(row, so)| row.iter().fold(0.0f64, |m, v| m.max(v.abs())) / (w_max * so))
             .fold(0.0f64, f64::max);
-        let shift = layer_shift(widest_factor.max(f64::MIN_POSITIVE))
-            .ok_or(ModelError::Encode { needed: 0 })?;
+        let shift =
+            layer_shift(widest_factor.max(f64::MIN_POSITIVE)).ok_or(ModelError::Unquantizable {
+                part: "layer",
+                index: k,
+                factor: widest_factor,
+            })?;
         let units: Vec<f64> = s_out
             .iter()
             .map(|so| so / libm::exp2(f64::from(shift)))
