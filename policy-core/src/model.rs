@@ -17,6 +17,17 @@
 //!
 //! Weight layouts: `f32` layers are input-major little-endian words (see [`crate::mlp`]);
 //! integer layers are output-major with the records described in [`crate::fixed`].
+//!
+//! # Validation
+//! Finite is not enough: [`ModelView::from_bytes`] and every writer also refuse values whose
+//! Q-values, rewards or Lipschitz constants could overflow, so a file that loads answers every
+//! accepted state with finite Q-values. The limits: `|(s - offset) * scale|` at most
+//! [`MAX_NORMALISED_INPUT`] over the accepted state box
+//! ([`crate::scene::Bounds::accepted_range`]); `f32` weights and biases within
+//! [`MAX_F32_WEIGHT`]; dynamics entries within [`crate::dynamics::MAX_DYNAMICS_ENTRY`]; reward
+//! constants and scale within [`crate::reward::MAX_REWARD_MAGNITUDE`], `delta` at least
+//! [`crate::reward::MIN_DELTA`]; quantization scales exactly 1 in `f32` files, positive and at
+//! most [`MAX_INTEGER_SCALE`] in integer ones.
 
 use serde::{Deserialize, Serialize};
 

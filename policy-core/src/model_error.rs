@@ -227,7 +227,7 @@ impl core::fmt::Display for ModelError {
             } => write!(
                 f,
                 "{field}[{input}] = {value:e}: |(s - offset) * scale| over the accepted state \
-                 range reaches {reach:e}, which must not exceed {MAX_NORMALISED_INPUT:e}"
+                 range reaches {reach:.3e}, which must not exceed {MAX_NORMALISED_INPUT:e}"
             ),
             #[cfg(not(feature = "std"))]
             Self::NormalisationOutOfRange { field, input, .. } => write!(

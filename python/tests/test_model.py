@@ -150,6 +150,22 @@ def test_from_arrays_with_a_permutation_and_a_dueling_head():
     assert np.all(got[:, 8] == 0.0)
 
 
+def test_finite_but_absurd_header_values_raise():
+    """policy-core's load-time validation: a CRC-valid file whose input scale would overflow."""
+    import struct
+    import zlib
+
+    raw = bytearray((FIXTURES / "dqn-f32.wdrq").read_bytes())
+    scales = struct.pack("<f", 0.1) * 8  # the fixture's norm_scale
+    at = raw.find(scales)
+    assert at > 0
+    raw[at + 12 : at + 16] = struct.pack("<f", 3e38)
+    n = int.from_bytes(raw[6:10], "little")
+    raw[10 + n : 14 + n] = zlib.crc32(bytes(raw[10 : 10 + n])).to_bytes(4, "little")
+    with pytest.raises(wdrq.WdrqError, match=r"norm_scale\[3\] = 3e38.*must not exceed 1e6"):
+        wdrq.Model.from_bytes(bytes(raw))
+
+
 def test_bad_inputs_raise(tmp_path):
     with pytest.raises(wdrq.WdrqError, match="missing.wdrq"):
         wdrq.Model.load(tmp_path / "missing.wdrq")

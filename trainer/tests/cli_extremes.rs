@@ -1,7 +1,8 @@
 //! Every numeric flag of `wdrq train`, `eval`, `export`, `import`, `plot`, `oracle`, `bench`
 //! and `reproduce` driven with extreme
 //! values (NaN, infinities, 1e300, u64::MAX, negatives, zero): the binary answers with a clear
-//! error or does the (tiny) work, and never panics.
+//! error or does the (tiny) work, and never panics. Model files whose header holds finite but
+//! absurd values are refused by every command that reads them, naming the field and limit.
 //!
 //! The runner and the checks are shared with `wdrq-host`'s test (tests/support/cli_extremes.rs).
 
@@ -9,11 +10,12 @@ mod common;
 #[path = "../../tests/support/cli_extremes.rs"]
 mod extremes;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use common::{fixture, temp_dir, wdrq};
 use extremes::{check_outcome, run_each_capped, with_flag, EXTREMES};
+use policy_core::model::{encode_unvalidated, ModelView, OwnedModel};
 
 /// `args` with the value after `flag` (a path) made this run's own: `m.wdrq` becomes
 /// `m-<k>.wdrq` and `study` `study-<k>`, so that runs side by side never share an output.
@@ -329,5 +331,107 @@ fn extreme_numbers_on_the_other_commands_never_panic() {
         drive(&reproduce, flag, &mut tried);
     }
     assert_eq!(tried, 8 * 24);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A fixture with one header value set to a finite but absurd number, written with a valid
+/// checksum but without the writer's checks (which would refuse it).
+fn absurd_model(dir: &Path, name: &str, edit: impl FnOnce(&mut OwnedModel)) -> PathBuf {
+    let bytes = std::fs::read(fixture("dqn-f32.wdrq")).unwrap();
+    let mut m = OwnedModel::from_view(&ModelView::from_bytes(&bytes).unwrap());
+    edit(&mut m);
+    let path = dir.join(format!("{name}.wdrq"));
+    std::fs::write(&path, encode_unvalidated(&m.body()).unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn finite_but_absurd_header_values_are_refused_by_every_command() {
+    let dir = temp_dir("extremes-header");
+    let states = dir.join("states.csv");
+    std::fs::write(&states, "1, 2, 6, 5, -3.5, 0, 3.5, 0\n").unwrap();
+    let cases: [(&str, &dyn Fn(&mut OwnedModel), &[&str]); 6] = [
+        (
+            "norm-scale",
+            &|m| m.header.norm_scale[3] = 3e38,
+            &["norm_scale[3] = 3e38", "must not exceed 1e6"],
+        ),
+        (
+            "norm-offset",
+            &|m| m.header.norm_offset[0] = -1e30,
+            &["norm_offset[0] = -1e30", "must not exceed 1e6"],
+        ),
+        (
+            "dynamics",
+            &|m| m.header.dynamics.a[(0, 0)] = 1e30,
+            &["dynamics", "`a` entry (0, 0) = 1e30 exceeds 1e6"],
+        ),
+        (
+            "reward",
+            &|m| m.header.reward.r_goal = 3e38,
+            &["reward", "`r_goal` = 3e38 exceeds 1e6"],
+        ),
+        (
+            "delta",
+            &|m| m.header.reward.delta = 1e-30,
+            &["tanh slope delta", "at least 1e-6"],
+        ),
+        (
+            "scales",
+            &|m| m.header.scales.output = f32::NAN,
+            &["scale output = NaN", "unit scales"],
+        ),
+    ];
+    let mut tried = 0;
+    for (name, edit, words) in cases {
+        let model = absurd_model(&dir, name, edit);
+        let model = model.to_str().unwrap();
+        let out = dir.join(format!("{name}-out.wdrq"));
+        let out = out.to_str().unwrap();
+        let runs: [Vec<&str>; 5] = [
+            vec![
+                "q-values",
+                "--model",
+                model,
+                "--states",
+                states.to_str().unwrap(),
+            ],
+            vec![
+                "eval",
+                "--model",
+                model,
+                "--episodes",
+                "4",
+                "--threads",
+                "1",
+            ],
+            vec!["export", "--model", model, "--quant", "f32", "--out", out],
+            vec![
+                "export",
+                "--model",
+                model,
+                "--quant",
+                "i8",
+                "--calibration-states",
+                "64",
+                "--out",
+                out,
+            ],
+            vec!["inspect", model],
+        ];
+        for args in runs {
+            let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+            let (code, err) = extremes::run_capped(wdrq().args(&args), Duration::from_secs(60));
+            check_outcome(&args, code, &err);
+            assert!(code.is_some_and(|c| c != 0), "{args:?} succeeded: {err}");
+            for w in words {
+                assert!(err.contains(w), "{args:?}: {w:?} missing from {err}");
+            }
+            assert!(!err.contains("bytes needed"), "{args:?}: {err}");
+            assert!(!Path::new(out).exists(), "{args:?} wrote {out}");
+            tried += 1;
+        }
+    }
+    assert_eq!(tried, 6 * 5);
     let _ = std::fs::remove_dir_all(&dir);
 }

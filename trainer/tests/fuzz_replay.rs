@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 use policy_core::model::{crc32, ENVELOPE_HEAD};
 use rand::RngExt;
 use trainer::fitted::{FittedConfig, FittedTrainer};
-use trainer::fuzz_harness::{checkpoint_body, checkpoint_bytes, model_bytes};
+use trainer::fuzz_harness::{
+    checkpoint_body, checkpoint_bytes, header_floats, model_bytes, EXTREME_FINITE, HEADER_FLOATS,
+};
 use trainer::noise::{NoiseDist, NoiseSource};
 use trainer::train::checkpoint::{encode_with, FITTED_MAGIC};
 
@@ -102,6 +104,62 @@ fn model_files_never_panic_the_parser_or_the_inference_paths() {
         }
     }
     // Both outcomes occur: flips in weights keep files valid, flips in the header do not.
+    assert!(
+        accepted > 0 && rejected > 0,
+        "{accepted} accepted, {rejected} rejected"
+    );
+}
+
+/// One edit of [`header_floats`]: header float `field` set to `value`.
+fn edit(field: usize, value: f32) -> [u8; 5] {
+    let v = value.to_le_bytes();
+    [field as u8, v[0], v[1], v[2], v[3]]
+}
+
+#[test]
+fn extreme_finite_header_floats_get_an_error_or_finite_q_values() {
+    let fixture = |name: &str| std::fs::read(root().join("fixtures").join(name)).unwrap();
+    let f32 = fixture("dqn-f32.wdrq");
+    let i8 = fixture("dqn-i8.wdrq");
+    // The documented absurd values, one field each: each file is refused.
+    const NORM_SCALE_3: usize = 32 + 3;
+    const DYNAMICS_A_0: usize = 64;
+    const R_GOAL: usize = 72 + 1;
+    const SCALES_OUTPUT: usize = 72 + 9;
+    for (field, value) in [
+        (NORM_SCALE_3, 3e38),
+        (DYNAMICS_A_0, 1e30),
+        (R_GOAL, 3e38),
+        (SCALES_OUTPUT, 3e38),
+    ] {
+        for model in [&f32, &i8] {
+            assert!(
+                !header_floats(model, &edit(field, value)),
+                "field {field} = {value} was accepted"
+            );
+        }
+    }
+    assert!(header_floats(&f32, &[]), "the fixture itself was refused");
+    // Every field with every extreme value, then seeded runs of several edits at once.
+    let (mut accepted, mut rejected) = (0, 0);
+    for model in [&f32, &i8] {
+        for field in 0..HEADER_FLOATS {
+            for &value in &EXTREME_FINITE {
+                if header_floats(model, &edit(field, value)) {
+                    accepted += 1;
+                } else {
+                    rejected += 1;
+                }
+            }
+        }
+        let mut rng = Mix(trainer::env::episode_rng(77, 0));
+        for _ in 0..300 {
+            let data: Vec<u8> = (0..5 * (1 + rng.below(6)))
+                .map(|_| rng.below(256) as u8)
+                .collect();
+            header_floats(model, &data);
+        }
+    }
     assert!(
         accepted > 0 && rejected > 0,
         "{accepted} accepted, {rejected} rejected"
