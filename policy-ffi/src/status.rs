@@ -172,10 +172,13 @@ pub fn of_model_error(e: &ModelError) -> WdrqStatus {
         ModelError::ObsoleteIntegerLayout { .. } => WDRQ_MODEL_OBSOLETE_LAYOUT,
         ModelError::TrailingBytes { .. } => WDRQ_MODEL_TRAILING_BYTES,
         ModelError::ChecksumMismatch { .. } => WDRQ_MODEL_CHECKSUM_MISMATCH,
-        ModelError::Malformed => WDRQ_MODEL_MALFORMED,
+        // The payload is not a valid model body: bytes follow the body inside it.
+        ModelError::Malformed | ModelError::TrailingPayload { .. } => WDRQ_MODEL_MALFORMED,
         ModelError::ShapeMismatch { .. } => WDRQ_MODEL_SHAPE_MISMATCH,
         ModelError::WrongQuantization { .. } => WDRQ_MODEL_WRONG_FORMAT,
-        ModelError::InvalidNormalisation { .. } => WDRQ_MODEL_BAD_NORMALISATION,
+        ModelError::InvalidNormalisation { .. } | ModelError::NormalisationOutOfRange { .. } => {
+            WDRQ_MODEL_BAD_NORMALISATION
+        }
         ModelError::Scene(_) => WDRQ_MODEL_BAD_SCENE,
         ModelError::Reward(_) => WDRQ_MODEL_BAD_REWARD,
         ModelError::Dynamics(_) => WDRQ_MODEL_BAD_DYNAMICS,

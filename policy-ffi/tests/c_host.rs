@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use policy_core::fixed::to_q16;
-use policy_core::model::{f32_bytes, ModelView, OwnedModel};
+use policy_core::model::{f32_bytes, ModelView, OwnedModel, ENVELOPE_HEAD};
 use policy_core::network::INPUTS;
 use policy_core::query::{Policy, AUTO_TERMINAL, TERMINAL};
 use policy_core::scene::{Point, Region};
@@ -320,6 +320,8 @@ fn bad_models() -> Vec<(&'static str, Vec<u8>, WdrqStatus)> {
     let mut trailing = f32.clone();
     trailing.push(0);
     let payload_len = f32.len() - 14;
+    let mut long_payload = f32[ENVELOPE_HEAD..f32.len() - 4].to_vec();
+    long_payload.push(0);
     vec![
         (
             "truncated",
@@ -334,6 +336,11 @@ fn bad_models() -> Vec<(&'static str, Vec<u8>, WdrqStatus)> {
         (
             "malformed",
             with_payload(&f32, &vec![0xff; payload_len]),
+            WDRQ_MODEL_MALFORMED,
+        ),
+        (
+            "trailing-payload",
+            with_payload(&f32, &long_payload),
             WDRQ_MODEL_MALFORMED,
         ),
         ("shape", narrow_network(&f32), WDRQ_MODEL_SHAPE_MISMATCH),
@@ -361,6 +368,16 @@ fn bad_models() -> Vec<(&'static str, Vec<u8>, WdrqStatus)> {
             "training",
             edit(&f32, &|m| m.header.training.gamma = 2.0),
             WDRQ_MODEL_BAD_TRAINING,
+        ),
+        (
+            "norm-reach",
+            edit(&f32, &|m| m.header.norm_scale[3] = 3e38),
+            WDRQ_MODEL_BAD_NORMALISATION,
+        ),
+        (
+            "scales",
+            edit(&f32, &|m| m.header.scales.output = f32::NAN),
+            WDRQ_MODEL_INVALID,
         ),
         (
             "weight",
@@ -431,7 +448,8 @@ fn every_status_code_is_provoked_from_c() {
     }
 
     // NON_FINITE_OUTPUT needs a model whose products overflow: the largest weights a file
-    // may hold and a huge input scale (valid, finite numbers).
+    // may hold and a huge input scale. The full init refuses that normalisation (above), so
+    // only the trusted init, which leaves the header's floats to the host, runs it.
     let f32 = std::fs::read(fixture("dqn-f32.wdrq")).unwrap();
     let mut m = OwnedModel::from_view(&ModelView::from_bytes(&f32).unwrap());
     for layer in m.layers.iter_mut() {
@@ -442,24 +460,16 @@ fn every_status_code_is_provoked_from_c() {
         *s = 1e30;
     }
     let huge = dir.join("huge.wdrq");
-    std::fs::write(&huge, m.encode().unwrap()).unwrap();
-    let states = dir.join("huge.states");
-    let s = [9.0f32, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
-    let mut line = String::new();
-    for v in s {
-        write!(line, "{:08x} ", v.to_bits()).unwrap();
-    }
-    writeln!(line, "0 0 0 0 0 0 0 0 0").unwrap();
-    std::fs::write(&states, line).unwrap();
-    let out = run(
-        &exe,
-        &["run".as_ref(), huge.as_os_str(), states.as_os_str()],
-    );
-    // Lines: info, range, then the state's answer.
-    let run_line = out.lines().nth(2).unwrap();
+    std::fs::write(
+        &huge,
+        with_payload(&f32, &postcard::to_allocvec(&m.body()).unwrap()),
+    )
+    .unwrap();
+    let out = run(&exe, &["trusted".as_ref(), huge.as_os_str()]);
     assert!(
-        run_line.starts_with(&format!("run {WDRQ_NON_FINITE_OUTPUT} ")),
-        "{run_line}"
+        out.trim_end()
+            .ends_with(&format!(" | run {WDRQ_NON_FINITE_OUTPUT}")),
+        "{out}"
     );
     provoked.insert(WDRQ_NON_FINITE_OUTPUT);
 
@@ -479,14 +489,11 @@ fn every_status_code_is_provoked_from_c() {
     provoked.insert(WDRQ_MODEL_BAD_FLOAT_LAYER);
 
     // Codes no file can produce in this version: a format mismatch (every file is read in its
-    // own format) and the catch-all for model errors a later policy-core adds. A format
+    // own format). The catch-all (49) answers model errors without a code of their own (the
+    // quantization scales above). A format
     // left out of the build needs a one-format library: policy-core's network tests and the
     // C firmware images (built with one format each) cover it, not this all-formats host one.
-    let unreachable = [
-        WDRQ_MODEL_WRONG_FORMAT,
-        WDRQ_MODEL_INVALID,
-        WDRQ_MODEL_FORMAT_NOT_BUILT,
-    ];
+    let unreachable = [WDRQ_MODEL_WRONG_FORMAT, WDRQ_MODEL_FORMAT_NOT_BUILT];
     let missing: Vec<i32> = status::ALL
         .iter()
         .copied()
@@ -554,7 +561,15 @@ fn trusted_init_checks_envelope_and_structure_and_answers_like_policy_core() {
     // The header's float fields are what the trusted init leaves to the host.
     assert_eq!(
         accepted,
-        ["scene", "reward", "dynamics", "training", "good"],
+        [
+            "scene",
+            "reward",
+            "dynamics",
+            "training",
+            "norm-reach",
+            "scales",
+            "good"
+        ],
         "{out}"
     );
 }

@@ -111,7 +111,11 @@ impl fmt::Display for LoadError {
             Self::Model(e) => write!(f, "invalid model: {e}"),
             Self::QuantMismatch { file, requested } => write!(
                 f,
-                "model holds {file} weights; --quant {requested} needs an f32 file or a {requested} file"
+                "model holds {file} weights; --quant {requested} needs {}",
+                match requested {
+                    QuantChoice::Format(Quantization::F32) => "an f32 file".to_owned(),
+                    _ => format!("an f32 file (quantized at load time) or an {requested} file"),
+                }
             ),
             Self::Quantize(e) => write!(f, "quantization at load time failed: {e}"),
             Self::NotRegularFile { path } => {
@@ -345,14 +349,13 @@ mod tests {
         assert_eq!(r.action_vector, ACTION_VECTORS[r.action as usize]);
     }
 
-    /// A finite model whose normalisation overflows on a valid state answers with a status
-    /// instead of infinite Q-values.
+    /// A finite model whose normalisation would overflow on a valid state (the largest
+    /// weights a file may hold and a huge input scale, whose products reach +inf in the second
+    /// layer) is refused at load, naming the field, instead of answering infinite Q-values.
     #[test]
-    fn infinite_q_values_get_a_status_not_an_answer() {
+    fn a_normalisation_that_overflows_is_refused_at_load() {
         let view = ModelView::from_bytes(F32).unwrap_or_else(|e| panic!("{e}"));
         let mut model = policy_core::model::OwnedModel::from_view(&view);
-        // Every weight at the largest magnitude a file may hold and a huge input scale:
-        // valid, finite numbers whose products overflow to +inf in the second layer.
         for layer in model.layers.iter_mut() {
             let n = layer[0].len() / 4;
             layer[0] = policy_core::model::f32_bytes(&vec![policy_core::model::MAX_F32_WEIGHT; n]);
@@ -360,16 +363,21 @@ mod tests {
         for s in model.header.norm_scale.iter_mut() {
             *s = 1e30;
         }
-        let bytes = model.encode().unwrap_or_else(|e| panic!("{e}"));
-        let e = engine(&bytes);
-        let r = e.evaluate(&ActionRequest::new(
-            3,
-            [9.0, 9.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0],
-        ));
-        assert_eq!(r.status, status::NON_FINITE_OUTPUT, "{:?}", r.q);
-        assert_eq!(r.action as usize, NULL_ACTION);
-        assert!(r.q.iter().all(|&v| v == 0.0));
-        assert_eq!(status::name(r.status), "non-finite output");
+        let bytes =
+            policy_core::model::encode_unvalidated(&model.body()).unwrap_or_else(|e| panic!("{e}"));
+        let e = prepare(bytes, QuantChoice::File).expect_err("an overflowing model was loaded");
+        assert!(
+            matches!(
+                e,
+                LoadError::Model(ModelError::NormalisationOutOfRange {
+                    field: "norm_scale",
+                    input: 0,
+                    ..
+                })
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("norm_scale[0] = 1e30"), "{e}");
     }
 
     /// A FIFO or directory in the model's place is refused at once instead of blocking, and
@@ -471,10 +479,22 @@ mod tests {
 
     #[test]
     fn quantization_choices() {
-        assert!(matches!(
-            prepare(I8.to_vec(), QuantChoice::Format(Quantization::Int16)),
-            Err(LoadError::QuantMismatch { file: "i8", .. })
-        ));
+        let e = prepare(I8.to_vec(), QuantChoice::Format(Quantization::Int16)).unwrap_err();
+        assert!(
+            matches!(e, LoadError::QuantMismatch { file: "i8", .. }),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .ends_with("--quant i16 needs an f32 file (quantized at load time) or an i16 file"),
+            "{e}"
+        );
+        // No integer file turns back into floats: one kind of file serves --quant f32.
+        let e = prepare(I8.to_vec(), QuantChoice::Format(Quantization::F32)).unwrap_err();
+        assert!(
+            e.to_string().ends_with("--quant f32 needs an f32 file"),
+            "{e}"
+        );
         assert!(prepare(
             I8.to_vec(),
             QuantChoice::Format(Quantization::Int8 { activation_bits: 8 })
