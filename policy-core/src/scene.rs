@@ -64,7 +64,7 @@ impl Bounds {
     /// half its length on both ends. Room for a robot that stepped off the map; the model
     /// validation bounds the normalised inputs over exactly this box.
     pub fn accepted_range(&self, index: usize) -> (f32, f32) {
-        let (a, b) = if index % 2 == 0 {
+        let (a, b) = if index.is_multiple_of(2) {
             (self.lo.x, self.hi.x)
         } else {
             (self.lo.y, self.hi.y)

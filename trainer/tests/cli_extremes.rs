@@ -334,6 +334,9 @@ fn extreme_numbers_on_the_other_commands_never_panic() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A header edit, the case's name and the words its refusal must contain.
+type AbsurdCase<'a> = (&'a str, &'a dyn Fn(&mut OwnedModel), &'a [&'a str]);
+
 /// A fixture with one header value set to a finite but absurd number, written with a valid
 /// checksum but without the writer's checks (which would refuse it).
 fn absurd_model(dir: &Path, name: &str, edit: impl FnOnce(&mut OwnedModel)) -> PathBuf {
@@ -350,7 +353,7 @@ fn finite_but_absurd_header_values_are_refused_by_every_command() {
     let dir = temp_dir("extremes-header");
     let states = dir.join("states.csv");
     std::fs::write(&states, "1, 2, 6, 5, -3.5, 0, 3.5, 0\n").unwrap();
-    let cases: [(&str, &dyn Fn(&mut OwnedModel), &[&str]); 6] = [
+    let cases: [AbsurdCase; 6] = [
         (
             "norm-scale",
             &|m| m.header.norm_scale[3] = 3e38,
