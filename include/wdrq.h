@@ -373,7 +373,8 @@ typedef struct {
 #define WDRQ_MODEL_WRONG_FORMAT 40
 
 /**
- * An input normalisation value is NaN, infinite or a zero scale.
+ * An input normalisation value is NaN, infinite or a zero scale, or the normalised input
+ * could exceed 1e6 in magnitude over the accepted state range.
  */
 #define WDRQ_MODEL_BAD_NORMALISATION 41
 

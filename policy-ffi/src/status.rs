@@ -51,7 +51,8 @@ pub const WDRQ_MODEL_MALFORMED: WdrqStatus = 38;
 pub const WDRQ_MODEL_SHAPE_MISMATCH: WdrqStatus = 39;
 /// The weights are in another format than the one required.
 pub const WDRQ_MODEL_WRONG_FORMAT: WdrqStatus = 40;
-/// An input normalisation value is NaN, infinite or a zero scale.
+/// An input normalisation value is NaN, infinite or a zero scale, or the normalised input
+/// could exceed 1e6 in magnitude over the accepted state range.
 pub const WDRQ_MODEL_BAD_NORMALISATION: WdrqStatus = 41;
 /// The header's scene is invalid.
 pub const WDRQ_MODEL_BAD_SCENE: WdrqStatus = 42;

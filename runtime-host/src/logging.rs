@@ -35,13 +35,26 @@ pub fn parse_level(s: &str) -> Option<Level> {
     }
 }
 
+/// The accepted level names, for error messages.
+pub const LEVEL_NAMES: &str = "error, warn, info, debug or trace";
+
+/// The level the `WDRQ_LOG` value `env` asks for (`None` when unset), or an error naming the
+/// variable and the accepted names: an unknown value is refused, never silently replaced.
+pub fn env_level(env: Option<&str>) -> Result<Option<Level>, String> {
+    match env {
+        None => Ok(None),
+        Some(v) => parse_level(v)
+            .map(Some)
+            .ok_or_else(|| format!("WDRQ_LOG={v:?} is no log level: expected {LEVEL_NAMES}")),
+    }
+}
+
 /// Installs the subscriber at `level` (or the `WDRQ_LOG` environment variable when set) and
-/// routes iceoryx2 warnings and errors into it. Calling it twice is harmless.
-pub fn init(level: Level) {
-    let level = std::env::var("WDRQ_LOG")
-        .ok()
-        .and_then(|v| parse_level(&v))
-        .unwrap_or(level);
+/// routes iceoryx2 warnings and errors into it. Calling it twice is harmless. An unknown
+/// `WDRQ_LOG` value is an error and installs nothing.
+pub fn init(level: Level) -> Result<(), String> {
+    let env = std::env::var("WDRQ_LOG").ok();
+    let level = env_level(env.as_deref())?.unwrap_or(level);
     use std::io::IsTerminal as _;
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -60,6 +73,7 @@ pub fn init(level: Level) {
         LogLevel::Error
     });
     let _ = set_logger(&BRIDGE);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -70,5 +84,16 @@ mod tests {
     fn levels_parse() {
         assert_eq!(parse_level("WARN"), Some(Level::WARN));
         assert_eq!(parse_level("loud"), None);
+    }
+
+    #[test]
+    fn an_unknown_wdrq_log_is_refused_with_the_names() {
+        assert_eq!(env_level(None), Ok(None));
+        assert_eq!(env_level(Some("Debug")), Ok(Some(Level::DEBUG)));
+        let err = env_level(Some("bogus")).unwrap_err();
+        assert!(
+            err.contains("WDRQ_LOG=\"bogus\"") && err.contains(LEVEL_NAMES),
+            "{err}"
+        );
     }
 }

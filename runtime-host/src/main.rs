@@ -135,8 +135,12 @@ const STATS_INTERVAL_SECONDS: std::ops::RangeInclusive<f64> = 0.1..=86_400.0;
 /// `--log-level`: one of the levels [`runtime_host::logging::parse_level`] knows, or an error
 /// listing them.
 fn parse_log_level(s: &str) -> Result<tracing::Level, String> {
-    runtime_host::logging::parse_level(s)
-        .ok_or_else(|| format!("{s:?} is no log level: expected error, warn, info, debug or trace"))
+    runtime_host::logging::parse_level(s).ok_or_else(|| {
+        format!(
+            "{s:?} is no log level: expected {}",
+            runtime_host::logging::LEVEL_NAMES
+        )
+    })
 }
 
 fn ranged(lo: usize, hi: usize) -> clap::builder::RangedU64ValueParser<usize> {
@@ -203,7 +207,10 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::FAILURE;
             }
-            runtime_host::logging::init(log_level);
+            if let Err(e) = runtime_host::logging::init(log_level) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let control = Control::new();
             if let Err(e) = control.install_signal_handlers() {
                 tracing::error!(error = %e, "cannot install signal handlers");
@@ -237,7 +244,10 @@ fn main() -> ExitCode {
             timeout_ms,
             repeat,
         } => {
-            runtime_host::logging::init(tracing::Level::WARN);
+            if let Err(e) = runtime_host::logging::init(tracing::Level::WARN) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let state = match parse_state(&state) {
                 Ok(s) => s,
                 Err(e) => {
@@ -279,7 +289,10 @@ fn main() -> ExitCode {
             }
         }
         Command::EchoServe { service, cpu } => {
-            runtime_host::logging::init(tracing::Level::WARN);
+            if let Err(e) = runtime_host::logging::init(tracing::Level::WARN) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let control = Control::new();
             let served = control
                 .install_signal_handlers()
@@ -304,7 +317,10 @@ fn main() -> ExitCode {
             pace_us,
             pin,
         } => {
-            runtime_host::logging::init(tracing::Level::WARN);
+            if let Err(e) = runtime_host::logging::init(tracing::Level::WARN) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let exe = match std::env::current_exe() {
                 Ok(p) => p,
                 Err(e) => {

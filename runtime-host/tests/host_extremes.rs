@@ -104,15 +104,21 @@ fn out_of_range_intervals_and_unknown_log_levels_are_refused_not_clamped_or_igno
         args.extend(strings(extra));
         args
     };
-    let runs = vec![
+    let mut runs = vec![
         serve(&["--stats-interval=1e300"]),
         serve(&["--stats-interval=86401"]),
         serve(&["--stats-interval=0.01"]),
         serve(&["--log-level", "bogus"]),
     ];
+    // The last run is valid on the command line but names an unknown level in WDRQ_LOG.
+    runs.push(serve(&[]));
+    let env_case = runs.len() - 1;
     let command = |args: &[String]| {
         let mut cmd = Command::new(EXE);
         cmd.args(args);
+        if args == runs[env_case].as_slice() {
+            cmd.env("WDRQ_LOG", "loud");
+        }
         cmd
     };
     // A server that accepted the value would serve until stopped: the bound ends it, and the
@@ -125,6 +131,12 @@ fn out_of_range_intervals_and_unknown_log_levels_are_refused_not_clamped_or_igno
         if args.iter().any(|a| a.starts_with("--stats-interval")) {
             assert!(
                 err.contains("--stats-interval") && err.contains("between 0.1 and 86400"),
+                "{args:?}: {err}"
+            );
+        } else if *args == runs[env_case] {
+            assert!(
+                err.contains("WDRQ_LOG=\"loud\"")
+                    && err.contains("error, warn, info, debug or trace"),
                 "{args:?}: {err}"
             );
         } else {

@@ -153,7 +153,7 @@ pub fn run_command(cmd: &mut Command) -> StepResult {
     }
 }
 
-/// Runs `cargo args...` in `dir` (see [`run`]), without incremental compilation.
+/// Runs `cargo args...` in `dir` (see [`run_command`]), without incremental compilation.
 ///
 /// These builds start from nothing and are thrown away, so incremental state is only disk: it
 /// was 1.1 GB of a clean CI run's 6.1 GB. An explicit `CARGO_INCREMENTAL` in the environment wins.

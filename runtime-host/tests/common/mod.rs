@@ -136,7 +136,9 @@ pub fn connect_when_ready_with(
     config: ClientConfig,
 ) -> PolicyClient {
     static LOGGING: std::sync::Once = std::sync::Once::new();
-    LOGGING.call_once(|| runtime_host::logging::init(tracing::Level::WARN));
+    LOGGING.call_once(|| {
+        runtime_host::logging::init(tracing::Level::WARN).expect("WDRQ_LOG names a level")
+    });
     let deadline = Instant::now() + timeout;
     let state = [0.0, 8.0, 6.0, 5.0, -3.5, 0.0, 3.5, 0.0];
     loop {
