@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use trainer::env::generator::{AUTHORS_FIRST_CENTER, AUTHORS_OFFSET_X, RADIUS};
 use trainer::env::{
     episode_rng, evaluate, evaluate_batched, evaluate_with, Env, EnvError, EvalConfig, EvalReport,
-    Lambda, Mode, RandomPolicy, SceneGenerator, SimRng, EPISODE_STEPS,
+    Lambda, Mode, RandomPolicy, SampleError, SceneGenerator, SimRng, EPISODE_STEPS,
 };
 use trainer::noise::{NoiseDist, NoiseSource};
 
@@ -106,7 +106,7 @@ fn uniform_and_fixed_generators() {
             SceneGenerator::Authors
                 .sample(&mut rng, lambda)
                 .map_err(EnvError::from),
-            Err(EnvError::InvalidLambda { .. })
+            Err(EnvError::Sample(SampleError::InvalidLambda { .. }))
         ));
     }
 }
@@ -150,7 +150,10 @@ fn impossible_scenes_give_up_with_an_error() {
     }
     .sample(&mut rng, 20.0)
     .map_err(EnvError::from);
-    assert!(matches!(r, Err(EnvError::SamplingFailed { .. })), "{r:?}");
+    assert!(
+        matches!(r, Err(EnvError::Sample(SampleError::SamplingFailed { .. }))),
+        "{r:?}"
+    );
 }
 
 #[test]
@@ -440,7 +443,7 @@ fn evaluation_rejects_bad_configurations() {
     cfg.lambda = -1.0;
     assert!(matches!(
         evaluate_with(&toward_goal, &cfg, &g, &noise, &rw, &d),
-        Err(EnvError::InvalidLambda { lambda }) if lambda == -1.0
+        Err(EnvError::Sample(SampleError::InvalidLambda { lambda })) if lambda == -1.0
     ));
     let cfg = EvalConfig {
         max_steps: 5,

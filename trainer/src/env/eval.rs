@@ -5,7 +5,9 @@
 //! chunk order, so the report is bit-identical for any number of threads.
 
 use super::episode::STATE_LEN;
-use super::{episode_rng, Env, EnvError, Mode, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA};
+use super::{
+    episode_rng, Env, EnvError, Mode, SampleError, SceneGenerator, EPISODE_STEPS, EVAL_LAMBDA,
+};
 use crate::noise::NoiseSource;
 use crate::rng::mix64;
 use policy_core::actions::{MOVE_ACTIONS, NULL_ACTION};
@@ -196,9 +198,9 @@ pub fn evaluate_batched(
         });
     }
     if !(config.lambda.is_finite() && config.lambda >= 0.0) {
-        return Err(EnvError::InvalidLambda {
+        return Err(EnvError::Sample(SampleError::InvalidLambda {
             lambda: config.lambda,
-        });
+        }));
     }
     generator.validate()?;
     noise

@@ -36,18 +36,9 @@ pub const EVAL_LAMBDA: f32 = 20.0;
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum EnvError {
-    /// A rejection loop found nothing acceptable within its try budget.
-    SamplingFailed {
-        /// What was being sampled.
-        what: &'static str,
-        /// How many candidates were tried.
-        tries: usize,
-    },
-    /// `lambda` is NaN, infinite or negative.
-    InvalidLambda {
-        /// The offending value.
-        lambda: f32,
-    },
+    /// A scene or start could not be sampled, or the generator's settings are out of range
+    /// (policy-core's generator error, whose message is shown as it is).
+    Sample(SampleError),
     /// An action index outside `0..ACTION_COUNT`.
     InvalidAction {
         /// The offending index.
@@ -87,15 +78,7 @@ pub enum EnvError {
 impl fmt::Display for EnvError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::SamplingFailed { what, tries } => {
-                write!(f, "could not sample a valid {what} in {tries} tries")
-            }
-            Self::InvalidLambda { lambda } => {
-                write!(
-                    f,
-                    "goal distance bound lambda = {lambda} must be finite and >= 0"
-                )
-            }
+            Self::Sample(e) => e.fmt(f),
             Self::InvalidAction { action } => write!(f, "action index {action} is out of range"),
             Self::EpisodeDone => write!(f, "the episode is over; reset before stepping"),
             Self::NonFinite { what } => write!(f, "{what} is not finite"),
@@ -112,6 +95,7 @@ impl fmt::Display for EnvError {
 impl std::error::Error for EnvError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
+            Self::Sample(e) => e.source(),
             Self::Scene(e) => Some(e),
             Self::Dynamics(e) => Some(e),
             Self::Reward(e) => Some(e),
@@ -126,23 +110,12 @@ impl From<SceneError> for EnvError {
     }
 }
 
-/// Keeps the variants the simulator's callers match on: a sampling failure is the same
-/// [`EnvError`] whether the trainer or policy-core's generator drew it.
+/// A scene error from sampling stays [`EnvError::Scene`], whichever generator drew it.
 impl From<SampleError> for EnvError {
     fn from(e: SampleError) -> Self {
         match e {
-            SampleError::SamplingFailed { what, tries } => Self::SamplingFailed { what, tries },
-            SampleError::InvalidLambda { lambda } => Self::InvalidLambda { lambda },
             SampleError::Scene(e) => Self::Scene(e),
-            SampleError::InvalidSeparation { min_separation } => Self::InvalidConfig {
-                name: "min_separation",
-                reason: SampleError::separation_reason(min_separation),
-            },
-            // `SampleError` is non-exhaustive; its message is all a later variant needs.
-            other => Self::InvalidConfig {
-                name: "scene generator",
-                reason: other.to_string(),
-            },
+            other => Self::Sample(other),
         }
     }
 }

@@ -576,10 +576,11 @@ fn near_obstacle_state(
             return Ok(assemble(&p, &scene));
         }
     }
-    Err(TrainError::Env(crate::env::EnvError::SamplingFailed {
+    Err(crate::env::SampleError::SamplingFailed {
         what: "training state near an obstacle",
         tries: TRIES,
-    }))
+    }
+    .into())
 }
 
 /// A non-terminal state from the generator at goal-distance bound `lambda`.
@@ -595,10 +596,11 @@ fn fresh_state(
             return Ok(assemble(&start, &scene));
         }
     }
-    Err(TrainError::Env(crate::env::EnvError::SamplingFailed {
+    Err(crate::env::SampleError::SamplingFailed {
         what: "non-terminal training state",
         tries: TRIES,
-    }))
+    }
+    .into())
 }
 
 /// Rows the target memory holds: none when every step makes one update.
