@@ -172,6 +172,28 @@ fn sech2(x: f32) -> f32 {
     4.0 * t / ((1.0 + t) * (1.0 + t))
 }
 
+/// An argument above which `e^x` exceeds `f32::MAX` by more than half an ulp, so every
+/// `expf` returns `+inf` (`ln f32::MAX = 88.7228`; the margin covers any rounding).
+const EXP_OVERFLOWS_ABOVE: f32 = 89.0;
+
+/// `1 + tanh(d_i / delta)` of one obstacle, bit for bit, skipping the q-norms of a union
+/// whose ceiling already saturates the tanh.
+///
+/// For `d <= c` (the ceiling, [`Obstacle::signed_distance_ceiling`]) and `inv_delta > 0`,
+/// rounding is monotone, so `-2 fl(d inv_delta) >= -2 fl(c inv_delta)`; once that exceeds
+/// [`EXP_OVERFLOWS_ABOVE`], [`one_plus_tanh`] computes `2 / (1 + inf) = +0.0` whatever `d`
+/// is, and that is what is returned. Most of a map is this far (`4.45 delta`) from a shape.
+fn obstacle_term(obstacle: &Obstacle, rule: StitchRule, p: &Point, inv_delta: f32) -> f32 {
+    if rule == StitchRule::Union && inv_delta > 0.0 && inv_delta.is_finite() {
+        if let Some(ceiling) = obstacle.signed_distance_ceiling(p) {
+            if -2.0 * (ceiling * inv_delta) > EXP_OVERFLOWS_ABOVE {
+                return 0.0;
+            }
+        }
+    }
+    one_plus_tanh(obstacle_distance(obstacle, rule, p) * inv_delta)
+}
+
 /// The distance function `d_i` of an obstacle inside its tanh, positive inside.
 pub fn obstacle_distance(obstacle: &Obstacle, rule: StitchRule, p: &Point) -> f32 {
     match (obstacle, rule) {
@@ -222,7 +244,7 @@ pub fn smooth<const M: usize>(scene: &Scene<M>, params: &RewardParams, p: &Point
     let obs_sum: f32 = scene
         .obstacles
         .iter()
-        .map(|o| one_plus_tanh(obstacle_distance(o, params.stitch, p) * inv_delta))
+        .map(|o| obstacle_term(o, params.stitch, p, inv_delta))
         .sum();
     let obstacles = 0.5 * params.r_obs * obs_sum;
 

@@ -208,3 +208,78 @@ fn stitched_rules() {
     // PaperSum has no usable geometry, so every other term is assumed to touch it.
     assert!((ls - (15.0 + 5.0 * SQRT_2)).abs() < 1e-3, "sum L = {ls}");
 }
+
+/// The stitched wall of `fixtures/scenes/stitched.json` and its circle.
+fn stitched_scene() -> Scene<2> {
+    let mut pieces = heapless::Vec::new();
+    for (x, y) in [(-4.5_f32, 0.0_f32), (-2.5, 0.0), (-2.5, 2.0)] {
+        let r = QRect {
+            center: Point::new(x, y),
+            half_extent: 1.0,
+            q: 8,
+        };
+        assert!(pieces.push(r).is_ok());
+    }
+    let mut s = Scene::paper_default();
+    s.obstacles[0] = Obstacle::Stitched(pieces);
+    s
+}
+
+#[test]
+fn obstacle_terms_are_every_piece_bit_for_bit_at_any_delta() {
+    let s = stitched_scene();
+    let [wall @ Obstacle::Stitched(pieces), circle] = &s.obstacles else {
+        panic!("the first obstacle is the wall");
+    };
+    let mut saturated = 0;
+    for delta in [0.01_f32, 0.1, 0.37, 1.0, 4.0] {
+        let inv_delta = 1.0 / delta;
+        for i in -150..=150 {
+            for j in -150..=150 {
+                let p = Point::new(0.1 * i as f32, 0.1 * j as f32 + 0.013);
+                let d = pieces
+                    .iter()
+                    .map(|r| r.signed_distance(&p))
+                    .fold(f32::NEG_INFINITY, f32::max);
+                let want = one_plus_tanh(d * inv_delta);
+                let got = obstacle_term(wall, StitchRule::Union, &p, inv_delta);
+                assert_eq!(got.to_bits(), want.to_bits(), "delta {delta} at {p:?}");
+                if delta == 0.1 && got == 0.0 {
+                    saturated += 1;
+                }
+                let want = one_plus_tanh(circle.signed_distance(&p) * inv_delta);
+                let got = obstacle_term(circle, StitchRule::Union, &p, inv_delta);
+                assert_eq!(got.to_bits(), want.to_bits(), "circle at {p:?}");
+            }
+        }
+    }
+    // At the paper's delta the tanh saturates more than 4.45 m from the wall: most of the
+    // 30 m square sampled here.
+    assert!(
+        saturated > 301 * 301 * 7 / 10,
+        "{saturated} saturated terms"
+    );
+}
+
+#[test]
+fn stitched_smooth_reward_keeps_its_documented_slope() {
+    let s = stitched_scene();
+    let rp = RewardParams::paper();
+    let l = lipschitz(&s, &rp);
+    // The union is 1-Lipschitz, so the wall's term keeps |r_obs| / (2 delta) = 5: on its
+    // faces and corners, at a seam and where it meets nothing else.
+    for c in [
+        (-5.5, 0.0),
+        (-2.5, 3.0),
+        (-1.5, 1.0),
+        (-3.5, -1.0),
+        (-5.45, 0.95),
+    ] {
+        let slope = max_slope(&s, &rp, c);
+        assert!(
+            slope > 4.0 && slope <= 5.0 * 1.002,
+            "slope {slope} near {c:?}"
+        );
+        assert!(slope <= l * 1.001, "slope {slope} above L = {l}");
+    }
+}

@@ -99,6 +99,29 @@ fn powi_unit(base: f32, exp: u8) -> f32 {
     result
 }
 
+/// What [`q_norm`] can fall short of the larger magnitude by, as a factor, with margin.
+///
+/// `q_norm` returns `m * powf(s, 1/q)` with `m = max(|dx|, |dy|)` and `s >= 1` (one of its
+/// two terms is exactly `m/m = 1`), or `hypotf`, or `m` itself. The exact power is `>= 1` and
+/// `powf` is accurate to about one ulp, so its result is `>= 1 - 2^-23`; `hypotf` is
+/// `>= m` (it rounds the exact `sqrt(x^2 + y^2) >= m` monotonically). This floor leaves
+/// sixteen ulps of room below 1, and because rounding is monotone,
+/// `fl(m * Q_NORM_FLOOR) <= fl(m * powf(s, 1/q))`: [`q_norm_floor`] never exceeds `q_norm`.
+const Q_NORM_FLOOR: f32 = 1.0 - 1.0 / (1u32 << 20) as f32;
+
+/// A value never above [`q_norm`]`(dx, dy, q)` as computed, for every `q`, at the cost of
+/// two `fabs` and a multiply: the larger magnitude times [`Q_NORM_FLOOR`].
+///
+/// It lets callers skip pieces whose exact distance cannot matter without changing any
+/// result bit (see [`Obstacle::signed_distance`]). NaN in gives NaN, as `q_norm` does, so a
+/// piece whose distance is NaN never looks skippable.
+pub(crate) fn q_norm_floor(dx: f32, dy: f32) -> f32 {
+    if dx.is_nan() || dy.is_nan() {
+        return f32::NAN;
+    }
+    libm::fabsf(dx).max(libm::fabsf(dy)) * Q_NORM_FLOOR
+}
+
 /// `(|dx|^q + |dy|^q)^(1/q)`, scaled by the larger magnitude so powering cannot overflow.
 pub fn q_norm(dx: f32, dy: f32, q: u8) -> f32 {
     let ax = libm::fabsf(dx);
@@ -120,6 +143,73 @@ pub fn q_norm(dx: f32, dy: f32, q: u8) -> f32 {
     m * libm::powf(s, 1.0 / f32::from(q))
 }
 
+/// Every piece's [`QRect::signed_distance`] at `p` that can be the largest, bit for bit;
+/// `-inf` in place of a piece provably below the largest, and in the unused slots.
+///
+/// The piece with the largest ceiling ([`QRect::signed_distance_ceiling`]) is evaluated
+/// first; any other piece whose ceiling is below that exact value is strictly below the
+/// maximum, so it cannot be the maximum or tie with it, and its `powf` is skipped. A piece
+/// whose distance is NaN has a NaN or `+inf` ceiling and is never skipped. If any distance is
+/// NaN (only in an unvalidated scene), every piece is evaluated, so that a caller ordering
+/// with NaN sees exactly the values it would have computed itself.
+pub(crate) fn piece_distances(pieces: &HVec<QRect, MAX_PIECES>, p: &Point) -> [f32; MAX_PIECES] {
+    piece_distances_with(pieces, p, |r| r.signed_distance(p))
+}
+
+/// [`piece_distances`] with the exact piece distance supplied by `exact`, so that tests can
+/// count the evaluations it saves.
+fn piece_distances_with(
+    pieces: &HVec<QRect, MAX_PIECES>,
+    p: &Point,
+    mut exact: impl FnMut(&QRect) -> f32,
+) -> [f32; MAX_PIECES] {
+    let mut ceilings = [f32::NEG_INFINITY; MAX_PIECES];
+    let mut first: Option<(usize, f32)> = None;
+    for (j, (slot, r)) in ceilings.iter_mut().zip(pieces).enumerate() {
+        *slot = r.signed_distance_ceiling(p);
+        if first.is_none_or(|(_, c)| *slot > c) {
+            first = Some((j, *slot));
+        }
+    }
+    let mut values = [f32::NEG_INFINITY; MAX_PIECES];
+    let Some((first, _)) = first else {
+        return values;
+    };
+    let mut evaluated = [false; MAX_PIECES];
+    let best = pieces.get(first).map_or(f32::NEG_INFINITY, &mut exact);
+    let slots = values.iter_mut().zip(evaluated.iter_mut()).zip(ceilings);
+    for (j, (((value, done), ceiling), r)) in slots.zip(pieces).enumerate() {
+        if j == first {
+            (*value, *done) = (best, true);
+        } else if ceiling < best {
+            // Provably below `best`: left at -inf.
+        } else {
+            (*value, *done) = (exact(r), true);
+        }
+    }
+    if values.iter().any(|v| v.is_nan()) {
+        for ((value, done), r) in values.iter_mut().zip(evaluated).zip(pieces) {
+            if !done {
+                *value = exact(r);
+            }
+        }
+    }
+    values
+}
+
+/// `max_j d_q,j(p)`: bit for bit the fold of every piece's [`QRect::signed_distance`] with
+/// `f32::max`, but powering only the pieces that can be the maximum ([`piece_distances`]).
+///
+/// A skipped piece is strictly below the maximum, and folding `-inf` in its place changes
+/// nothing; `f32::max` ignores NaN either way, and a validated piece never gives `-0.0`
+/// (`h > 0`, and `h - h = +0.0`), so no tie between zeros can pick a different sign.
+fn union_distance(pieces: &HVec<QRect, MAX_PIECES>, p: &Point) -> f32 {
+    piece_distances(pieces, p)
+        .into_iter()
+        .take(pieces.len())
+        .fold(f32::NEG_INFINITY, f32::max)
+}
+
 impl QRect {
     /// Builds a validated piece.
     pub fn new(center: Point, half_extent: f32, q: u8) -> Result<Self, SceneError> {
@@ -138,6 +228,12 @@ impl QRect {
     /// `h - ||p - c||_q`, positive inside.
     pub fn signed_distance(&self, p: &Point) -> f32 {
         self.half_extent - q_norm(p.x - self.center.x, p.y - self.center.y, self.q)
+    }
+
+    /// A value never below [`QRect::signed_distance`] as computed (see [`q_norm_floor`]),
+    /// without a `powf`: `h - ||p - c||_inf` less a few ulps.
+    pub(crate) fn signed_distance_ceiling(&self, p: &Point) -> f32 {
+        self.half_extent - q_norm_floor(p.x - self.center.x, p.y - self.center.y)
     }
 
     /// Euclidean distance from `p` to the axis-aligned square of half-width `h`.
@@ -179,16 +275,36 @@ impl Obstacle {
         }
         match self {
             Self::Circle(d) => d.signed_distance(p),
-            Self::Stitched(pieces) => pieces
-                .iter()
-                .map(|r| r.signed_distance(p))
-                .fold(f32::NEG_INFINITY, f32::max),
+            Self::Stitched(pieces) => union_distance(pieces, p),
         }
     }
 
     /// Whether `p` is in the closed obstacle (`signed_distance >= 0`); false for NaN.
+    ///
+    /// A stitched obstacle contains `p` when one of its pieces does, and a piece whose
+    /// [`QRect::signed_distance_ceiling`] is negative cannot, so its `powf` is skipped.
     pub fn contains(&self, p: &Point) -> bool {
-        self.signed_distance(p) >= 0.0
+        match self {
+            // `max_j d_j >= 0` exactly when some non-NaN `d_j >= 0`, as `f32::max` skips NaN.
+            Self::Stitched(pieces) => pieces
+                .iter()
+                .any(|r| r.signed_distance_ceiling(p) >= 0.0 && r.signed_distance(p) >= 0.0),
+            Self::Circle(_) => self.signed_distance(p) >= 0.0,
+        }
+    }
+
+    /// For a stitched obstacle, a value never below its [`Obstacle::signed_distance`] at `p`,
+    /// computed without any `powf`; `None` for a circle, whose exact distance is as cheap.
+    pub fn signed_distance_ceiling(&self, p: &Point) -> Option<f32> {
+        match self {
+            Self::Circle(_) => None,
+            Self::Stitched(pieces) => Some(
+                pieces
+                    .iter()
+                    .map(|r| r.signed_distance_ceiling(p))
+                    .fold(f32::NEG_INFINITY, f32::max),
+            ),
+        }
     }
 
     /// The position fed into the MDP state: the circle centre, or the mean piece centre.
@@ -297,3 +413,7 @@ impl Obstacle {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "shapes_tests.rs"]
+mod tests;

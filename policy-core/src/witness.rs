@@ -8,7 +8,7 @@
 //! when it is close, and it is always checked to really collide.
 
 use crate::scene::{Bounds, Point, Region, Scene};
-use crate::shapes::{Disk, Obstacle, QRect};
+use crate::shapes::{piece_distances, Disk, Obstacle, QRect};
 
 /// Newton steps towards a stitched piece's surface; q-norm level sets are smooth and convex.
 const NEWTON_STEPS: usize = 8;
@@ -37,20 +37,57 @@ fn q_norm_gradient(v: &Point, norm: f32, q: u8) -> Point {
     Point::new(g(v.x), g(v.y))
 }
 
-/// A point at least `depth` inside `piece` near `p`: Newton steps along the level-set normal,
-/// then bisection on the segment to the centre if they fall short.
-fn piece_witness(piece: &QRect, p: &Point, depth: f32) -> Point {
+/// The first Newton step's data at the start point `p`, shared by every depth.
+#[derive(Clone, Copy)]
+struct PieceStart<'a> {
+    piece: &'a QRect,
+    /// `piece.signed_distance(p)`.
+    sd: f32,
+    /// The gradient of the q-norm at `p` and its Euclidean length.
+    g: Point,
+    g_norm: f32,
+}
+
+impl<'a> PieceStart<'a> {
+    fn new(piece: &'a QRect, p: &Point, sd: f32) -> Self {
+        let (g, g_norm) = piece_gradient(piece, p, piece.half_extent - sd);
+        Self {
+            piece,
+            sd,
+            g,
+            g_norm,
+        }
+    }
+}
+
+/// The q-norm's gradient at `z` relative to `piece`'s centre, and its Euclidean length.
+fn piece_gradient(piece: &QRect, z: &Point, norm: f32) -> (Point, f32) {
+    let g = q_norm_gradient(&(z - piece.center), norm, piece.q);
+    (g, libm::hypotf(g.x, g.y))
+}
+
+/// A point at least `depth` inside the start's piece near `p`: Newton steps along the
+/// level-set normal, then bisection on the segment to the centre if they fall short.
+fn piece_witness(start: &PieceStart<'_>, p: &Point, depth: f32) -> Point {
+    let piece = start.piece;
     let depth = depth.min(piece.half_extent);
     let mut z = *p;
-    for _ in 0..NEWTON_STEPS {
-        let sd = piece.signed_distance(&z);
+    for step_index in 0..NEWTON_STEPS {
+        let first = step_index == 0;
+        let sd = if first {
+            start.sd
+        } else {
+            piece.signed_distance(&z)
+        };
         if sd >= depth {
             return z;
         }
-        let v = z - piece.center;
         let norm = piece.half_extent - sd;
-        let g = q_norm_gradient(&v, norm, piece.q);
-        let g_norm = libm::hypotf(g.x, g.y);
+        let (g, g_norm) = if first {
+            (start.g, start.g_norm)
+        } else {
+            piece_gradient(piece, &z, norm)
+        };
         if !(g_norm > 0.0 && norm > 0.0) {
             break;
         }
@@ -72,31 +109,55 @@ fn piece_witness(piece: &QRect, p: &Point, depth: f32) -> Point {
     inside
 }
 
+/// What an obstacle's witnesses of one position start from, found once for all depths.
+enum WitnessStart<'a> {
+    Circle(&'a Disk),
+    /// The piece whose surface is nearest, with its first Newton step.
+    Piece(PieceStart<'a>),
+    /// An empty stitched obstacle: nowhere to go.
+    Empty,
+}
+
+impl<'a> WitnessStart<'a> {
+    fn new(obstacle: &'a Obstacle, p: &Point) -> Self {
+        match obstacle {
+            Obstacle::Circle(disk) => Self::Circle(disk),
+            Obstacle::Stitched(pieces) => {
+                // The last piece of largest signed distance; pieces provably below the
+                // largest read -inf, which cannot change which one that is.
+                let distances = piece_distances(pieces, p);
+                let nearest = pieces.iter().zip(distances).max_by(|(_, a), (_, b)| {
+                    a.partial_cmp(b).unwrap_or(core::cmp::Ordering::Equal)
+                });
+                match nearest {
+                    Some((piece, sd)) => Self::Piece(PieceStart::new(piece, p, sd)),
+                    None => Self::Empty,
+                }
+            }
+        }
+    }
+
+    fn witness(&self, p: &Point, depth: f32) -> Point {
+        let depth = if depth.is_finite() {
+            depth.max(0.0)
+        } else {
+            0.0
+        };
+        match self {
+            Self::Circle(disk) => disk_witness(disk, p, depth),
+            Self::Piece(start) => piece_witness(start, p, depth),
+            Self::Empty => *p,
+        }
+    }
+}
+
 /// A point `depth` inside `obstacle` near `p` (or `p` itself if already that deep); a depth
 /// beyond the shape's radius or half-extent clamps to its centre, which is less deep.
 ///
 /// For a circle it is the nearest such point; for a stitched obstacle it is near the piece
 /// whose surface is closest.
 pub fn obstacle_witness(obstacle: &Obstacle, p: &Point, depth: f32) -> Point {
-    let depth = if depth.is_finite() {
-        depth.max(0.0)
-    } else {
-        0.0
-    };
-    match obstacle {
-        Obstacle::Circle(disk) => disk_witness(disk, p, depth),
-        Obstacle::Stitched(pieces) => {
-            let nearest = pieces.iter().max_by(|a, b| {
-                a.signed_distance(p)
-                    .partial_cmp(&b.signed_distance(p))
-                    .unwrap_or(core::cmp::Ordering::Equal)
-            });
-            match nearest {
-                Some(piece) => piece_witness(piece, p, depth),
-                None => *p,
-            }
-        }
-    }
+    WitnessStart::new(obstacle, p).witness(p, depth)
 }
 
 /// Points `depth` outside the nearer vertical and the nearer horizontal border of `bounds`,
@@ -134,9 +195,11 @@ pub fn for_each_witness<const M: usize>(
             f(z);
         }
     };
+    // Every depth starts from the same nearest piece and first Newton step.
+    let starts = scene.obstacles.each_ref().map(|o| WitnessStart::new(o, p));
     for &depth in depths {
-        for obstacle in &scene.obstacles {
-            emit(obstacle_witness(obstacle, p, depth));
+        for start in &starts {
+            emit(start.witness(p, depth));
         }
         for z in border_witnesses(&scene.bounds, p, depth) {
             emit(z);
@@ -196,6 +259,100 @@ mod tests {
                     "{p:?}: witness {z:?} is {} away",
                     dist(&p, &z)
                 );
+            }
+        }
+    }
+
+    /// The witness as computed before its start was shared between depths: every piece
+    /// powered for the choice (twice per comparison) and each depth's Newton from scratch.
+    fn witness_from_scratch(obstacle: &Obstacle, p: &Point, depth: f32) -> Point {
+        let depth = if depth.is_finite() {
+            depth.max(0.0)
+        } else {
+            0.0
+        };
+        let pieces = match obstacle {
+            Obstacle::Circle(disk) => return disk_witness(disk, p, depth),
+            Obstacle::Stitched(pieces) => pieces,
+        };
+        let Some(piece) = pieces.iter().max_by(|a, b| {
+            a.signed_distance(p)
+                .partial_cmp(&b.signed_distance(p))
+                .unwrap_or(core::cmp::Ordering::Equal)
+        }) else {
+            return *p;
+        };
+        let depth = depth.min(piece.half_extent);
+        let mut z = *p;
+        for _ in 0..NEWTON_STEPS {
+            let sd = piece.signed_distance(&z);
+            if sd >= depth {
+                return z;
+            }
+            let norm = piece.half_extent - sd;
+            let g = q_norm_gradient(&(z - piece.center), norm, piece.q);
+            let g_norm = libm::hypotf(g.x, g.y);
+            if !(g_norm > 0.0 && norm > 0.0) {
+                break;
+            }
+            z -= g / g_norm * ((depth - sd) / g_norm * 1.0001 + 1e-6);
+        }
+        let (mut inside, mut outside) = (piece.center, *p);
+        for _ in 0..24 {
+            let mid = (inside + outside) * 0.5;
+            if piece.signed_distance(&mid) >= depth {
+                inside = mid;
+            } else {
+                outside = mid;
+            }
+        }
+        inside
+    }
+
+    fn bits(z: &Point) -> (u32, u32) {
+        (z.x.to_bits(), z.y.to_bits())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(500))]
+
+        #[test]
+        fn shared_starts_give_the_witnesses_bit_for_bit(
+            pieces in proptest::collection::vec(
+                (-4.0_f32..4.0, -4.0_f32..4.0, 0.05_f32..3.0, 1_u8..=40), 1..=4),
+            points in proptest::collection::vec((-12.0_f32..12.0, -12.0_f32..12.0), 16),
+        ) {
+            let mut stitched = HVec::new();
+            for (x, y, h, half_q) in pieces {
+                let r = QRect { center: Point::new(x, y), half_extent: h, q: 2 * half_q };
+                proptest::prop_assert!(stitched.push(r).is_ok());
+            }
+            let scene = Scene {
+                bounds: Bounds::default(),
+                goal: Disk { center: Point::new(8.0, 8.0), radius: 1.0 },
+                obstacles: [
+                    Obstacle::Stitched(stitched),
+                    Obstacle::Circle(Disk { center: Point::new(5.0, -5.0), radius: 1.5 }),
+                ],
+            };
+            let depths = [0.0, 0.1, 0.2, 5.0];
+            for (x, y) in points {
+                let p = Point::new(x, y);
+                let mut want = std::vec::Vec::new();
+                for &depth in &depths {
+                    for o in &scene.obstacles {
+                        let z = witness_from_scratch(o, &p, depth);
+                        proptest::prop_assert_eq!(bits(&obstacle_witness(o, &p, depth)), bits(&z));
+                        want.push(z);
+                    }
+                    want.extend(border_witnesses(&scene.bounds, &p, depth));
+                }
+                want.retain(|z| scene.classify(z) == Region::Collision);
+                let mut got = std::vec::Vec::new();
+                for_each_witness(&scene, &p, &depths, |z| got.push(z));
+                let got: std::vec::Vec<_> = got.iter().map(bits).collect();
+                let want: std::vec::Vec<_> = want.iter().map(bits).collect();
+                proptest::prop_assert_eq!(got, want);
             }
         }
     }
