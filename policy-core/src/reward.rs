@@ -224,7 +224,9 @@ pub fn discontinuous<const M: usize>(scene: &Scene<M>, params: &RewardParams, p:
 /// Goal term centred at `goal_center_frac * R_goal`, one border term per axis, one tanh per
 /// obstacle with `d_i` from [`obstacle_distance`]. A non-finite `p` returns the collision
 /// value `scale * (r_travel + r_obs)` (as [`discontinuous`] does) instead of NaN. The
-/// scene and parameters are assumed validated; otherwise the result may be NaN.
+/// scene and parameters are assumed validated; otherwise the result may be NaN. Stitched
+/// obstacles skip the q-norms that cannot change the result; the value
+/// is bit for bit the one every piece gives, so the Lipschitz bounds below are untouched.
 pub fn smooth<const M: usize>(scene: &Scene<M>, params: &RewardParams, p: &Point) -> f32 {
     if !(p.x.is_finite() && p.y.is_finite()) {
         return collision_value(params);

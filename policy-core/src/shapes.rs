@@ -282,7 +282,7 @@ impl Obstacle {
     /// Whether `p` is in the closed obstacle (`signed_distance >= 0`); false for NaN.
     ///
     /// A stitched obstacle contains `p` when one of its pieces does, and a piece whose
-    /// [`QRect::signed_distance_ceiling`] is negative cannot, so its `powf` is skipped.
+    /// `signed_distance_ceiling` is negative cannot, so its `powf` is skipped.
     pub fn contains(&self, p: &Point) -> bool {
         match self {
             // `max_j d_j >= 0` exactly when some non-NaN `d_j >= 0`, as `f32::max` skips NaN.
