@@ -96,7 +96,13 @@ fn piece_witness(start: &PieceStart<'_>, p: &Point, depth: f32) -> Point {
         let step = (depth - sd) / g_norm * 1.0001 + 1e-6;
         z -= g / g_norm * step;
     }
-    // The centre is `half_extent >= depth` inside, so the segment crosses the level set.
+    bisect_to_depth(piece, p, depth)
+}
+
+/// A point at least `depth` inside `piece` on the segment from `p` to its centre, by
+/// bisection: the centre is `half_extent >= depth` inside, so the segment crosses the level
+/// set.
+fn bisect_to_depth(piece: &QRect, p: &Point, depth: f32) -> Point {
     let (mut inside, mut outside) = (piece.center, *p);
     for _ in 0..24 {
         let mid = (inside + outside) * 0.5;
@@ -297,16 +303,8 @@ mod tests {
             }
             z -= g / g_norm * ((depth - sd) / g_norm * 1.0001 + 1e-6);
         }
-        let (mut inside, mut outside) = (piece.center, *p);
-        for _ in 0..24 {
-            let mid = (inside + outside) * 0.5;
-            if piece.signed_distance(&mid) >= depth {
-                inside = mid;
-            } else {
-                outside = mid;
-            }
-        }
-        inside
+        // The bisection is unchanged code; the reference differs in the choice and Newton.
+        bisect_to_depth(piece, p, depth)
     }
 
     fn bits(z: &Point) -> (u32, u32) {
