@@ -108,15 +108,16 @@ pub fn check_out_path(out: &Path) -> CliResult<()> {
 
 /// Refuses, before any work, every output of a training run that something else stands in
 /// the way of: `--out` itself ([`check_out_path`]), the summary `.json`, the `.curves`
-/// directory and its CSV files `curves`, and a `.ckpt` that is not a checkpoint (which the
-/// run would overwrite and then delete; `--resume` reads it instead and says what is wrong).
-pub fn check_train_outputs(out: &Path, curves: &[&str], resume: bool) -> CliResult<()> {
+/// directory and the CSV files of `curves` (a log's `to_csv`: only the names matter), and a
+/// `.ckpt` that is not a checkpoint (which the run would overwrite and then delete;
+/// `--resume` reads it instead and says what is wrong).
+pub fn check_train_outputs(out: &Path, curves: &[(&str, String)], resume: bool) -> CliResult<()> {
     check_out_path(out)?;
     check_output(out, OutputKind::File)?;
     check_output(&side_file(out, "json"), OutputKind::File)?;
     let dir = side_file(out, "curves");
     check_output(&dir, OutputKind::Dir)?;
-    for name in curves {
+    for (name, _) in curves {
         check_output(&dir.join(name), OutputKind::File)?;
     }
     let ckpt = side_file(out, "ckpt");

@@ -177,12 +177,7 @@ pub fn run_with(a: &TrainArgs, hook: &mut ProgressHook<'_>) -> CliResult<Finishe
     let eval_noise = eval_noise_cov(a.eval_noise_cov)?;
     check_eval_episodes(a.eval_episodes)?;
     let every = checkpoint_every(a.checkpoint_minutes)?;
-    let curve_names: Vec<&str> = TrainLog::default()
-        .to_csv()
-        .into_iter()
-        .map(|(name, _)| name)
-        .collect();
-    check_train_outputs(&a.out, &curve_names, a.resume)?;
+    check_train_outputs(&a.out, &TrainLog::default().to_csv(), a.resume)?;
     let (samples, env_noise) = training_noise(&a.noise, a.seed)?;
     let ckpt = side_file(&a.out, "ckpt");
     let mut trainer = if a.resume && ckpt.exists() {
