@@ -95,8 +95,16 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_checkpoint(tmp_path):
             timers.append(threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)))
             timers[0].start()
 
-    with pytest.raises(KeyboardInterrupt):
-        wdrq.train(out, progress=interrupt_soon, progress_every=50, **{**TINY, "steps": 10_000_000})
+    # A process a non-interactive shell starts in the background inherits SIGINT as ignored,
+    # and Python then installs no KeyboardInterrupt handler: the signal would be lost and the
+    # 10-million-step run would go on for hours. Install Python's own handler, as an
+    # interactive start has it, for this test only.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            wdrq.train(out, progress=interrupt_soon, progress_every=50, **{**TINY, "steps": 10_000_000})
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert out.with_suffix(".ckpt").exists() and not out.exists()
 
 
